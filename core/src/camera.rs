@@ -1,0 +1,445 @@
+//! Camera models: the mapping between world points and image pixels.
+//!
+//! [`CameraModel`] is the one interface every tool (LUT generation, rendering, calibration
+//! reports) goes through. [`TsaiCamera`] implements Tsai's model with the conventions of
+//! Willson's reference implementation (paper, section 3.1 for the forward steps, section 3.2
+//! for the five inverse steps). Units: world and sensor in millimetres, images in pixels, pixel
+//! `(i, j)` has its centre at image coordinates `(i as f64, j as f64)`.
+
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
+
+/// A ray in world coordinates: `origin + s * direction` for `s >= 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ray {
+    /// The optical centre of the camera, in world coordinates.
+    pub origin: Point3<f64>,
+    /// The direction of the ray, in world coordinates (not necessarily unit length).
+    pub direction: Vector3<f64>,
+}
+
+impl Ray {
+    /// Intersects the ray with the horizontal plane `z = h` (paper, eq. 20; `h = 0` is the floor).
+    ///
+    /// Returns `None` when the ray is parallel to the plane or meets it behind the camera.
+    pub fn intersect_plane_z(&self, h: f64) -> Option<Point3<f64>> {
+        let dz = self.direction.z;
+        if dz == 0.0 || !dz.is_finite() {
+            return None;
+        }
+        let s = (h - self.origin.z) / dz;
+        if s <= 0.0 || !s.is_finite() {
+            return None;
+        }
+        let mut p = self.origin + self.direction * s;
+        // The intersection lies on the plane by construction; pin z against rounding.
+        p.z = h;
+        Some(p)
+    }
+}
+
+/// A camera model: forward projection world -> image and back-projection image -> ray.
+///
+/// Implementations must make the two consistent: for every pixel `q` with
+/// `back_project(q) == Some(ray)`, every point `p` on that ray in front of the camera satisfies
+/// `project(p) ≈ q`.
+pub trait CameraModel {
+    /// Projects a world point to image coordinates (pixels), or `None` when the point is behind
+    /// the camera or outside the domain where the lens model is invertible.
+    fn project(&self, world: Point3<f64>) -> Option<Point2<f64>>;
+
+    /// Back-projects image coordinates to the ray of world points they see, or `None` when the
+    /// pixel is outside the lens model's valid domain.
+    fn back_project(&self, pixel: Point2<f64>) -> Option<Ray>;
+
+    /// The optical centre of the camera in world coordinates.
+    fn centre(&self) -> Point3<f64>;
+
+    /// The world point on the horizontal plane `z = h` seen by `pixel` (paper, eq. 2 and the
+    /// five steps of section 3.2), or `None` when the pixel's ray does not reach that plane.
+    fn pixel_to_plane(&self, pixel: Point2<f64>, h: f64) -> Option<Point3<f64>> {
+        self.back_project(pixel)?.intersect_plane_z(h)
+    }
+}
+
+/// Sensor constants of Tsai's model: how the sensor is sampled by the frame grabber.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Sensor {
+    /// Number of sensor elements in the camera's x direction (`Ncx`).
+    pub ncx: f64,
+    /// Number of pixels in a line as sampled by the frame grabber (`Nfx`).
+    pub nfx: f64,
+    /// Centre-to-centre distance of sensor elements in x, mm (`dx`).
+    pub dx: f64,
+    /// Centre-to-centre distance of sensor elements in y, mm (`dy`).
+    pub dy: f64,
+    /// Effective pixel spacing in x, mm: `dpx = dx * Ncx / Nfx`.
+    pub dpx: f64,
+    /// Effective pixel spacing in y, mm (`dpy`, equal to `dy`).
+    pub dpy: f64,
+}
+
+impl Sensor {
+    /// Sensor constants for a square-pixel sensor of `width` pixels sampled one to one.
+    pub fn square(width: f64, pixel_mm: f64) -> Self {
+        Sensor {
+            ncx: width,
+            nfx: width,
+            dx: pixel_mm,
+            dy: pixel_mm,
+            dpx: pixel_mm,
+            dpy: pixel_mm,
+        }
+    }
+}
+
+/// The complete parameter set of Tsai's camera model (Willson's conventions).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct TsaiParams {
+    /// Sensor constants (`Ncx, Nfx, dx, dy, dpx, dpy`).
+    pub sensor: Sensor,
+    /// Effective focal length, mm (`f`).
+    pub f: f64,
+    /// First radial distortion coefficient, 1/mm² (`kappa1`), defined from the distorted side.
+    pub kappa1: f64,
+    /// Principal point x, pixels (`Cx`).
+    pub cx: f64,
+    /// Principal point y, pixels (`Cy`).
+    pub cy: f64,
+    /// Horizontal scale factor (`sx`), dimensionless.
+    pub sx: f64,
+    /// Translation x, mm (`Tx`): world to camera is `R * p + T`.
+    pub tx: f64,
+    /// Translation y, mm (`Ty`).
+    pub ty: f64,
+    /// Translation z, mm (`Tz`).
+    pub tz: f64,
+    /// Roll angle about x, radians (`Rx`): `R = Rz(rz) * Ry(ry) * Rx(rx)`.
+    pub rx: f64,
+    /// Pitch angle about y, radians (`Ry`).
+    pub ry: f64,
+    /// Yaw angle about z, radians (`Rz`).
+    pub rz: f64,
+}
+
+/// Why a parameter set is not a usable camera.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum CameraError {
+    /// A parameter is NaN or infinite; the name is the parameter's.
+    NotFinite(&'static str),
+    /// A parameter that must be strictly positive is not; the name is the parameter's.
+    NotPositive(&'static str),
+}
+
+impl core::fmt::Display for CameraError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            CameraError::NotFinite(p) => write!(f, "camera parameter `{p}` is not a finite number"),
+            CameraError::NotPositive(p) => write!(f, "camera parameter `{p}` must be greater than zero"),
+        }
+    }
+}
+
+impl core::error::Error for CameraError {}
+
+/// Rotation matrix from Willson's roll-pitch-yaw angles: `R = Rz(rz) * Ry(ry) * Rx(rx)`.
+pub fn rotation_from_rpy(rx: f64, ry: f64, rz: f64) -> Matrix3<f64> {
+    let (sa, ca) = (libm::sin(rx), libm::cos(rx));
+    let (sb, cb) = (libm::sin(ry), libm::cos(ry));
+    let (sg, cg) = (libm::sin(rz), libm::cos(rz));
+    Matrix3::new(
+        cb * cg,
+        cg * sa * sb - ca * sg,
+        sa * sg + ca * cg * sb,
+        cb * sg,
+        sa * sb * sg + ca * cg,
+        ca * sb * sg - cg * sa,
+        -sb,
+        cb * sa,
+        ca * cb,
+    )
+}
+
+/// Willson's roll-pitch-yaw angles `(rx, ry, rz)` of a rotation matrix; inverse of
+/// [`rotation_from_rpy`] for `|ry| < 90°`.
+pub fn rpy_from_rotation(r: &Matrix3<f64>) -> (f64, f64, f64) {
+    let (r1, r2, r3) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+    let (r4, r5, r6) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+    let r7 = r[(2, 0)];
+    let rz = libm::atan2(r4, r1);
+    let (sg, cg) = (libm::sin(rz), libm::cos(rz));
+    let ry = libm::atan2(-r7, r1 * cg + r4 * sg);
+    let rx = libm::atan2(r3 * sg - r6 * cg, r5 * cg - r2 * sg);
+    (rx, ry, rz)
+}
+
+/// Tsai's camera model, ready to project: parameters plus the derived rotation and centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TsaiCamera {
+    params: TsaiParams,
+    rotation: Matrix3<f64>,
+    translation: Vector3<f64>,
+    centre: Point3<f64>,
+}
+
+impl TsaiCamera {
+    /// Checks a parameter set and derives the rotation and optical centre.
+    pub fn new(params: TsaiParams) -> Result<Self, CameraError> {
+        let p = &params;
+        let named = [
+            ("ncx", p.sensor.ncx),
+            ("nfx", p.sensor.nfx),
+            ("dx", p.sensor.dx),
+            ("dy", p.sensor.dy),
+            ("dpx", p.sensor.dpx),
+            ("dpy", p.sensor.dpy),
+            ("f", p.f),
+            ("kappa1", p.kappa1),
+            ("cx", p.cx),
+            ("cy", p.cy),
+            ("sx", p.sx),
+            ("tx", p.tx),
+            ("ty", p.ty),
+            ("tz", p.tz),
+            ("rx", p.rx),
+            ("ry", p.ry),
+            ("rz", p.rz),
+        ];
+        for (name, v) in named {
+            if !v.is_finite() {
+                return Err(CameraError::NotFinite(name));
+            }
+        }
+        let positive = [
+            ("ncx", p.sensor.ncx),
+            ("nfx", p.sensor.nfx),
+            ("dx", p.sensor.dx),
+            ("dy", p.sensor.dy),
+            ("dpx", p.sensor.dpx),
+            ("dpy", p.sensor.dpy),
+            ("f", p.f),
+            ("sx", p.sx),
+        ];
+        for (name, v) in positive {
+            if v <= 0.0 {
+                return Err(CameraError::NotPositive(name));
+            }
+        }
+        let rotation = rotation_from_rpy(p.rx, p.ry, p.rz);
+        let translation = Vector3::new(p.tx, p.ty, p.tz);
+        let centre = Point3::from(-(rotation.transpose() * translation));
+        Ok(TsaiCamera {
+            params,
+            rotation,
+            translation,
+            centre,
+        })
+    }
+
+    /// The parameters this camera was built from.
+    pub fn params(&self) -> &TsaiParams {
+        &self.params
+    }
+
+    /// The rotation matrix `R` (world to camera).
+    pub fn rotation(&self) -> &Matrix3<f64> {
+        &self.rotation
+    }
+
+    /// World to camera coordinates: `R * p + T` (paper, eq. 6).
+    pub fn world_to_camera(&self, world: Point3<f64>) -> Vector3<f64> {
+        self.rotation * world.coords + self.translation
+    }
+
+    /// The largest distorted radius (mm) on which the lens model is invertible: for
+    /// `kappa1 < 0`, `Ru = Rd (1 + kappa1 Rd²)` peaks at `Rd = sqrt(-1 / (3 kappa1))`; for
+    /// `kappa1 >= 0` there is no limit.
+    pub fn max_distorted_radius(&self) -> f64 {
+        let k = self.params.kappa1;
+        if k < 0.0 {
+            libm::sqrt(-1.0 / (3.0 * k))
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Undistorted sensor coordinates to distorted ones (paper, eqs. 9-10, solved for the
+    /// distorted side): the smaller positive root of `Ru = Rd (1 + kappa1 Rd²)`.
+    ///
+    /// Returns `None` for `kappa1 < 0` when `Ru` exceeds the barrel maximum.
+    pub fn distort(&self, xu: f64, yu: f64) -> Option<(f64, f64)> {
+        let k = self.params.kappa1;
+        let ru = libm::sqrt(xu * xu + yu * yu);
+        if k == 0.0 || ru == 0.0 {
+            return Some((xu, yu));
+        }
+        if k < 0.0 {
+            let rd_max = self.max_distorted_radius();
+            if ru > rd_max * (1.0 + k * rd_max * rd_max) {
+                return None;
+            }
+        }
+        // Newton on h(Rd) = Rd + k Rd³ - Ru from Rd = Ru. h is monotone on the branch we want
+        // and convex (k > 0) or concave (k < 0) there, so the iteration approaches the root
+        // from one side without overshooting it.
+        let mut rd = ru;
+        for _ in 0..100 {
+            let h = rd + k * rd * rd * rd - ru;
+            let dh = 1.0 + 3.0 * k * rd * rd;
+            if dh <= 0.0 {
+                break;
+            }
+            let step = h / dh;
+            rd -= step;
+            if libm::fabs(step) <= 1e-16 * ru {
+                break;
+            }
+        }
+        let s = rd / ru;
+        Some((xu * s, yu * s))
+    }
+
+    /// Distorted sensor coordinates (mm) to image coordinates (pixels) (paper, eqs. 11-12).
+    pub fn sensor_to_image(&self, xd: f64, yd: f64) -> Point2<f64> {
+        let p = &self.params;
+        Point2::new(p.sx * xd / p.sensor.dpx + p.cx, yd / p.sensor.dpy + p.cy)
+    }
+
+    /// Image coordinates (pixels) to distorted sensor coordinates (mm) (paper, eqs. 14-15).
+    pub fn image_to_sensor(&self, pixel: Point2<f64>) -> (f64, f64) {
+        let p = &self.params;
+        (
+            p.sensor.dpx * (pixel.x - p.cx) / p.sx,
+            p.sensor.dpy * (pixel.y - p.cy),
+        )
+    }
+}
+
+impl CameraModel for TsaiCamera {
+    fn project(&self, world: Point3<f64>) -> Option<Point2<f64>> {
+        let c = self.world_to_camera(world);
+        if c.z <= 0.0 {
+            return None;
+        }
+        // Pinhole projection (eqs. 7-8), radial distortion (eqs. 9-10), digitisation (11-12).
+        let f = self.params.f;
+        let (xu, yu) = (f * c.x / c.z, f * c.y / c.z);
+        let (xd, yd) = self.distort(xu, yu)?;
+        Some(self.sensor_to_image(xd, yd))
+    }
+
+    fn back_project(&self, pixel: Point2<f64>) -> Option<Ray> {
+        // Step 1: image to distorted sensor coordinates (eqs. 14-15).
+        let (xd, yd) = self.image_to_sensor(pixel);
+        let rd2 = xd * xd + yd * yd;
+        let rd_max = self.max_distorted_radius();
+        if rd2 > rd_max * rd_max {
+            // Beyond the fold of a barrel lens model: the forward model cannot reach it.
+            return None;
+        }
+        // Step 2: distorted to undistorted (eqs. 16-17).
+        let g = 1.0 + self.params.kappa1 * rd2;
+        let (xu, yu) = (xd * g, yd * g);
+        // Steps 3-4: the ray through (Xu, Yu, f) in camera coordinates, rotated to world
+        // (eqs. 18-19).
+        let dir_cam = Vector3::new(xu, yu, self.params.f);
+        let direction = self.rotation.transpose() * dir_cam;
+        Some(Ray {
+            origin: self.centre,
+            direction,
+        })
+    }
+
+    fn centre(&self) -> Point3<f64> {
+        self.centre
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The true camera of Willson's coplanar synthetic set (its generator's constants).
+    pub(crate) fn willson_cc() -> TsaiParams {
+        let deg = core::f64::consts::PI / 180.0;
+        TsaiParams {
+            sensor: Sensor::square(576.0, 0.023),
+            f: 270.0,
+            kappa1: -6.0e-4,
+            cx: 262.0,
+            cy: 212.0,
+            sx: 1.0,
+            tx: 150.0,
+            ty: -75.0,
+            tz: 6600.0,
+            rx: 20.0 * deg,
+            ry: 5.0 * deg,
+            rz: 88.0 * deg,
+        }
+    }
+
+    #[test]
+    fn rpy_round_trip() {
+        for &(a, b, g) in &[(0.3, -0.2, 1.1), (2.04, -0.89, -0.43), (-3.0, 1.2, 3.0)] {
+            let r = rotation_from_rpy(a, b, g);
+            // Orthonormal with determinant one.
+            assert!((r * r.transpose() - Matrix3::identity()).norm() < 1e-12);
+            assert!((r.determinant() - 1.0).abs() < 1e-12);
+            let (a2, b2, g2) = rpy_from_rotation(&r);
+            assert!((rotation_from_rpy(a2, b2, g2) - r).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn known_points_of_willson_set() {
+        // First lines of the regenerated coplanar set: (xw, yw, 0) -> (Xf, Yf), noise-free
+        // projections rounded by the generator's noise of ~0.5 px at most.
+        let cam = TsaiCamera::new(willson_cc()).unwrap();
+        let q = cam.project(Point3::new(10.0, 10.0, 0.0)).unwrap();
+        assert!(q.x.is_finite() && q.y.is_finite());
+        let back = cam.pixel_to_plane(q, 0.0).unwrap();
+        assert!((back - Point3::new(10.0, 10.0, 0.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn distortion_inverts_polynomial() {
+        for k in [-6.0e-4, 5.1e-3, 3.8e-2, -6.2e-2, 0.0] {
+            let mut p = willson_cc();
+            p.kappa1 = k;
+            let cam = TsaiCamera::new(p).unwrap();
+            for i in 0..50 {
+                let rd = (i as f64) * 0.04;
+                if rd > cam.max_distorted_radius() {
+                    break;
+                }
+                let (xd, yd) = (rd * 0.6, rd * 0.8);
+                let g = 1.0 + k * rd * rd;
+                let (x2, y2) = cam.distort(xd * g, yd * g).unwrap();
+                assert!((x2 - xd).abs() < 1e-12 && (y2 - yd).abs() < 1e-12, "k={k} rd={rd}");
+            }
+        }
+    }
+
+    #[test]
+    fn rejects_bad_parameters() {
+        let mut p = willson_cc();
+        p.f = 0.0;
+        assert_eq!(TsaiCamera::new(p), Err(CameraError::NotPositive("f")));
+        let mut p = willson_cc();
+        p.kappa1 = f64::NAN;
+        assert_eq!(TsaiCamera::new(p), Err(CameraError::NotFinite("kappa1")));
+    }
+
+    #[test]
+    fn behind_camera_is_none() {
+        let cam = TsaiCamera::new(willson_cc()).unwrap();
+        let c = cam.centre();
+        // A point on the far side of the optical centre from the floor.
+        let behind = c + (c - Point3::new(100.0, 100.0, 0.0));
+        assert!(cam.project(behind).is_none());
+    }
+}

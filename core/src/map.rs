@@ -1,0 +1,235 @@
+//! The occupancy map: a floor grid of tri-state cells (paper, section 3: the `cols x rows`
+//! raster `M` in the plane `z = 0`), and the one map type every variant writes into.
+
+/// Geometry of the map grid on the floor plane: cell `(col, row)` covers world
+/// `[origin_x + col * cell_size, origin_x + (col + 1) * cell_size)` in x and likewise in y
+/// (row 0 at `origin_y`). World units are those of the calibrations (millimetres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct Grid {
+    /// World x of the grid's corner (the low-x edge of column 0).
+    pub origin_x: f64,
+    /// World y of the grid's corner (the low-y edge of row 0).
+    pub origin_y: f64,
+    /// Side of a square cell, in world units.
+    pub cell_size: f64,
+    /// Number of columns (cells along x).
+    pub cols: u32,
+    /// Number of rows (cells along y).
+    pub rows: u32,
+}
+
+impl Grid {
+    /// Number of cells, `cols * rows`.
+    pub fn cell_count(&self) -> usize {
+        self.cols as usize * self.rows as usize
+    }
+
+    /// The cell containing the floor point `(x, y)`, as `(col, row)`, or `None` outside the grid
+    /// (paper, eq. 3: the mapping is only established inside the map).
+    pub fn cell_of(&self, x: f64, y: f64) -> Option<(u32, u32)> {
+        let c = libm::floor((x - self.origin_x) / self.cell_size);
+        let r = libm::floor((y - self.origin_y) / self.cell_size);
+        if c >= 0.0 && r >= 0.0 && c < self.cols as f64 && r < self.rows as f64 {
+            Some((c as u32, r as u32))
+        } else {
+            None
+        }
+    }
+
+    /// Linear index `row * cols + col` of the cell containing `(x, y)`, or `None` outside.
+    pub fn index_of(&self, x: f64, y: f64) -> Option<u32> {
+        let (c, r) = self.cell_of(x, y)?;
+        Some(r * self.cols + c)
+    }
+
+    /// World coordinates of the centre of cell `(col, row)`.
+    pub fn cell_centre(&self, col: u32, row: u32) -> (f64, f64) {
+        (
+            self.origin_x + (col as f64 + 0.5) * self.cell_size,
+            self.origin_y + (row as f64 + 0.5) * self.cell_size,
+        )
+    }
+
+    /// World extent of the grid as `(min_x, min_y, max_x, max_y)`.
+    pub fn extent(&self) -> (f64, f64, f64, f64) {
+        (
+            self.origin_x,
+            self.origin_y,
+            self.origin_x + self.cols as f64 * self.cell_size,
+            self.origin_y + self.rows as f64 * self.cell_size,
+        )
+    }
+}
+
+/// The state of one map cell. The paper's map is binary (free or occupied); `Unknown` is added
+/// for cells that no pixel of any camera views, so consumers never mistake "unseen" for either.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u8)]
+pub enum Cell {
+    /// At least one pixel viewing the cell sees the empty floor.
+    Free = 0,
+    /// Every pixel viewing the cell sees something other than the empty floor.
+    Occupied = 1,
+    /// No pixel of any camera views the cell.
+    Unknown = 2,
+}
+
+impl Cell {
+    /// The cell state stored as byte `b` (0 free, 1 occupied, anything else unknown).
+    pub const fn from_byte(b: u8) -> Cell {
+        match b {
+            0 => Cell::Free,
+            1 => Cell::Occupied,
+            _ => Cell::Unknown,
+        }
+    }
+}
+
+/// Why storage cannot hold a map of the requested size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MapError {
+    /// The storage is not `cols * rows + 1` bytes long (one cell per byte plus the sentinel).
+    StorageSize {
+        /// Bytes required.
+        expected: usize,
+        /// Bytes given.
+        got: usize,
+    },
+}
+
+impl core::fmt::Display for MapError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            MapError::StorageSize { expected, got } => write!(
+                f,
+                "map storage holds {got} bytes, a map of this size needs {expected} (cells + 1 sentinel)"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for MapError {}
+
+/// An occupancy map over caller-owned storage: one byte per cell in row-major order, plus one
+/// extra byte after the last cell, the sentinel cell that image-based kernels write to for
+/// pixels that view no cell (paper, section 4.1).
+///
+/// The storage is never allocated here: a host passes a `Vec<u8>`, a device a static array.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OccupancyMap<S> {
+    cols: u32,
+    rows: u32,
+    storage: S,
+}
+
+impl<S: AsRef<[u8]> + AsMut<[u8]>> OccupancyMap<S> {
+    /// Wraps `storage` (exactly `cols * rows + 1` bytes) as a map with every cell unknown.
+    pub fn new(cols: u32, rows: u32, mut storage: S) -> Result<Self, MapError> {
+        let expected = cols as usize * rows as usize + 1;
+        let got = storage.as_ref().len();
+        if got != expected {
+            return Err(MapError::StorageSize { expected, got });
+        }
+        storage.as_mut().fill(Cell::Unknown as u8);
+        Ok(OccupancyMap {
+            cols,
+            rows,
+            storage,
+        })
+    }
+
+    /// Number of columns.
+    pub fn cols(&self) -> u32 {
+        self.cols
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> u32 {
+        self.rows
+    }
+
+    /// Number of cells, `cols * rows`.
+    pub fn cell_count(&self) -> usize {
+        self.cols as usize * self.rows as usize
+    }
+
+    /// The state of cell `(col, row)`, or `None` outside the map.
+    pub fn get(&self, col: u32, row: u32) -> Option<Cell> {
+        if col >= self.cols || row >= self.rows {
+            return None;
+        }
+        self.cell(row as usize * self.cols as usize + col as usize)
+    }
+
+    /// The state of the cell with linear index `index`, or `None` outside the map.
+    pub fn cell(&self, index: usize) -> Option<Cell> {
+        self.as_bytes().get(index).map(|&b| Cell::from_byte(b))
+    }
+
+    /// The cell states as bytes (values of [`Cell`] as `u8`), row-major, without the sentinel.
+    pub fn as_bytes(&self) -> &[u8] {
+        let s = self.storage.as_ref();
+        &s[..s.len() - 1]
+    }
+
+    /// Iterates over the cell states in row-major order.
+    pub fn cells(&self) -> impl Iterator<Item = Cell> + '_ {
+        self.as_bytes().iter().map(|&b| Cell::from_byte(b))
+    }
+
+    /// Number of cells in state `state`.
+    pub fn count(&self, state: Cell) -> usize {
+        self.cells().filter(|&c| c == state).count()
+    }
+
+    /// The storage including the sentinel byte, for kernels in this crate.
+    pub(crate) fn storage_mut(&mut self) -> &mut [u8] {
+        self.storage.as_mut()
+    }
+
+    /// Gives the storage back.
+    pub fn into_storage(self) -> S {
+        self.storage
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_cells() {
+        let g = Grid {
+            origin_x: -100.0,
+            origin_y: 50.0,
+            cell_size: 10.0,
+            cols: 4,
+            rows: 3,
+        };
+        assert_eq!(g.cell_of(-100.0, 50.0), Some((0, 0)));
+        assert_eq!(g.cell_of(-60.001, 79.999), Some((3, 2)));
+        assert_eq!(g.cell_of(-60.0, 60.0), None);
+        assert_eq!(g.cell_of(-100.001, 60.0), None);
+        assert_eq!(g.index_of(-85.0, 65.0), Some(5));
+        assert_eq!(g.cell_centre(1, 1), (-85.0, 65.0));
+    }
+
+    #[test]
+    fn map_storage_checked() {
+        assert_eq!(
+            OccupancyMap::new(4, 3, [0u8; 12]).unwrap_err(),
+            MapError::StorageSize {
+                expected: 13,
+                got: 12
+            }
+        );
+        let m = OccupancyMap::new(4, 3, [0u8; 13]).unwrap();
+        assert_eq!(m.count(Cell::Unknown), 12);
+        assert_eq!(m.get(4, 0), None);
+        assert_eq!(m.get(3, 2), Some(Cell::Unknown));
+    }
+}
