@@ -1,1 +1,353 @@
+//! The occupancy kernel: live images differenced against backgrounds, fused through the LUTs
+//! into one [`OccupancyMap`] (paper, equations 4 and 5, algorithms of section 4).
+//!
+//! A pixel shows "no difference" when `|live - background| <= tau` (eq. 4); a cell is free when
+//! at least one pixel that views it shows no difference, occupied when every pixel that views
+//! it differs (eq. 5), and unknown when no pixel views it. Three variants compute the same map:
+//!
+//! - [`Variant::ImageSentinel`]: image-based, walking `L_I` in pixel order; pixels that view no
+//!   cell write to the sentinel cell after the map (section 4.1);
+//! - [`Variant::ImageMasked`]: image-based with an extra test that skips those pixels instead;
+//! - [`Variant::MapBased`]: map-based, walking `L_M` in cell order and stopping at the first
+//!   pixel that sees the floor (section 4.2), then the spilled mappings beyond `K`.
+//!
+//! Contract: [`FrameSet::new`] checks the images against the LUT once; [`compute`] checks the
+//! map size. After those checks nothing here can panic or allocate: every index was proved in
+//! range by [`Lut::parse`] and every access goes through `get`, so a violation could only skip
+//! a pixel, never fault.
 
+use crate::luts::{IndexWidth, Lut};
+use crate::map::{Cell, OccupancyMap};
+
+const FREE: u8 = Cell::Free as u8;
+const OCCUPIED: u8 = Cell::Occupied as u8;
+const UNKNOWN: u8 = Cell::Unknown as u8;
+
+/// Why a set of frames or a map does not fit a LUT.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FrameError {
+    /// The number of live images or backgrounds differs from the LUT's camera count.
+    CameraCount {
+        /// Cameras in the LUT.
+        expected: usize,
+        /// Images given.
+        got: usize,
+    },
+    /// A live image has the wrong number of pixels.
+    LiveSize {
+        /// Camera index.
+        camera: usize,
+        /// Pixels the LUT expects (`width * height`).
+        expected: usize,
+        /// Pixels given.
+        got: usize,
+    },
+    /// A background image has the wrong number of pixels.
+    BackgroundSize {
+        /// Camera index.
+        camera: usize,
+        /// Pixels the LUT expects (`width * height`).
+        expected: usize,
+        /// Pixels given.
+        got: usize,
+    },
+    /// The number of thresholds differs from the camera count.
+    ThresholdCount {
+        /// Cameras in the LUT.
+        expected: usize,
+        /// Thresholds given.
+        got: usize,
+    },
+    /// The map's columns and rows differ from the LUT's.
+    MapSize {
+        /// `(cols, rows)` of the LUT.
+        expected: (u32, u32),
+        /// `(cols, rows)` of the map.
+        got: (u32, u32),
+    },
+}
+
+impl core::fmt::Display for FrameError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            FrameError::CameraCount { expected, got } => {
+                write!(f, "{got} images given, the LUT has {expected} cameras")
+            }
+            FrameError::LiveSize {
+                camera,
+                expected,
+                got,
+            } => write!(
+                f,
+                "camera {camera}: live image has {got} pixels, the LUT expects {expected}"
+            ),
+            FrameError::BackgroundSize {
+                camera,
+                expected,
+                got,
+            } => write!(
+                f,
+                "camera {camera}: background has {got} pixels, the LUT expects {expected}"
+            ),
+            FrameError::ThresholdCount { expected, got } => {
+                write!(f, "{got} thresholds given, the LUT has {expected} cameras")
+            }
+            FrameError::MapSize { expected, got } => write!(
+                f,
+                "map is {}x{} cells, the LUT is for {}x{}",
+                got.0, got.1, expected.0, expected.1
+            ),
+        }
+    }
+}
+
+impl core::error::Error for FrameError {}
+
+/// The algorithm variant; all give identical maps (tested).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Variant {
+    /// Image-based with sentinel addressing (section 4.1).
+    ImageSentinel,
+    /// Image-based with a mask test per pixel (section 4.1, the alternative).
+    ImageMasked,
+    /// Map-based over `L_M` (section 4.2).
+    MapBased,
+}
+
+impl Variant {
+    /// Every variant, in a fixed order.
+    pub const ALL: [Variant; 3] = [Variant::ImageSentinel, Variant::ImageMasked, Variant::MapBased];
+
+    /// A short name, as the CLI spells it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Variant::ImageSentinel => "image-sentinel",
+            Variant::ImageMasked => "image-masked",
+            Variant::MapBased => "map-based",
+        }
+    }
+}
+
+/// One map frame's input: a live image and a background per camera, checked against a LUT.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameSet<'a> {
+    lut: &'a Lut<'a>,
+    live: &'a [&'a [u8]],
+    background: &'a [&'a [u8]],
+    thresholds: Option<&'a [u8]>,
+}
+
+impl<'a> FrameSet<'a> {
+    /// Checks that there is one live image and one background per LUT camera, each of the
+    /// camera's size. Thresholds are the LUT's (the site file's `tau`).
+    pub fn new(
+        lut: &'a Lut<'a>,
+        live: &'a [&'a [u8]],
+        background: &'a [&'a [u8]],
+    ) -> Result<Self, FrameError> {
+        let expected = lut.camera_count();
+        for got in [live.len(), background.len()] {
+            if got != expected {
+                return Err(FrameError::CameraCount { expected, got });
+            }
+        }
+        for (camera, cam) in lut.cameras().enumerate() {
+            let expected = cam.pixel_count();
+            let got = live.get(camera).map_or(0, |l| l.len());
+            if got != expected {
+                return Err(FrameError::LiveSize {
+                    camera,
+                    expected,
+                    got,
+                });
+            }
+            let got = background.get(camera).map_or(0, |b| b.len());
+            if got != expected {
+                return Err(FrameError::BackgroundSize {
+                    camera,
+                    expected,
+                    got,
+                });
+            }
+        }
+        Ok(FrameSet {
+            lut,
+            live,
+            background,
+            thresholds: None,
+        })
+    }
+
+    /// Replaces the LUT's thresholds with one `tau` per camera.
+    pub fn with_thresholds(mut self, thresholds: &'a [u8]) -> Result<Self, FrameError> {
+        let expected = self.lut.camera_count();
+        if thresholds.len() != expected {
+            return Err(FrameError::ThresholdCount {
+                expected,
+                got: thresholds.len(),
+            });
+        }
+        self.thresholds = Some(thresholds);
+        Ok(self)
+    }
+
+    /// The LUT the frames were checked against.
+    pub fn lut(&self) -> &'a Lut<'a> {
+        self.lut
+    }
+
+    /// The difference threshold `tau` of camera `c`.
+    pub fn threshold(&self, c: usize) -> u8 {
+        match self.thresholds {
+            Some(t) => t.get(c).copied().unwrap_or(0),
+            None => self.lut.camera(c).map_or(0, |cam| cam.threshold),
+        }
+    }
+
+    /// Whether the global pixel `pixel` shows no difference against its background (eq. 4);
+    /// `false` for the sentinel.
+    #[inline]
+    fn pixel_sees_floor(&self, pixel: u32) -> bool {
+        let mut off = pixel as usize;
+        for (c, (l, b)) in self.live.iter().zip(self.background.iter()).enumerate() {
+            if off < l.len() {
+                return match (l.get(off), b.get(off)) {
+                    (Some(&lv), Some(&bv)) => lv.abs_diff(bv) <= self.threshold(c),
+                    _ => false,
+                };
+            }
+            off -= l.len();
+        }
+        false
+    }
+}
+
+/// Computes the occupancy map of `frames` with `variant` into `map`.
+///
+/// Fails only when the map's size differs from the LUT's.
+pub fn compute<S: AsRef<[u8]> + AsMut<[u8]>>(
+    frames: &FrameSet<'_>,
+    variant: Variant,
+    map: &mut OccupancyMap<S>,
+) -> Result<(), FrameError> {
+    let lut = frames.lut;
+    if (map.cols(), map.rows()) != (lut.cols(), lut.rows()) {
+        return Err(FrameError::MapSize {
+            expected: (lut.cols(), lut.rows()),
+            got: (map.cols(), map.rows()),
+        });
+    }
+    let store = map.storage_mut();
+    reset(lut, store);
+    match variant {
+        Variant::ImageSentinel => image_sentinel(frames, store),
+        Variant::ImageMasked => image_masked(frames, store),
+        Variant::MapBased => map_based(frames, store),
+    }
+    Ok(())
+}
+
+/// Starts a map frame: every cell some pixel views is occupied until proved free, every other
+/// cell unknown (the paper starts from a model of occupied space and fills in freespace).
+fn reset(lut: &Lut<'_>, store: &mut [u8]) {
+    for (m, &cov) in store.iter_mut().zip(lut.coverage()) {
+        *m = if cov > 0 { OCCUPIED } else { UNKNOWN };
+    }
+}
+
+/// Image-based algorithm with sentinel addressing (paper, section 4.1): for every pixel that
+/// shows no difference, mark the cell of `L_I` free; unused entries point at the sentinel cell
+/// one past the map, so no test of the mask is needed.
+fn image_sentinel(frames: &FrameSet<'_>, store: &mut [u8]) {
+    let lut = frames.lut;
+    for c in 0..lut.camera_count() {
+        let (Some(table), Some(live), Some(bg)) = (
+            lut.image_table(c),
+            frames.live.get(c),
+            frames.background.get(c),
+        ) else {
+            continue;
+        };
+        let tau = frames.threshold(c);
+        let pixels = live.iter().zip(bg.iter());
+        match table.width() {
+            IndexWidth::U16 => {
+                for (e, (&l, &b)) in table.as_bytes().chunks_exact(2).zip(pixels) {
+                    if l.abs_diff(b) <= tau {
+                        let cell = u16::from_le_bytes([e[0], e[1]]) as usize;
+                        if let Some(m) = store.get_mut(cell) {
+                            *m = FREE;
+                        }
+                    }
+                }
+            }
+            IndexWidth::U32 => {
+                for (e, (&l, &b)) in table.as_bytes().chunks_exact(4).zip(pixels) {
+                    if l.abs_diff(b) <= tau {
+                        let cell = u32::from_le_bytes([e[0], e[1], e[2], e[3]]) as usize;
+                        if let Some(m) = store.get_mut(cell) {
+                            *m = FREE;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Image-based algorithm with the mask test (paper, section 4.1, the alternative): pixels whose
+/// `L_I` entry is the sentinel are skipped by a second conditional.
+fn image_masked(frames: &FrameSet<'_>, store: &mut [u8]) {
+    let lut = frames.lut;
+    let sentinel = lut.cell_sentinel();
+    for c in 0..lut.camera_count() {
+        let (Some(table), Some(live), Some(bg)) = (
+            lut.image_table(c),
+            frames.live.get(c),
+            frames.background.get(c),
+        ) else {
+            continue;
+        };
+        let tau = frames.threshold(c);
+        for (cell, (&l, &b)) in table.iter().zip(live.iter().zip(bg.iter())) {
+            if cell != sentinel && l.abs_diff(b) <= tau {
+                if let Some(m) = store.get_mut(cell as usize) {
+                    *m = FREE;
+                }
+            }
+        }
+    }
+}
+
+/// Map-based algorithm (paper, section 4.2): for every cell, test the pixels of its `L_M` set
+/// until one shows no difference; the mappings beyond `K` come from the spill list.
+fn map_based(frames: &FrameSet<'_>, store: &mut [u8]) {
+    let lut = frames.lut;
+    let sentinel = lut.pixel_sentinel();
+    for cell in 0..lut.cell_count() {
+        let Some(slots) = lut.map_slots(cell) else {
+            continue;
+        };
+        let free = slots
+            .iter()
+            .take_while(|&p| p != sentinel)
+            .any(|p| frames.pixel_sees_floor(p));
+        if free {
+            if let Some(m) = store.get_mut(cell) {
+                *m = FREE;
+            }
+        }
+    }
+    for (cell, pixel) in lut.spill_entries() {
+        if let Some(m) = store.get_mut(cell as usize) {
+            if *m != FREE && frames.pixel_sees_floor(pixel) {
+                *m = FREE;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,188 @@
+//! The variants against each other and against a plain reference written from equation 5
+//! directly, over random LUTs and images.
+
+use super::*;
+use crate::luts::{encode, CameraTable, NO_CELL};
+use proptest::prelude::*;
+use std::vec::Vec;
+
+/// Equation 5 written out on the raw tables, without the LUT format.
+fn reference(cells: usize, tables: &[CameraTable], live: &[Vec<u8>], bg: &[Vec<u8>]) -> Vec<Cell> {
+    let mut viewed = vec![false; cells];
+    let mut free = vec![false; cells];
+    for (c, t) in tables.iter().enumerate() {
+        for (p, &cell) in t.cells.iter().enumerate() {
+            if cell == NO_CELL {
+                continue;
+            }
+            viewed[cell as usize] = true;
+            if live[c][p].abs_diff(bg[c][p]) <= t.threshold {
+                free[cell as usize] = true;
+            }
+        }
+    }
+    (0..cells)
+        .map(|i| match (viewed[i], free[i]) {
+            (false, _) => Cell::Unknown,
+            (true, true) => Cell::Free,
+            (true, false) => Cell::Occupied,
+        })
+        .collect()
+}
+
+fn run(lut: &Lut<'_>, live: &[Vec<u8>], bg: &[Vec<u8>], v: Variant) -> Vec<Cell> {
+    let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    let frames = FrameSet::new(lut, &l, &b).unwrap();
+    let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+    compute(&frames, v, &mut map).unwrap();
+    map.cells().collect()
+}
+
+#[derive(Debug, Clone)]
+struct Case {
+    cols: u32,
+    rows: u32,
+    tables: Vec<CameraTable>,
+    live: Vec<Vec<u8>>,
+    bg: Vec<Vec<u8>>,
+    k: Option<u16>,
+}
+
+fn case() -> impl Strategy<Value = Case> {
+    (1u32..12, 1u32..12, 1usize..5, proptest::option::of(0u16..5)).prop_flat_map(
+        |(cols, rows, ncam, k)| {
+            let cells = cols * rows;
+            let cam = (1u32..9, 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
+                let n = (w * h) as usize;
+                (
+                    proptest::collection::vec(
+                        prop_oneof![1 => Just(NO_CELL), 4 => 0..cells],
+                        n,
+                    ),
+                    proptest::collection::vec(any::<u8>(), n),
+                    proptest::collection::vec(-80i16..80, n),
+                )
+                    .prop_map(move |(cells, bg, delta)| {
+                        let live = bg
+                            .iter()
+                            .zip(&delta)
+                            .map(|(&b, &d)| (b as i16 + d).clamp(0, 255) as u8)
+                            .collect::<Vec<u8>>();
+                        (
+                            CameraTable {
+                                width: w,
+                                height: h,
+                                threshold: tau,
+                                cells,
+                            },
+                            live,
+                            bg,
+                        )
+                    })
+            });
+            proptest::collection::vec(cam, ncam).prop_map(move |cams| {
+                let mut c = Case {
+                    cols,
+                    rows,
+                    tables: vec![],
+                    live: vec![],
+                    bg: vec![],
+                    k,
+                };
+                for (t, l, b) in cams {
+                    c.tables.push(t);
+                    c.live.push(l);
+                    c.bg.push(b);
+                }
+                c
+            })
+        },
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(400))]
+    #[test]
+    fn variants_agree_with_reference(c in case()) {
+        let enc = encode(c.cols, c.rows, &c.tables, c.k).unwrap();
+        let lut = Lut::parse(&enc.bytes).unwrap();
+        let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
+        for v in Variant::ALL {
+            prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {}", v.name());
+        }
+    }
+}
+
+fn small() -> (Vec<u8>, Vec<Vec<u8>>, Vec<Vec<u8>>) {
+    let tables = vec![
+        CameraTable { width: 2, height: 2, threshold: 10, cells: vec![0, 1, NO_CELL, 1] },
+        CameraTable { width: 2, height: 1, threshold: 10, cells: vec![1, 2] },
+    ];
+    let bytes = encode(2, 2, &tables, Some(1)).unwrap().bytes;
+    let bg = vec![vec![100; 4], vec![100; 2]];
+    // Camera 0: pixel 0 sees floor (cell 0), pixels 1 and 3 differ (cell 1).
+    // Camera 1: pixel 0 differs (cell 1), pixel 1 sees floor (cell 2). Cell 3 is unseen.
+    let live = vec![vec![105, 200, 0, 20], vec![140, 95]];
+    (bytes, live, bg)
+}
+
+#[test]
+fn hand_made_scene() {
+    let (bytes, live, bg) = small();
+    let lut = Lut::parse(&bytes).unwrap();
+    for v in Variant::ALL {
+        assert_eq!(
+            run(&lut, &live, &bg, v),
+            vec![Cell::Free, Cell::Occupied, Cell::Free, Cell::Unknown],
+            "{}",
+            v.name()
+        );
+    }
+}
+
+#[test]
+fn threshold_override() {
+    let (bytes, live, bg) = small();
+    let lut = Lut::parse(&bytes).unwrap();
+    let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    let frames = FrameSet::new(&lut, &l, &b).unwrap();
+    assert_eq!(
+        frames.with_thresholds(&[1]).unwrap_err(),
+        FrameError::ThresholdCount { expected: 2, got: 1 }
+    );
+    // With tau = 100 every pixel that sees cell 1 matches its background.
+    let frames = frames.with_thresholds(&[100, 100]).unwrap();
+    let mut map = OccupancyMap::new(2, 2, vec![0u8; 5]).unwrap();
+    compute(&frames, Variant::ImageSentinel, &mut map).unwrap();
+    assert_eq!(map.get(1, 0), Some(Cell::Free));
+}
+
+#[test]
+fn frame_errors() {
+    let (bytes, live, bg) = small();
+    let lut = Lut::parse(&bytes).unwrap();
+    let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    assert_eq!(
+        FrameSet::new(&lut, &l[..1], &b).unwrap_err(),
+        FrameError::CameraCount { expected: 2, got: 1 }
+    );
+    let short = [&live[0][..], &live[1][..1]];
+    assert_eq!(
+        FrameSet::new(&lut, &short, &b).unwrap_err(),
+        FrameError::LiveSize { camera: 1, expected: 2, got: 1 }
+    );
+    let short = [&bg[0][..3], &bg[1][..]];
+    assert_eq!(
+        FrameSet::new(&lut, &l, &short).unwrap_err(),
+        FrameError::BackgroundSize { camera: 0, expected: 4, got: 3 }
+    );
+    let frames = FrameSet::new(&lut, &l, &b).unwrap();
+    let mut map = OccupancyMap::new(4, 1, vec![0u8; 5]).unwrap();
+    assert_eq!(
+        compute(&frames, Variant::MapBased, &mut map).unwrap_err(),
+        FrameError::MapSize { expected: (2, 2), got: (4, 1) }
+    );
+}

@@ -1,0 +1,229 @@
+//! Tests of the format against real encoded bytes: every error of the checked parse, and a
+//! property test that parsing arbitrary or corrupted bytes never panics.
+
+use super::*;
+use proptest::prelude::*;
+
+/// Two cameras (3x2 and 2x2) over a 3x2 map, with known mappings.
+fn tables() -> Vec<CameraTable> {
+    vec![
+        CameraTable {
+            width: 3,
+            height: 2,
+            threshold: 25,
+            cells: vec![0, 0, 1, NO_CELL, 4, 4],
+        },
+        CameraTable {
+            width: 2,
+            height: 2,
+            threshold: 30,
+            cells: vec![0, 1, NO_CELL, 0],
+        },
+    ]
+}
+
+fn sample() -> Vec<u8> {
+    encode(3, 2, &tables(), Some(2)).unwrap().bytes
+}
+
+/// Rewrites the CRC so that a deliberate header change is seen by the later checks.
+fn reseal(b: &mut [u8]) {
+    let n = b.len() - 4;
+    let crc = CRC.checksum(&b[..n]);
+    b[n..].copy_from_slice(&crc.to_le_bytes());
+}
+
+#[test]
+fn round_trip() {
+    let bytes = sample();
+    let lut = Lut::parse(&bytes).unwrap();
+    assert_eq!((lut.cols(), lut.rows(), lut.camera_count()), (3, 2, 2));
+    assert_eq!(lut.cell_sentinel(), 6);
+    assert_eq!(lut.pixel_sentinel(), 10);
+    let c1 = lut.camera(1).unwrap();
+    assert_eq!((c1.width, c1.height, c1.threshold, c1.first_pixel), (2, 2, 30, 6));
+    let li: Vec<u32> = lut.image_table(0).unwrap().iter().collect();
+    assert_eq!(li, vec![0, 0, 1, 6, 4, 4]);
+    // Cell 0 is viewed by pixels 0, 1 (camera 0) and 6, 9 (camera 1): two in slots, two spilled.
+    let s0: Vec<u32> = lut.map_slots(0).unwrap().iter().collect();
+    assert_eq!(s0, vec![0, 1]);
+    let spill: Vec<(u32, u32)> = lut.spill_entries().collect();
+    assert_eq!(spill, vec![(0, 6), (0, 9)]);
+    assert_eq!(lut.coverage(), &[2, 2, 0, 0, 1, 0]);
+    let s2: Vec<u32> = lut.map_slots(2).unwrap().iter().collect();
+    assert_eq!(s2, vec![10, 10]);
+    assert_eq!(lut.locate_pixel(7), Some((1, 1)));
+    assert_eq!(lut.locate_pixel(10), None);
+    assert!(lut.image_table(2).is_none());
+    assert!(lut.map_slots(6).is_none());
+}
+
+#[test]
+fn parse_works_at_any_alignment() {
+    let bytes = sample();
+    let mut buf = vec![0u8; bytes.len() + 3];
+    for off in 0..4 {
+        buf[off..off + bytes.len()].copy_from_slice(&bytes);
+        let lut = Lut::parse(&buf[off..off + bytes.len()]).unwrap();
+        assert_eq!(lut.image_table(1).unwrap().get(3), Some(0));
+    }
+}
+
+#[test]
+fn k_chosen_for_95_percent() {
+    // 19 cells of one mapping and one of 21: 40 mappings, K = 1 holds 20 (50%), K = 17 holds
+    // 36 (90%), K = 19 holds 38 (95%).
+    let mut per_cell = vec![1u32; 19];
+    per_cell.push(21);
+    assert_eq!(choose_k(&per_cell, 0.95), 19);
+    assert_eq!(choose_k(&per_cell, 0.5), 1);
+    assert_eq!(choose_k(&[0, 0], 0.95), 0);
+    let e = encode(3, 2, &tables(), None).unwrap();
+    assert!(e.slot_coverage() >= 0.95);
+    assert_eq!(e.mappings, 8);
+}
+
+#[test]
+fn truncated() {
+    let bytes = sample();
+    assert!(matches!(Lut::parse(&bytes[..10]), Err(LutError::Truncated { .. })));
+    assert_eq!(
+        Lut::parse(&bytes[..bytes.len() - 1]).unwrap_err(),
+        LutError::Truncated {
+            needed: bytes.len() as u64,
+            got: bytes.len() as u64 - 1
+        }
+    );
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(matches!(Lut::parse(&longer), Err(LutError::TrailingBytes { .. })));
+}
+
+#[test]
+fn bad_magic_and_version() {
+    let mut b = sample();
+    b[0] = b'X';
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadMagic);
+    let mut b = sample();
+    b[4] = 2;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::UnsupportedVersion(2));
+}
+
+#[test]
+fn crc_mismatch() {
+    let mut b = sample();
+    let mid = b.len() / 2;
+    b[mid] ^= 0x40;
+    assert!(matches!(Lut::parse(&b), Err(LutError::CrcMismatch { .. })));
+}
+
+#[test]
+fn out_of_range_indices_rejected_even_with_valid_crc() {
+    let good = sample();
+    let lut = Lut::parse(&good).unwrap();
+    let li_off = HEADER_LEN + 2 * CAMERA_LEN;
+    // L_I entry 0 -> cell 7 (past the sentinel 6).
+    let mut b = good.clone();
+    b[li_off] = 7;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::CellIndexOutOfRange);
+    // L_M slot of cell 0 -> pixel 11 (past the sentinel 10).
+    let map_off = li_off + lut.total_pixels() * 2 + lut.cell_count();
+    let mut b = good.clone();
+    b[map_off] = 11;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::PixelIndexOutOfRange);
+    // Cell 2's slots are [sentinel, sentinel]; a used slot after an unused one is refused.
+    let mut b = good.clone();
+    b[map_off + 2 * 2 * 2 + 2] = 3;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::PixelIndexOutOfRange);
+    // Spill out of order.
+    let spill_off = map_off + lut.cell_count() * 2 * 2;
+    let mut b = good.clone();
+    b[spill_off] = 5; // (5, 6) then (0, 9)
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadSpill);
+}
+
+#[test]
+fn dimension_errors() {
+    let good = sample();
+    // A different map size with the same announced length.
+    let mut b = good.clone();
+    b[12] = 4;
+    reseal(&mut b);
+    assert!(matches!(Lut::parse(&b), Err(LutError::LengthMismatch { .. })));
+    let mut b = good.clone();
+    b[8] = 0;
+    b[9] = 0;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadDimensions);
+    let mut b = good.clone();
+    b[6] = 3;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadIndexWidth(3));
+    let mut b = good.clone();
+    b[28] = 1;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::ReservedNotZero);
+}
+
+#[test]
+fn encode_errors() {
+    assert_eq!(encode(3, 2, &[], None).unwrap_err(), EncodeError::CameraCount(0));
+    assert_eq!(encode(0, 2, &tables(), None).unwrap_err(), EncodeError::MapSize);
+    let mut t = tables();
+    t[1].cells.pop();
+    assert_eq!(encode(3, 2, &t, None).unwrap_err(), EncodeError::TableSize { camera: 1 });
+    let mut t = tables();
+    t[0].cells[2] = 6;
+    assert_eq!(
+        encode(3, 2, &t, None).unwrap_err(),
+        EncodeError::CellOutOfRange { camera: 0, pixel: 2 }
+    );
+}
+
+#[test]
+fn errors_display_one_line() {
+    let errs = [
+        LutError::Truncated { needed: 9, got: 1 },
+        LutError::BadMagic,
+        LutError::UnsupportedVersion(7),
+        LutError::CrcMismatch { stored: 1, computed: 2 },
+        LutError::BadDimensions,
+    ];
+    for e in errs {
+        let s = e.to_string();
+        assert!(!s.is_empty() && !s.contains('\n'), "{s}");
+    }
+}
+
+proptest! {
+    #[test]
+    fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
+        let _ = Lut::parse(&bytes);
+    }
+
+    #[test]
+    fn corrupted_lut_is_refused_or_consistent(pos in 0usize..400, val in any::<u8>(), seal in any::<bool>()) {
+        let mut b = sample();
+        let pos = pos % b.len();
+        b[pos] = val;
+        if seal { reseal(&mut b); }
+        if let Ok(lut) = Lut::parse(&b) {
+            // A view that passed the check answers every accessor without panicking.
+            for c in 0..lut.camera_count() + 1 {
+                if let Some(t) = lut.image_table(c) {
+                    prop_assert!(t.iter().all(|x| x <= lut.cell_sentinel()));
+                }
+            }
+            for cell in 0..lut.cell_count() + 1 {
+                let _ = lut.map_slots(cell).map(|s| s.iter().count());
+            }
+            let _ = lut.spill_entries().count();
+            let _ = lut.coverage().len();
+        }
+    }
+}
