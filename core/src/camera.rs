@@ -125,6 +125,64 @@ pub struct TsaiParams {
     pub rz: f64,
 }
 
+impl TsaiParams {
+    /// A camera at `eye` (world, mm) looking at `target`, with the given intrinsics.
+    ///
+    /// The camera z axis (optical axis) points from `eye` to `target`; the camera x axis (image
+    /// right) is horizontal, perpendicular to world z, so the horizon is level; the camera y
+    /// axis (image down) completes the right-handed frame and has a non-positive world z
+    /// component (it points "down" in the world). The angles are those of
+    /// [`rpy_from_rotation`], and `T = -R * eye` with `R` rebuilt from those angles, so that
+    /// [`TsaiCamera::centre`](CameraModel::centre) gives back `eye` to rounding and `target`
+    /// projects to `(cx, cy)`.
+    ///
+    /// When the camera looks straight up or down (`target - eye` parallel to world z), the
+    /// horizontal direction is not defined by the view; the camera x axis is then world x.
+    /// `eye == target` gives a non-finite parameter set, which [`TsaiCamera::new`] rejects.
+    #[allow(clippy::too_many_arguments)]
+    pub fn look_at(
+        sensor: Sensor,
+        f: f64,
+        kappa1: f64,
+        cx: f64,
+        cy: f64,
+        sx: f64,
+        eye: [f64; 3],
+        target: [f64; 3],
+    ) -> TsaiParams {
+        let e = Vector3::new(eye[0], eye[1], eye[2]);
+        let d = Vector3::new(target[0], target[1], target[2]) - e;
+        let z_cam = d / d.norm();
+        // Image right: horizontal and to the right of the viewing direction (z_cam x up).
+        let side = z_cam.cross(&Vector3::z());
+        let side_norm = side.norm();
+        let x_cam = if side_norm > 1e-12 {
+            side / side_norm
+        } else {
+            Vector3::x()
+        };
+        // Image down: completes x, y, z to a right-handed frame.
+        let y_cam = z_cam.cross(&x_cam);
+        let r = Matrix3::from_rows(&[x_cam.transpose(), y_cam.transpose(), z_cam.transpose()]);
+        let (rx, ry, rz) = rpy_from_rotation(&r);
+        let t = -(rotation_from_rpy(rx, ry, rz) * e);
+        TsaiParams {
+            sensor,
+            f,
+            kappa1,
+            cx,
+            cy,
+            sx,
+            tx: t.x,
+            ty: t.y,
+            tz: t.z,
+            rx,
+            ry,
+            rz,
+        }
+    }
+}
+
 /// Why a parameter set is not a usable camera.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -139,7 +197,9 @@ impl core::fmt::Display for CameraError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             CameraError::NotFinite(p) => write!(f, "camera parameter `{p}` is not a finite number"),
-            CameraError::NotPositive(p) => write!(f, "camera parameter `{p}` must be greater than zero"),
+            CameraError::NotPositive(p) => {
+                write!(f, "camera parameter `{p}` must be greater than zero")
+            }
         }
     }
 }
@@ -419,7 +479,10 @@ mod tests {
                 let (xd, yd) = (rd * 0.6, rd * 0.8);
                 let g = 1.0 + k * rd * rd;
                 let (x2, y2) = cam.distort(xd * g, yd * g).unwrap();
-                assert!((x2 - xd).abs() < 1e-12 && (y2 - yd).abs() < 1e-12, "k={k} rd={rd}");
+                assert!(
+                    (x2 - xd).abs() < 1e-12 && (y2 - yd).abs() < 1e-12,
+                    "k={k} rd={rd}"
+                );
             }
         }
     }
@@ -432,6 +495,46 @@ mod tests {
         let mut p = willson_cc();
         p.kappa1 = f64::NAN;
         assert_eq!(TsaiCamera::new(p), Err(CameraError::NotFinite("kappa1")));
+    }
+
+    #[test]
+    fn look_at_aims_the_optical_axis() {
+        let eyes_targets = [
+            ([250.0, 250.0, 2800.0], [4000.0, 3000.0, 0.0]),
+            ([7750.0, 5750.0, 2800.0], [3500.0, 3200.0, 0.0]),
+            ([-1000.0, 200.0, 500.0], [3000.0, -400.0, 900.0]),
+        ];
+        for (eye, target) in eyes_targets {
+            let p = TsaiParams::look_at(
+                Sensor::square(640.0, 0.0075),
+                2.6,
+                -0.005,
+                321.5,
+                238.0,
+                1.0,
+                eye,
+                target,
+            );
+            let cam = TsaiCamera::new(p).unwrap();
+            let c = cam.centre();
+            assert!(
+                (c - Point3::from(eye)).norm() < 1e-9,
+                "centre {c:?} eye {eye:?}"
+            );
+            let t = Point3::from(target);
+            let q = cam.project(t).unwrap();
+            assert!(
+                (q.x - 321.5).abs() < 1e-9 && (q.y - 238.0).abs() < 1e-9,
+                "{q:?}"
+            );
+            // Below the target: further down the image; the horizon is level, so a point
+            // straight below stays on the centre column.
+            let below = cam.project(t - Vector3::new(0.0, 0.0, 300.0)).unwrap();
+            assert!(below.y > q.y + 1.0, "{below:?} vs {q:?}");
+            assert!((below.x - q.x).abs() < 1e-6, "{below:?} vs {q:?}");
+            // Camera x is horizontal: image right has no world z component.
+            assert!(cam.rotation().row(0)[2].abs() < 1e-12);
+        }
     }
 
     #[test]

@@ -118,7 +118,11 @@ pub enum Variant {
 
 impl Variant {
     /// Every variant, in a fixed order.
-    pub const ALL: [Variant; 3] = [Variant::ImageSentinel, Variant::ImageMasked, Variant::MapBased];
+    pub const ALL: [Variant; 3] = [
+        Variant::ImageSentinel,
+        Variant::ImageMasked,
+        Variant::MapBased,
+    ];
 
     /// A short name, as the CLI spells it.
     pub const fn name(self) -> &'static str {

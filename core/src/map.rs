@@ -119,7 +119,10 @@ impl core::error::Error for MapError {}
 /// pixels that view no cell (paper, section 4.1).
 ///
 /// The storage is never allocated here: a host passes a `Vec<u8>`, a device a static array.
-#[derive(Debug, Clone, PartialEq, Eq)]
+///
+/// Two maps are equal when they have the same size and the same cell states; the sentinel
+/// byte is scratch space and does not take part.
+#[derive(Debug, Clone)]
 pub struct OccupancyMap<S> {
     cols: u32,
     rows: u32,
@@ -135,6 +138,21 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> OccupancyMap<S> {
             return Err(MapError::StorageSize { expected, got });
         }
         storage.as_mut().fill(Cell::Unknown as u8);
+        Ok(OccupancyMap {
+            cols,
+            rows,
+            storage,
+        })
+    }
+
+    /// Wraps `storage` (exactly `cols * rows + 1` bytes) keeping its content: byte `i` is the
+    /// state of cell `i` as [`Cell::from_byte`] reads it, the last byte is the sentinel.
+    pub fn from_storage(cols: u32, rows: u32, storage: S) -> Result<Self, MapError> {
+        let expected = cols as usize * rows as usize + 1;
+        let got = storage.as_ref().len();
+        if got != expected {
+            return Err(MapError::StorageSize { expected, got });
+        }
         Ok(OccupancyMap {
             cols,
             rows,
@@ -197,6 +215,18 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> OccupancyMap<S> {
     }
 }
 
+impl<S: AsRef<[u8]>, T: AsRef<[u8]>> PartialEq<OccupancyMap<T>> for OccupancyMap<S> {
+    fn eq(&self, other: &OccupancyMap<T>) -> bool {
+        fn cells(m: &[u8]) -> Option<&[u8]> {
+            m.split_last().map(|(_, cells)| cells)
+        }
+        (self.cols, self.rows) == (other.cols, other.rows)
+            && cells(self.storage.as_ref()) == cells(other.storage.as_ref())
+    }
+}
+
+impl<S: AsRef<[u8]>> Eq for OccupancyMap<S> {}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -231,5 +261,16 @@ mod tests {
         assert_eq!(m.count(Cell::Unknown), 12);
         assert_eq!(m.get(4, 0), None);
         assert_eq!(m.get(3, 2), Some(Cell::Unknown));
+    }
+
+    #[test]
+    fn equality_ignores_the_sentinel() {
+        let a = OccupancyMap::from_storage(2, 1, [0u8, 1, 0]).unwrap();
+        let b = OccupancyMap::from_storage(2, 1, [0u8, 1, 2]).unwrap();
+        let c = OccupancyMap::from_storage(2, 1, [0u8, 2, 0]).unwrap();
+        let d = OccupancyMap::from_storage(1, 2, [0u8, 1, 0]).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_ne!(a, d);
     }
 }

@@ -1,8 +1,13 @@
 //! Host tools for freespace: calibration files, the site description, LUT generation,
-//! synthetic scenes and the demo. The `freespace` binary is a thin CLI over this library.
+//! synthetic scenes, scoring, pictures and the demo. The `freespace` binary is a thin CLI over
+//! this library.
 #![warn(missing_docs)]
 
 pub mod calib;
+pub mod demo;
+pub mod frames;
 pub mod lutgen;
+pub mod picture;
+pub mod score;
 pub mod site;
 pub mod synth;

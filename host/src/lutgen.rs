@@ -1,1 +1,244 @@
-//! (in progress)
+//! LUT generation: every pixel of every camera traced to the floor cell it views (paper,
+//! equations 2-3 and section 4), encoded in the format of [`freespace_luts`].
+//!
+//! A pixel maps to a cell when its centre back-projects through the camera model to a floor
+//! point (`z = 0`) inside the grid and lies inside the camera's floor mask; otherwise it gets
+//! the sentinel. The map-based table `L_M` keeps `K` pixel slots per cell with `K` chosen so
+//! that at least 95% of all mappings fit (section 4.2); the rest are spilled.
+
+use crate::site::{Site, SiteCamera};
+use freespace_core::camera::CameraModel;
+use freespace_core::map::Grid;
+use freespace_luts::{encode, CameraTable, EncodeError, Encoded, NO_CELL};
+use indicatif::ProgressBar;
+use nalgebra::Point2;
+use rayon::prelude::*;
+
+/// What became of one camera's pixels.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct CameraReport {
+    /// Camera name from the site file.
+    pub name: String,
+    /// Pixels that view a map cell.
+    pub mapped: u64,
+    /// Pixels outside the floor mask.
+    pub masked: u64,
+    /// Pixels whose ray never reaches the floor (above the horizon, or outside the lens
+    /// model's valid domain).
+    pub no_floor: u64,
+    /// Pixels that see the floor outside the map grid.
+    pub off_grid: u64,
+    /// Distinct cells this camera views.
+    pub cells_viewed: u64,
+}
+
+/// Figures of a generated LUT: table sizes, `K` and its coverage, per-cell coverage.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LutReport {
+    /// Map columns and rows.
+    pub cols: u32,
+    /// Map rows.
+    pub rows: u32,
+    /// `K`, pixel slots per cell of `L_M`.
+    pub k: u16,
+    /// All pixel-to-cell mappings.
+    pub mappings: u64,
+    /// Share of mappings held in the `K` slots (the paper asks at least 95%).
+    pub slot_coverage: f64,
+    /// Size of the LUT file in bytes.
+    pub bytes: usize,
+    /// `cells_by_cameras[n]`: number of cells seen by exactly `n` cameras (index 0: unseen).
+    pub cells_by_cameras: Vec<u64>,
+    /// Largest number of pixels on one cell.
+    pub max_pixels_per_cell: u32,
+    /// Mean number of pixels per seen cell.
+    pub mean_pixels_per_seen_cell: f64,
+    /// Per camera.
+    pub cameras: Vec<CameraReport>,
+}
+
+impl LutReport {
+    /// Cells no camera sees (they are `Unknown` in every map).
+    pub fn unseen_cells(&self) -> u64 {
+        self.cells_by_cameras.first().copied().unwrap_or(0)
+    }
+
+    /// A human-readable multi-line summary.
+    pub fn to_text(&self) -> String {
+        use std::fmt::Write;
+        let cells = self.cols as u64 * self.rows as u64;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "map {}x{} = {} cells; {} mappings; LUT {:.2} MB",
+            self.cols,
+            self.rows,
+            cells,
+            self.mappings,
+            self.bytes as f64 / 1e6
+        );
+        let _ = writeln!(
+            s,
+            "L_M: K = {} slots per cell hold {:.2}% of the mappings (target >= 95%), the rest spilled",
+            self.k,
+            100.0 * self.slot_coverage
+        );
+        let _ = writeln!(
+            s,
+            "pixels per seen cell: mean {:.1}, max {}",
+            self.mean_pixels_per_seen_cell, self.max_pixels_per_cell
+        );
+        let by: Vec<String> = self
+            .cells_by_cameras
+            .iter()
+            .enumerate()
+            .map(|(n, &c)| format!("{n}: {c} ({:.1}%)", 100.0 * c as f64 / cells as f64))
+            .collect();
+        let _ = writeln!(s, "cells by cameras that see them: {}", by.join(", "));
+        let _ = writeln!(s, "cells seen by no camera: {}", self.unseen_cells());
+        for c in &self.cameras {
+            let _ = writeln!(
+                s,
+                "  {}: {} pixels mapped, {} masked, {} see no floor, {} off the grid; {} cells",
+                c.name, c.mapped, c.masked, c.no_floor, c.off_grid, c.cells_viewed
+            );
+        }
+        s
+    }
+}
+
+/// Traces every pixel of `cam` to its cell in `grid` (equations 2-3); rows run in parallel.
+pub fn camera_table(
+    cam: &SiteCamera,
+    grid: &Grid,
+    progress: &ProgressBar,
+) -> (CameraTable, CameraReport) {
+    let (w, h) = (cam.width, cam.height);
+    let rows: Vec<(Vec<u32>, [u64; 4])> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut out = Vec::with_capacity(w as usize);
+            let mut counts = [0u64; 4];
+            for x in 0..w {
+                let cell = if !cam.mask.contains(x, y) {
+                    counts[1] += 1;
+                    NO_CELL
+                } else {
+                    match cam
+                        .camera
+                        .pixel_to_plane(Point2::new(x as f64, y as f64), 0.0)
+                    {
+                        None => {
+                            counts[2] += 1;
+                            NO_CELL
+                        }
+                        Some(p) => match grid.index_of(p.x, p.y) {
+                            Some(i) => {
+                                counts[0] += 1;
+                                i
+                            }
+                            None => {
+                                counts[3] += 1;
+                                NO_CELL
+                            }
+                        },
+                    }
+                };
+                out.push(cell);
+            }
+            progress.inc(1);
+            (out, counts)
+        })
+        .collect();
+    let mut cells = Vec::with_capacity(w as usize * h as usize);
+    let mut counts = [0u64; 4];
+    for (r, c) in rows {
+        cells.extend_from_slice(&r);
+        for i in 0..4 {
+            counts[i] += c[i];
+        }
+    }
+    let mut seen = vec![false; grid.cell_count()];
+    for &c in cells.iter().filter(|&&c| c != NO_CELL) {
+        seen[c as usize] = true;
+    }
+    let report = CameraReport {
+        name: cam.name.clone(),
+        mapped: counts[0],
+        masked: counts[1],
+        no_floor: counts[2],
+        off_grid: counts[3],
+        cells_viewed: seen.iter().filter(|&&s| s).count() as u64,
+    };
+    let table = CameraTable {
+        width: w,
+        height: h,
+        threshold: cam.threshold,
+        cells,
+    };
+    (table, report)
+}
+
+/// The tables of every camera of a site, before encoding.
+pub fn site_tables(site: &Site, progress: &ProgressBar) -> (Vec<CameraTable>, Vec<CameraReport>) {
+    progress.set_length(site.cameras.iter().map(|c| c.height as u64).sum());
+    site.cameras
+        .iter()
+        .map(|c| camera_table(c, &site.grid, progress))
+        .unzip()
+}
+
+/// Generates and encodes the LUT of a site; `k = None` chooses `K` for 95% of the mappings.
+pub fn generate(
+    site: &Site,
+    k: Option<u16>,
+    progress: &ProgressBar,
+) -> Result<(Encoded, LutReport), EncodeError> {
+    let (tables, cameras) = site_tables(site, progress);
+    let encoded = encode(site.grid.cols, site.grid.rows, &tables, k)?;
+    let report = report(site.grid.cols, site.grid.rows, &tables, &encoded, cameras);
+    Ok((encoded, report))
+}
+
+fn report(
+    cols: u32,
+    rows: u32,
+    tables: &[CameraTable],
+    enc: &Encoded,
+    cameras: Vec<CameraReport>,
+) -> LutReport {
+    let cells = cols as usize * rows as usize;
+    let mut per_cell = vec![0u32; cells];
+    let mut cams = vec![0u8; cells];
+    for t in tables {
+        let mut seen = vec![false; cells];
+        for &c in t.cells.iter().filter(|&&c| c != NO_CELL) {
+            per_cell[c as usize] += 1;
+            if !seen[c as usize] {
+                seen[c as usize] = true;
+                cams[c as usize] += 1;
+            }
+        }
+    }
+    let mut cells_by_cameras = vec![0u64; tables.len() + 1];
+    for &n in &cams {
+        cells_by_cameras[n as usize] += 1;
+    }
+    let seen = cells as u64 - cells_by_cameras[0];
+    LutReport {
+        cols,
+        rows,
+        k: enc.k,
+        mappings: enc.mappings,
+        slot_coverage: enc.slot_coverage(),
+        bytes: enc.bytes.len(),
+        cells_by_cameras,
+        max_pixels_per_cell: per_cell.iter().copied().max().unwrap_or(0),
+        mean_pixels_per_seen_cell: if seen == 0 {
+            0.0
+        } else {
+            enc.mappings as f64 / seen as f64
+        },
+        cameras,
+    }
+}

@@ -1,1 +1,280 @@
-fn main(){}
+//! `freespace`: the command-line tool of the freespace system.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::map::{Cell, OccupancyMap};
+use freespace_host::{demo, frames, lutgen, picture, site::Site};
+use freespace_luts::Lut;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// A real-time floor occupancy map from several calibrated cameras.
+#[derive(Parser)]
+#[command(name = "freespace", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum VariantArg {
+    ImageSentinel,
+    ImageMasked,
+    MapBased,
+}
+
+impl From<VariantArg> for Variant {
+    fn from(v: VariantArg) -> Variant {
+        match v {
+            VariantArg::ImageSentinel => Variant::ImageSentinel,
+            VariantArg::ImageMasked => Variant::ImageMasked,
+            VariantArg::MapBased => Variant::MapBased,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Generate the LUTs of a site (image->map L_I, map->image L_M, coverage) and print their
+    /// figures; also writes a coverage picture (cameras per cell) beside the LUT.
+    Lutgen {
+        /// The site file (TOML).
+        site: PathBuf,
+        /// Output LUT file [default: <site folder>/<site name>.lut].
+        #[arg(short, long)]
+        out: Option<PathBuf>,
+        /// Pixel slots per cell of L_M [default: the smallest holding 95% of the mappings].
+        #[arg(long)]
+        k: Option<u16>,
+    },
+    /// Compute occupancy maps from image files: in FRAMES, `<camera>_background.pgm|png` and
+    /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`.
+    Map {
+        /// The site file (TOML).
+        site: PathBuf,
+        /// Folder with the background and live images.
+        #[arg(long)]
+        frames: PathBuf,
+        /// A LUT from `freespace lutgen` [default: generated from the site].
+        #[arg(long)]
+        lut: Option<PathBuf>,
+        /// Output folder [default: <FRAMES>/maps].
+        #[arg(short, long)]
+        out: Option<PathBuf>,
+        /// Kernel variant.
+        #[arg(long, value_enum, default_value = "image-sentinel")]
+        variant: VariantArg,
+    },
+    /// Run the demo on the bundled 4-camera site: render obstacles moving, map every frame,
+    /// print accuracy against ground truth and speed, write pictures.
+    Demo {
+        /// Output folder.
+        #[arg(short, long, default_value = "out/demo")]
+        out: PathBuf,
+        /// Number of frames.
+        #[arg(long, default_value_t = 100)]
+        frames: u32,
+        /// Site file [default: the bundled luts/demo/site.toml].
+        #[arg(long)]
+        site: Option<PathBuf>,
+        /// Seed of the image noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn bar(len: u64, msg: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    pb.set_message(msg.to_string());
+    pb
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Lutgen { site, out, k } => cmd_lutgen(&site, out, k),
+        Command::Map {
+            site,
+            frames,
+            lut,
+            out,
+            variant,
+        } => cmd_map(&site, &frames, lut.as_deref(), out, variant.into()),
+        Command::Demo {
+            out,
+            frames,
+            site,
+            seed,
+        } => {
+            let opts = demo::DemoOptions {
+                site: site.unwrap_or_else(demo::default_site),
+                out,
+                frames,
+                seed,
+                pictures: true,
+                progress: true,
+            };
+            let summary = demo::run(&opts)?;
+            println!("\n{}", summary.to_text());
+            println!(
+                "wrote {}: maps/map_NNNN.png, montage.png, montage.gif, summary.json, summary.txt",
+                opts.out.display()
+            );
+            if summary.min_recall < 0.99 {
+                bail!(
+                    "recall {:.4} is below 0.99 on the demo scene",
+                    summary.min_recall
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+fn cmd_lutgen(site_path: &Path, out: Option<PathBuf>, k: Option<u16>) -> Result<()> {
+    let site = Site::load(site_path)?;
+    let out = out.unwrap_or_else(|| {
+        site_path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(format!("{}.lut", site.name))
+    });
+    let pb = bar(0, "pixels");
+    let t = Instant::now();
+    let (enc, report) = lutgen::generate(&site, k, &pb)
+        .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
+    pb.finish_and_clear();
+    let secs = t.elapsed().as_secs_f64();
+    std::fs::write(&out, &enc.bytes).with_context(|| format!("{}: cannot write", out.display()))?;
+    let lut = Lut::parse(&enc.bytes).context("generated LUT does not parse")?;
+    let cov = coverage_image(&lut);
+    let cov_path = out.with_extension("coverage.png");
+    cov.save(&cov_path)
+        .with_context(|| format!("{}: cannot write", cov_path.display()))?;
+    print!("{}", report.to_text());
+    println!(
+        "generated in {:.0} ms; wrote {} and {} (cameras per cell)",
+        secs * 1e3,
+        out.display(),
+        cov_path.display()
+    );
+    Ok(())
+}
+
+/// Cameras per cell as a picture: unseen cells in the unknown colour, then darker blues for
+/// more cameras.
+fn coverage_image(lut: &Lut<'_>) -> image::RgbImage {
+    let (cols, rows) = (lut.cols(), lut.rows());
+    let cov = lut.coverage();
+    let max = cov.iter().copied().max().unwrap_or(1).max(1) as f64;
+    let scale = 4;
+    image::RgbImage::from_fn(cols * scale, rows * scale, |x, y| {
+        let (c, r) = (x / scale, rows - 1 - y / scale);
+        let n = cov.get((r * cols + c) as usize).copied().unwrap_or(0);
+        if n == 0 {
+            picture::UNKNOWN
+        } else {
+            let t = n as f64 / max;
+            image::Rgb([(230.0 - 200.0 * t) as u8, (240.0 - 150.0 * t) as u8, 255])
+        }
+    })
+}
+
+fn cmd_map(
+    site_path: &Path,
+    dir: &Path,
+    lut_path: Option<&Path>,
+    out: Option<PathBuf>,
+    variant: Variant,
+) -> Result<()> {
+    let site = Site::load(site_path)?;
+    let bytes = match lut_path {
+        Some(p) => std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?,
+        None => {
+            let pb = bar(0, "LUTs");
+            let (enc, _) = lutgen::generate(&site, None, &pb)
+                .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
+            pb.finish_and_clear();
+            enc.bytes
+        }
+    };
+    let lut_name = lut_path.map_or_else(
+        || site_path.display().to_string(),
+        |p| p.display().to_string(),
+    );
+    let lut = Lut::parse(&bytes).with_context(|| format!("{lut_name}: invalid LUT"))?;
+    if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows)
+        || lut.camera_count() != site.cameras.len()
+    {
+        bail!(
+            "{lut_name}: LUT is for a {}x{} map and {} cameras, the site has {}x{} and {}",
+            lut.cols(),
+            lut.rows(),
+            lut.camera_count(),
+            site.grid.cols,
+            site.grid.rows,
+            site.cameras.len()
+        );
+    }
+    let names: Vec<&str> = site.cameras.iter().map(|c| c.name.as_str()).collect();
+    let files = frames::find(dir, &names)?;
+    let backgrounds = files
+        .backgrounds
+        .iter()
+        .zip(&site.cameras)
+        .map(|(p, c)| frames::load_gray(p, c.width, c.height).map(|g| g.pixels))
+        .collect::<Result<Vec<_>>>()?;
+    let bg: Vec<&[u8]> = backgrounds.iter().map(|b| b.as_slice()).collect();
+    let out = out.unwrap_or_else(|| dir.join("maps"));
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("{}: cannot create folder", out.display()))?;
+    let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
+    let pb = bar(files.frames.len() as u64, "maps");
+    let mut kernel = 0.0;
+    for (n, paths) in &files.frames {
+        let live = paths
+            .iter()
+            .zip(&site.cameras)
+            .map(|(p, c)| frames::load_gray(p, c.width, c.height).map(|g| g.pixels))
+            .collect::<Result<Vec<_>>>()?;
+        let l: Vec<&[u8]> = live.iter().map(|b| b.as_slice()).collect();
+        let set = FrameSet::new(&lut, &l, &bg).with_context(|| format!("frame {n}"))?;
+        let t = Instant::now();
+        compute(&set, variant, &mut map)?;
+        kernel += t.elapsed().as_secs_f64();
+        let p = out.join(format!("map_{n:04}.png"));
+        picture::map_image(&map, 4)
+            .save(&p)
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+        pb.println(format!(
+            "frame {n}: {} free, {} occupied, {} unknown",
+            map.count(Cell::Free),
+            map.count(Cell::Occupied),
+            map.count(Cell::Unknown)
+        ));
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    println!(
+        "{} maps ({}) written to {}; kernel {:.0} maps/s",
+        files.frames.len(),
+        variant.name(),
+        out.display(),
+        files.frames.len() as f64 / kernel.max(1e-9)
+    );
+    Ok(())
+}

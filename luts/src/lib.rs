@@ -139,7 +139,10 @@ impl fmt::Display for LutError {
             }
             LutError::BadMagic => write!(f, "not a freespace LUT (bad magic)"),
             LutError::UnsupportedVersion(v) => {
-                write!(f, "LUT format version {v} is not supported (this build reads {VERSION})")
+                write!(
+                    f,
+                    "LUT format version {v} is not supported (this build reads {VERSION})"
+                )
             }
             LutError::CrcMismatch { stored, computed } => write!(
                 f,
@@ -238,7 +241,9 @@ impl<'a> IndexTable<'a> {
     #[inline]
     pub fn get(&self, i: usize) -> Option<u32> {
         let w = self.width.bytes();
-        let b = self.bytes.get(i.checked_mul(w)?..i.checked_mul(w)?.checked_add(w)?)?;
+        let b = self
+            .bytes
+            .get(i.checked_mul(w)?..i.checked_mul(w)?.checked_add(w)?)?;
         Some(match *b {
             [a, b] => u16::from_le_bytes([a, b]) as u32,
             [a, b, c, d] => u32::from_le_bytes([a, b, c, d]),
@@ -415,8 +420,7 @@ impl<'a> Lut<'a> {
         let cw_byte = bytes.get(field::CELL_WIDTH).copied().unwrap_or(0);
         let pw_byte = bytes.get(field::PIXEL_WIDTH).copied().unwrap_or(0);
         let cell_width = IndexWidth::from_byte(cw_byte).ok_or(LutError::BadIndexWidth(cw_byte))?;
-        let pixel_width =
-            IndexWidth::from_byte(pw_byte).ok_or(LutError::BadIndexWidth(pw_byte))?;
+        let pixel_width = IndexWidth::from_byte(pw_byte).ok_or(LutError::BadIndexWidth(pw_byte))?;
         let cameras = u16_at(bytes, field::CAMERAS);
         let k = u16_at(bytes, field::K);
         let cols = u32_at(bytes, field::COLS);
@@ -427,14 +431,22 @@ impl<'a> Lut<'a> {
             return Err(LutError::BadDimensions);
         }
         let cam_bytes_len = cameras as usize * CAMERA_LEN;
-        let cam_bytes = bytes
-            .get(HEADER_LEN..HEADER_LEN + cam_bytes_len)
-            .ok_or(LutError::LengthMismatch {
-                implied: (HEADER_LEN + cam_bytes_len + CRC_LEN) as u64,
-                announced,
-            })?;
-        let s = sizes(cam_bytes, cells, k as u64, spill as u64, cell_width, pixel_width)
-            .ok_or(LutError::BadDimensions)?;
+        let cam_bytes =
+            bytes
+                .get(HEADER_LEN..HEADER_LEN + cam_bytes_len)
+                .ok_or(LutError::LengthMismatch {
+                    implied: (HEADER_LEN + cam_bytes_len + CRC_LEN) as u64,
+                    announced,
+                })?;
+        let s = sizes(
+            cam_bytes,
+            cells,
+            k as u64,
+            spill as u64,
+            cell_width,
+            pixel_width,
+        )
+        .ok_or(LutError::BadDimensions)?;
         if s.total != announced {
             return Err(LutError::LengthMismatch {
                 implied: s.total,
@@ -491,9 +503,8 @@ impl<'a> Lut<'a> {
         let map = self.map_table_all();
         let k = self.k as usize;
         if k > 0 {
-            let mut i = 0;
             let mut used = true;
-            for p in map.iter() {
+            for (i, p) in map.iter().enumerate() {
                 if i % k == 0 {
                     used = true;
                 }
@@ -501,7 +512,6 @@ impl<'a> Lut<'a> {
                     return Err(LutError::PixelIndexOutOfRange);
                 }
                 used = p != pixel_sentinel;
-                i += 1;
             }
         }
         let mut last = (0u32, 0u32);
@@ -526,7 +536,10 @@ impl<'a> Lut<'a> {
     }
 
     fn map_table_all(&self) -> IndexTable<'a> {
-        IndexTable::new(self.section(self.map_start, self.spill_start), self.pixel_width)
+        IndexTable::new(
+            self.section(self.map_start, self.spill_start),
+            self.pixel_width,
+        )
     }
 
     /// The whole file, CRC included.

@@ -41,7 +41,10 @@ fn round_trip() {
     assert_eq!(lut.cell_sentinel(), 6);
     assert_eq!(lut.pixel_sentinel(), 10);
     let c1 = lut.camera(1).unwrap();
-    assert_eq!((c1.width, c1.height, c1.threshold, c1.first_pixel), (2, 2, 30, 6));
+    assert_eq!(
+        (c1.width, c1.height, c1.threshold, c1.first_pixel),
+        (2, 2, 30, 6)
+    );
     let li: Vec<u32> = lut.image_table(0).unwrap().iter().collect();
     assert_eq!(li, vec![0, 0, 1, 6, 4, 4]);
     // Cell 0 is viewed by pixels 0, 1 (camera 0) and 6, 9 (camera 1): two in slots, two spilled.
@@ -86,7 +89,10 @@ fn k_chosen_for_95_percent() {
 #[test]
 fn truncated() {
     let bytes = sample();
-    assert!(matches!(Lut::parse(&bytes[..10]), Err(LutError::Truncated { .. })));
+    assert!(matches!(
+        Lut::parse(&bytes[..10]),
+        Err(LutError::Truncated { .. })
+    ));
     assert_eq!(
         Lut::parse(&bytes[..bytes.len() - 1]).unwrap_err(),
         LutError::Truncated {
@@ -96,7 +102,10 @@ fn truncated() {
     );
     let mut longer = bytes.clone();
     longer.push(0);
-    assert!(matches!(Lut::parse(&longer), Err(LutError::TrailingBytes { .. })));
+    assert!(matches!(
+        Lut::parse(&longer),
+        Err(LutError::TrailingBytes { .. })
+    ));
 }
 
 #[test]
@@ -154,7 +163,10 @@ fn dimension_errors() {
     let mut b = good.clone();
     b[12] = 4;
     reseal(&mut b);
-    assert!(matches!(Lut::parse(&b), Err(LutError::LengthMismatch { .. })));
+    assert!(matches!(
+        Lut::parse(&b),
+        Err(LutError::LengthMismatch { .. })
+    ));
     let mut b = good.clone();
     b[8] = 0;
     b[9] = 0;
@@ -172,16 +184,28 @@ fn dimension_errors() {
 
 #[test]
 fn encode_errors() {
-    assert_eq!(encode(3, 2, &[], None).unwrap_err(), EncodeError::CameraCount(0));
-    assert_eq!(encode(0, 2, &tables(), None).unwrap_err(), EncodeError::MapSize);
+    assert_eq!(
+        encode(3, 2, &[], None).unwrap_err(),
+        EncodeError::CameraCount(0)
+    );
+    assert_eq!(
+        encode(0, 2, &tables(), None).unwrap_err(),
+        EncodeError::MapSize
+    );
     let mut t = tables();
     t[1].cells.pop();
-    assert_eq!(encode(3, 2, &t, None).unwrap_err(), EncodeError::TableSize { camera: 1 });
+    assert_eq!(
+        encode(3, 2, &t, None).unwrap_err(),
+        EncodeError::TableSize { camera: 1 }
+    );
     let mut t = tables();
     t[0].cells[2] = 6;
     assert_eq!(
         encode(3, 2, &t, None).unwrap_err(),
-        EncodeError::CellOutOfRange { camera: 0, pixel: 2 }
+        EncodeError::CellOutOfRange {
+            camera: 0,
+            pixel: 2
+        }
     );
 }
 
@@ -191,7 +215,10 @@ fn errors_display_one_line() {
         LutError::Truncated { needed: 9, got: 1 },
         LutError::BadMagic,
         LutError::UnsupportedVersion(7),
-        LutError::CrcMismatch { stored: 1, computed: 2 },
+        LutError::CrcMismatch {
+            stored: 1,
+            computed: 2,
+        },
         LutError::BadDimensions,
     ];
     for e in errs {

@@ -72,10 +72,16 @@ impl fmt::Display for EncodeError {
             EncodeError::CameraCount(n) => write!(f, "{n} cameras: a LUT holds 1 to 255"),
             EncodeError::MapSize => write!(f, "map size is zero or too large for 32-bit indices"),
             EncodeError::TableSize { camera } => {
-                write!(f, "camera {camera}: cell table size does not match width x height")
+                write!(
+                    f,
+                    "camera {camera}: cell table size does not match width x height"
+                )
             }
             EncodeError::CellOutOfRange { camera, pixel } => {
-                write!(f, "camera {camera}: pixel {pixel} names a cell outside the map")
+                write!(
+                    f,
+                    "camera {camera}: pixel {pixel} names a cell outside the map"
+                )
             }
             EncodeError::TooLarge => write!(f, "LUT would be larger than the format allows"),
         }
@@ -91,7 +97,12 @@ pub fn choose_k(per_cell: &[u32], share: f64) -> u16 {
     if total == 0 {
         return 0;
     }
-    let max = per_cell.iter().copied().max().unwrap_or(0).min(u16::MAX as u32);
+    let max = per_cell
+        .iter()
+        .copied()
+        .max()
+        .unwrap_or(0)
+        .min(u16::MAX as u32);
     // hist[n] = number of cells with exactly n mappings (capped).
     let mut hist = vec![0u64; max as usize + 1];
     for &n in per_cell {
@@ -131,8 +142,15 @@ pub fn encode(
         if n == 0 || cam.cells.len() as u64 != n {
             return Err(EncodeError::TableSize { camera: c });
         }
-        if let Some(p) = cam.cells.iter().position(|&x| x != NO_CELL && x as usize >= cells) {
-            return Err(EncodeError::CellOutOfRange { camera: c, pixel: p });
+        if let Some(p) = cam
+            .cells
+            .iter()
+            .position(|&x| x != NO_CELL && x as usize >= cells)
+        {
+            return Err(EncodeError::CellOutOfRange {
+                camera: c,
+                pixel: p,
+            });
         }
         total_pixels += n;
     }

@@ -34,7 +34,8 @@ fn run(lut: &Lut<'_>, live: &[Vec<u8>], bg: &[Vec<u8>], v: Variant) -> Vec<Cell>
     let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
     let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
     let frames = FrameSet::new(lut, &l, &b).unwrap();
-    let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+    let mut map =
+        OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
     compute(&frames, v, &mut map).unwrap();
     map.cells().collect()
 }
@@ -56,10 +57,7 @@ fn case() -> impl Strategy<Value = Case> {
             let cam = (1u32..9, 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
                 let n = (w * h) as usize;
                 (
-                    proptest::collection::vec(
-                        prop_oneof![1 => Just(NO_CELL), 4 => 0..cells],
-                        n,
-                    ),
+                    proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cells], n),
                     proptest::collection::vec(any::<u8>(), n),
                     proptest::collection::vec(-80i16..80, n),
                 )
@@ -116,8 +114,18 @@ proptest! {
 
 fn small() -> (Vec<u8>, Vec<Vec<u8>>, Vec<Vec<u8>>) {
     let tables = vec![
-        CameraTable { width: 2, height: 2, threshold: 10, cells: vec![0, 1, NO_CELL, 1] },
-        CameraTable { width: 2, height: 1, threshold: 10, cells: vec![1, 2] },
+        CameraTable {
+            width: 2,
+            height: 2,
+            threshold: 10,
+            cells: vec![0, 1, NO_CELL, 1],
+        },
+        CameraTable {
+            width: 2,
+            height: 1,
+            threshold: 10,
+            cells: vec![1, 2],
+        },
     ];
     let bytes = encode(2, 2, &tables, Some(1)).unwrap().bytes;
     let bg = vec![vec![100; 4], vec![100; 2]];
@@ -150,7 +158,10 @@ fn threshold_override() {
     let frames = FrameSet::new(&lut, &l, &b).unwrap();
     assert_eq!(
         frames.with_thresholds(&[1]).unwrap_err(),
-        FrameError::ThresholdCount { expected: 2, got: 1 }
+        FrameError::ThresholdCount {
+            expected: 2,
+            got: 1
+        }
     );
     // With tau = 100 every pixel that sees cell 1 matches its background.
     let frames = frames.with_thresholds(&[100, 100]).unwrap();
@@ -167,22 +178,36 @@ fn frame_errors() {
     let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
     assert_eq!(
         FrameSet::new(&lut, &l[..1], &b).unwrap_err(),
-        FrameError::CameraCount { expected: 2, got: 1 }
+        FrameError::CameraCount {
+            expected: 2,
+            got: 1
+        }
     );
     let short = [&live[0][..], &live[1][..1]];
     assert_eq!(
         FrameSet::new(&lut, &short, &b).unwrap_err(),
-        FrameError::LiveSize { camera: 1, expected: 2, got: 1 }
+        FrameError::LiveSize {
+            camera: 1,
+            expected: 2,
+            got: 1
+        }
     );
     let short = [&bg[0][..3], &bg[1][..]];
     assert_eq!(
         FrameSet::new(&lut, &l, &short).unwrap_err(),
-        FrameError::BackgroundSize { camera: 0, expected: 4, got: 3 }
+        FrameError::BackgroundSize {
+            camera: 0,
+            expected: 4,
+            got: 3
+        }
     );
     let frames = FrameSet::new(&lut, &l, &b).unwrap();
     let mut map = OccupancyMap::new(4, 1, vec![0u8; 5]).unwrap();
     assert_eq!(
         compute(&frames, Variant::MapBased, &mut map).unwrap_err(),
-        FrameError::MapSize { expected: (2, 2), got: (4, 1) }
+        FrameError::MapSize {
+            expected: (2, 2),
+            got: (4, 1)
+        }
     );
 }

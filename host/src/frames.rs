@@ -1,0 +1,183 @@
+//! Frames from image files, for `freespace map`.
+//!
+//! Naming inside the frames folder, for every camera `NAME` of the site file:
+//! - `NAME_background.pgm` (or `.png`): the background, taken while the floor was empty;
+//! - `NAME_0000.pgm`, `NAME_0001.pgm`, ... (or `.png`): the live frames; the digits are the
+//!   frame number, any count of digits, and every camera must have every frame number.
+//!
+//! Images are read as 8-bit grayscale (colour images are converted to luminance).
+
+use anyhow::{bail, Context, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A grayscale image read from a file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GrayFrame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Row-major 8-bit luminance.
+    pub pixels: Vec<u8>,
+}
+
+/// Reads an image file as 8-bit grayscale and checks its size.
+pub fn load_gray(path: &Path, width: u32, height: u32) -> Result<GrayFrame> {
+    let img = image::open(path)
+        .with_context(|| format!("{}: cannot read image", path.display()))?
+        .into_luma8();
+    if (img.width(), img.height()) != (width, height) {
+        bail!(
+            "{}: image is {}x{}, the site says {}x{}",
+            path.display(),
+            img.width(),
+            img.height(),
+            width,
+            height
+        );
+    }
+    Ok(GrayFrame {
+        width,
+        height,
+        pixels: img.into_raw(),
+    })
+}
+
+/// The files of one frames folder: per camera its background, and per frame number the file of
+/// every camera in site order.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FrameFiles {
+    /// Background file per camera.
+    pub backgrounds: Vec<PathBuf>,
+    /// Frame number and the live file per camera.
+    pub frames: Vec<(u64, Vec<PathBuf>)>,
+}
+
+fn split_name<'a>(stem: &'a str, cameras: &[&str]) -> Option<(usize, &'a str)> {
+    // The longest camera name that prefixes the stem, so `cam1` does not take `cam10_0001`.
+    let mut best: Option<(usize, &str)> = None;
+    for (i, c) in cameras.iter().enumerate() {
+        if let Some(rest) = stem.strip_prefix(c).and_then(|r| r.strip_prefix('_')) {
+            if best.is_none_or(|(b, _)| cameras[b].len() < c.len()) {
+                best = Some((i, rest));
+            }
+        }
+    }
+    best
+}
+
+/// Finds backgrounds and frames in `dir` for the named cameras (see the module doc).
+pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("{}: cannot list folder", dir.display()))?;
+    let mut backgrounds: Vec<Option<PathBuf>> = vec![None; cameras.len()];
+    let mut frames: BTreeMap<u64, Vec<Option<PathBuf>>> = BTreeMap::new();
+    for e in entries {
+        let path = e
+            .with_context(|| format!("{}: cannot list folder", dir.display()))?
+            .path();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        if ext != "pgm" && ext != "png" {
+            continue;
+        }
+        let Some(stem) = path.file_stem().and_then(|s| s.to_str()) else {
+            continue;
+        };
+        let Some((cam, rest)) = split_name(stem, cameras) else {
+            continue;
+        };
+        if rest == "background" {
+            backgrounds[cam] = Some(path.clone());
+        } else if !rest.is_empty() && rest.bytes().all(|b| b.is_ascii_digit()) {
+            let n: u64 = rest
+                .parse()
+                .with_context(|| format!("{}: frame number too large", path.display()))?;
+            let slot = frames.entry(n).or_insert_with(|| vec![None; cameras.len()]);
+            slot[cam] = Some(path.clone());
+        }
+    }
+    let backgrounds = backgrounds
+        .into_iter()
+        .zip(cameras)
+        .map(|(b, c)| {
+            b.with_context(|| {
+                format!(
+                    "{}: no background for camera `{c}` (expected {c}_background.pgm or .png)",
+                    dir.display()
+                )
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if frames.is_empty() {
+        bail!(
+            "{}: no frames found (expected files such as {}_0000.pgm)",
+            dir.display(),
+            cameras.first().unwrap_or(&"NAME")
+        );
+    }
+    let frames = frames
+        .into_iter()
+        .map(|(n, files)| {
+            let files = files
+                .into_iter()
+                .zip(cameras)
+                .map(|(f, c)| {
+                    f.with_context(|| {
+                        format!("{}: frame {n} has no image of camera `{c}`", dir.display())
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            Ok((n, files))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(FrameFiles {
+        backgrounds,
+        frames,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finds_frames_and_reports_gaps() {
+        let dir = tempfile::tempdir().unwrap();
+        let img = image::GrayImage::from_pixel(4, 3, image::Luma([9]));
+        for name in [
+            "a_background.pgm",
+            "a10_background.png",
+            "a_0001.pgm",
+            "a10_0001.pgm",
+            "a_0002.png",
+            "notes.txt",
+        ] {
+            if name.ends_with(".txt") {
+                std::fs::write(dir.path().join(name), "x").unwrap();
+            } else {
+                img.save(dir.path().join(name)).unwrap();
+            }
+        }
+        let err = find(dir.path(), &["a", "a10"]).unwrap_err().to_string();
+        assert!(
+            err.contains("frame 2 has no image of camera `a10`"),
+            "{err}"
+        );
+        img.save(dir.path().join("a10_0002.pgm")).unwrap();
+        let f = find(dir.path(), &["a", "a10"]).unwrap();
+        assert_eq!(f.frames.len(), 2);
+        assert!(f.frames[0].1[1].ends_with("a10_0001.pgm"));
+        assert!(f.backgrounds[1].ends_with("a10_background.png"));
+        let err = find(dir.path(), &["a", "b"]).unwrap_err().to_string();
+        assert!(err.contains("no background for camera `b`"), "{err}");
+        let g = load_gray(&f.backgrounds[0], 4, 3).unwrap();
+        assert_eq!(g.pixels, vec![9; 12]);
+        let err = load_gray(&f.backgrounds[0], 5, 3).unwrap_err().to_string();
+        assert!(err.contains("image is 4x3, the site says 5x3"), "{err}");
+    }
+}

@@ -1,0 +1,138 @@
+//! The `freespace` binary: subcommands on the bundled site, and bad input giving one clear
+//! line and a non-zero exit code.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn freespace(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_freespace"))
+        .args(args)
+        .output()
+        .expect("run freespace")
+}
+
+fn demo_site() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../luts/demo/site.toml")
+}
+
+fn stderr_line(o: &Output) -> String {
+    let s = String::from_utf8_lossy(&o.stderr).trim().to_string();
+    assert_eq!(s.lines().count(), 1, "one line expected, got:\n{s}");
+    s
+}
+
+#[test]
+fn help_lists_subcommands() {
+    let o = freespace(&["--help"]);
+    assert!(o.status.success());
+    let s = String::from_utf8_lossy(&o.stdout);
+    for sub in ["lutgen", "map", "demo"] {
+        assert!(s.contains(sub), "{sub} missing from --help:\n{s}");
+    }
+}
+
+#[test]
+fn lutgen_writes_lut_and_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo.lut");
+    let o = freespace(&[
+        "lutgen",
+        demo_site().to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("K = "), "{s}");
+    assert!(s.contains("cells seen by no camera: 0"), "{s}");
+    let bytes = std::fs::read(&out).unwrap();
+    let lut = freespace_luts::Lut::parse(&bytes).unwrap();
+    assert_eq!((lut.cols(), lut.rows(), lut.camera_count()), (160, 120, 4));
+    assert!(dir.path().join("demo.coverage.png").exists());
+}
+
+#[test]
+fn missing_site_is_one_line_naming_it() {
+    let o = freespace(&["lutgen", "/nonexistent/site.toml"]);
+    assert!(!o.status.success());
+    let e = stderr_line(&o);
+    assert!(e.contains("/nonexistent/site.toml"), "{e}");
+}
+
+#[test]
+fn corrupt_lut_is_refused_with_its_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let lut = dir.path().join("bad.lut");
+    std::fs::write(&lut, b"FSLT\x01\x00garbage that is not a LUT at all").unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    let o = freespace(&[
+        "map",
+        demo_site().to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--lut",
+        lut.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let e = stderr_line(&o);
+    assert!(e.contains("bad.lut") && e.contains("LUT"), "{e}");
+}
+
+#[test]
+fn map_from_image_files() {
+    use freespace_host::site::Site;
+    use freespace_host::synth::{CameraView, Scene};
+    let site = Site::load(&demo_site()).unwrap();
+    let scene = Scene::demo();
+    let dir = tempfile::tempdir().unwrap();
+    for c in &site.cameras {
+        let v = CameraView::new(&c.camera, c.width, c.height, &scene);
+        let save = |name: String, px: Vec<u8>| {
+            image::GrayImage::from_raw(c.width, c.height, px)
+                .unwrap()
+                .save(dir.path().join(name))
+                .unwrap()
+        };
+        save(format!("{}_background.pgm", c.name), v.background());
+        save(format!("{}_0007.png", c.name), v.render(&scene, 7).pixels);
+    }
+    let o = freespace(&[
+        "map",
+        demo_site().to_str().unwrap(),
+        "--frames",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let map = image::open(dir.path().join("maps/map_0007.png"))
+        .unwrap()
+        .into_rgb8();
+    // Some cells free (white) and some occupied (dark): the obstacles of frame 7 are on it.
+    let dark = map
+        .pixels()
+        .filter(|p| p.0 == freespace_host::picture::OCCUPIED.0)
+        .count();
+    let free = map
+        .pixels()
+        .filter(|p| p.0 == freespace_host::picture::FREE.0)
+        .count();
+    assert!(dark > 0 && free > dark, "dark {dark}, free {free}");
+    // A missing camera image is named.
+    std::fs::remove_file(
+        dir.path()
+            .join(format!("{}_0007.png", site.cameras[2].name)),
+    )
+    .unwrap();
+    let o = freespace(&[
+        "map",
+        demo_site().to_str().unwrap(),
+        "--frames",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let e = stderr_line(&o);
+    assert!(
+        e.contains(&format!("no image of camera `{}`", site.cameras[2].name)),
+        "{e}"
+    );
+}
