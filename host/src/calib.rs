@@ -9,35 +9,35 @@
 //!   ```toml
 //!   # freespace camera calibration: Tsai's camera model, Willson's conventions.
 //!   # ...
-//!   f = 5.5549183034
-//!   kappa1 = 0.0051113043639
-//!   cx = 324.22149053
-//!   cy = 282.56650051
-//!   sx = 1.0937855397
-//!   tx = 828.73214225
-//!   ty = -3175.4796051
-//!   tz = 35469.298547
-//!   rx = 2.0405458695
-//!   ry = -0.89337703748
-//!   rz = -0.43056124791
+//!   f = 4.2
+//!   kappa1 = 0.006
+//!   cx = 381.0
+//!   cy = 290.0
+//!   sx = 1.05
+//!   tx = 500.0
+//!   ty = -2000.0
+//!   tz = 25000.0
+//!   rx = 2.1
+//!   ry = -0.7
+//!   rz = -0.3
 //!
 //!   [sensor]
-//!   ncx = 795.0
-//!   nfx = 752.0
-//!   dx = 0.00485
-//!   dy = 0.00465
-//!   dpx = 0.0051273271277
-//!   dpy = 0.00465
+//!   ncx = 800.0
+//!   nfx = 768.0
+//!   dx = 0.005
+//!   dy = 0.005
+//!   dpx = 0.0052083333333
+//!   dpy = 0.005
 //!   ```
 //!
 //! * **Tsai XML** (`.xml`), the schema of the PETS 2009 and EPFL calibrations:
 //!
 //!   ```xml
-//!   <Camera name="View_001">
-//!     <Geometry width="768" height="576" ncx="795" nfx="752" dx="0.00485" dy="0.00465"
-//!               dpx="0.0051273271277" dpy="0.00465"/>
-//!     <Intrinsic focal="5.5549183034" kappa1="0.0051113043639" cx="324.22" cy="282.57" sx="1.0938"/>
-//!     <Extrinsic tx="828.73" ty="-3175.5" tz="35469.3" rx="2.0405" ry="-0.8934" rz="-0.4306"/>
+//!   <Camera name="Example_01">
+//!     <Geometry width="768" height="576" ncx="800" nfx="768" dx="0.005" dy="0.005"
+//!               dpx="0.0052083333333" dpy="0.005"/>
+//!     <Intrinsic focal="4.2" kappa1="0.006" cx="381" cy="290" sx="1.05"/>
+//!     <Extrinsic tx="500" ty="-2000" tz="25000" rx="2.1" ry="-0.7" rz="-0.3"/>
 //!   </Camera>
 //!   ```
 //!
@@ -564,19 +564,7 @@ mod tests {
     use freespace_core::camera::CameraModel;
 
     fn pets_dir() -> Option<PathBuf> {
-        let dir = PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../shared/data/pets2009-tsai-calib"
-        ));
-        if dir.is_dir() {
-            Some(dir)
-        } else {
-            eprintln!(
-                "skipping: PETS 2009 calibrations not found at {}",
-                dir.display()
-            );
-            None
-        }
+        crate::shared::data_dir("pets2009-tsai-calib")
     }
 
     fn pets_files(dir: &Path) -> Vec<PathBuf> {
@@ -585,31 +573,31 @@ mod tests {
             .collect()
     }
 
-    const VIEW_001: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
-<Camera name="View_001">
-	<Geometry width="768" height="576" ncx="7.9500000000e+02" nfx="7.5200000000e+02" dx="4.8500000000e-03" dy="4.6500000000e-03" dpx="5.1273271277e-03" dpy="4.6500000000e-03"/>
-	<Intrinsic focal="5.5549183034e+00" kappa1="5.1113043639e-03" cx="3.2422149053e+02" cy="2.8256650051e+02" sx="1.0937855397e+00"/>
-	<Extrinsic tx="8.2873214225e+02" ty="-3.1754796051e+03" tz="3.5469298547e+04" rx="2.0405458695e+00" ry="-8.9337703748e-01" rz="-4.3056124791e-01"/>
+    const EXAMPLE_01: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<Camera name="Example_01">
+	<Geometry width="768" height="576" ncx="8.0000000000e+02" nfx="7.6800000000e+02" dx="5.0000000000e-03" dy="5.0000000000e-03" dpx="5.2083333333e-03" dpy="5.0000000000e-03"/>
+	<Intrinsic focal="4.2000000000e+00" kappa1="6.0000000000e-03" cx="3.8100000000e+02" cy="2.9000000000e+02" sx="1.0500000000e+00"/>
+	<Extrinsic tx="5.0000000000e+02" ty="-2.0000000000e+03" tz="2.5000000000e+04" rx="2.1000000000e+00" ry="-7.0000000000e-01" rz="-3.0000000000e-01"/>
  </Camera>
 "#;
 
-    fn view_001() -> TsaiXml {
-        parse_tsai_xml(VIEW_001, Path::new("View_001.xml")).expect("embedded View_001 parses")
+    fn example_01() -> TsaiXml {
+        parse_tsai_xml(EXAMPLE_01, Path::new("Example_01.xml")).expect("embedded Example_01 parses")
     }
 
     #[test]
-    fn parses_embedded_view_001() {
-        let xml = view_001();
-        assert_eq!(xml.name, "View_001");
+    fn parses_embedded_example_01() {
+        let xml = example_01();
+        assert_eq!(xml.name, "Example_01");
         assert_eq!((xml.width, xml.height), (768, 576));
         let p = xml.params;
-        assert_eq!(p.sensor.ncx, 795.0);
-        assert_eq!(p.sensor.dpx, 5.1273271277e-03);
-        assert_eq!(p.f, 5.5549183034);
-        assert_eq!(p.kappa1, 5.1113043639e-03);
-        assert_eq!(p.sx, 1.0937855397);
-        assert_eq!(p.tz, 3.5469298547e+04);
-        assert_eq!(p.rz, -4.3056124791e-01);
+        assert_eq!(p.sensor.ncx, 800.0);
+        assert_eq!(p.sensor.dpx, 5.2083333333e-03);
+        assert_eq!(p.f, 4.2);
+        assert_eq!(p.kappa1, 6.0000000000e-03);
+        assert_eq!(p.sx, 1.05);
+        assert_eq!(p.tz, 2.5000000000e+04);
+        assert_eq!(p.rz, -3.0000000000e-01);
     }
 
     #[test]
@@ -718,7 +706,7 @@ mod tests {
 
     #[test]
     fn toml_form_is_the_serde_form() {
-        let params = view_001().params;
+        let params = example_01().params;
         let text = toml_string(&params, None);
         let table: toml::Table = toml::from_str(&text).expect("valid toml");
         let mut keys: Vec<&str> = table.keys().map(String::as_str).collect();
@@ -739,7 +727,7 @@ mod tests {
 
     #[test]
     fn xml_name_is_escaped_and_read_back() {
-        let mut xml = view_001();
+        let mut xml = example_01();
         xml.name = "a \"b\" <c> & d".to_string();
         let back = parse_tsai_xml(&tsai_xml_string(&xml), Path::new("n.xml")).expect("parses");
         assert_eq!(back, xml);
@@ -769,7 +757,7 @@ mod tests {
         let tmp = tempfile::tempdir().expect("tempdir");
         let d = tmp.path();
 
-        let msg = load_err(d, "bad.xml", &VIEW_001.replace("5.1113043639e-03", "abc"));
+        let msg = load_err(d, "bad.xml", &EXAMPLE_01.replace("6.0000000000e-03", "abc"));
         assert!(
             msg.ends_with(
                 "bad.xml: <Intrinsic> attribute \"kappa1\": expected a number, found \"abc\""
@@ -777,12 +765,12 @@ mod tests {
             "{msg}"
         );
 
-        let msg = load_err(d, "inf.xml", &VIEW_001.replace("3.2422149053e+02", "inf"));
+        let msg = load_err(d, "inf.xml", &EXAMPLE_01.replace("3.8100000000e+02", "inf"));
         assert!(
             msg.contains("<Intrinsic> attribute \"cx\": expected a finite number, found \"inf\""),
             "{msg}"
         );
-        let msg = load_err(d, "nan.xml", &VIEW_001.replace("8.2873214225e+02", "NaN"));
+        let msg = load_err(d, "nan.xml", &EXAMPLE_01.replace("5.0000000000e+02", "NaN"));
         assert!(
             msg.contains("<Extrinsic> attribute \"tx\": expected a finite number"),
             "{msg}"
@@ -791,14 +779,14 @@ mod tests {
         let msg = load_err(
             d,
             "noattr.xml",
-            &VIEW_001.replace(" sx=\"1.0937855397e+00\"", ""),
+            &EXAMPLE_01.replace(" sx=\"1.0500000000e+00\"", ""),
         );
         assert!(
             msg.contains("<Intrinsic> attribute \"sx\": missing"),
             "{msg}"
         );
 
-        let no_extrinsic: String = VIEW_001
+        let no_extrinsic: String = EXAMPLE_01
             .lines()
             .filter(|l| !l.contains("<Extrinsic"))
             .collect::<Vec<_>>()
@@ -809,14 +797,14 @@ mod tests {
             "{msg}"
         );
 
-        let twice = VIEW_001.replace("</Camera>", "<Extrinsic tx=\"1\"/></Camera>");
+        let twice = EXAMPLE_01.replace("</Camera>", "<Extrinsic tx=\"1\"/></Camera>");
         let msg = load_err(d, "dup.xml", &twice);
         assert!(msg.contains("<Extrinsic> appears 2 times"), "{msg}");
 
         let msg = load_err(
             d,
             "root.xml",
-            &VIEW_001
+            &EXAMPLE_01
                 .replace("<Camera name", "<Cam name")
                 .replace("</Camera>", "</Cam>"),
         );
@@ -825,13 +813,13 @@ mod tests {
             "{msg}"
         );
 
-        let msg = load_err(d, "broken.xml", &VIEW_001.replace("</Camera>", ""));
+        let msg = load_err(d, "broken.xml", &EXAMPLE_01.replace("</Camera>", ""));
         assert!(msg.contains("not well-formed XML"), "{msg}");
 
         let msg = load_err(
             d,
             "width.xml",
-            &VIEW_001.replace("width=\"768\"", "width=\"-3\""),
+            &EXAMPLE_01.replace("width=\"768\"", "width=\"-3\""),
         );
         assert!(
             msg.contains(
@@ -842,7 +830,7 @@ mod tests {
         let msg = load_err(
             d,
             "height.xml",
-            &VIEW_001.replace("height=\"576\"", "height=\"57.5\""),
+            &EXAMPLE_01.replace("height=\"576\"", "height=\"57.5\""),
         );
         assert!(
             msg.contains("attribute \"height\": expected a positive integer"),
@@ -850,7 +838,11 @@ mod tests {
         );
 
         // Well-formed numbers that do not make a camera: TsaiCamera::new's error, with the file.
-        let msg = load_err(d, "focal.xml", &VIEW_001.replace("5.5549183034e+00", "-1"));
+        let msg = load_err(
+            d,
+            "focal.xml",
+            &EXAMPLE_01.replace("4.2000000000e+00", "-1"),
+        );
         assert!(
             msg.contains("camera parameter `f` must be greater than zero"),
             "{msg}"
@@ -859,9 +851,9 @@ mod tests {
 
     #[test]
     fn xml_float_sizes_and_missing_name() {
-        let text = VIEW_001
+        let text = EXAMPLE_01
             .replace("width=\"768\"", "width=\"7.68e+02\"")
-            .replace("<Camera name=\"View_001\">", "<Camera>");
+            .replace("<Camera name=\"Example_01\">", "<Camera>");
         let xml = parse_tsai_xml(&text, Path::new("dir/terrace-c0.xml")).expect("parses");
         assert_eq!(xml.width, 768);
         assert_eq!(xml.name, "terrace-c0");
@@ -871,7 +863,7 @@ mod tests {
     fn toml_errors() {
         let tmp = tempfile::tempdir().expect("tempdir");
         let d = tmp.path();
-        let good = toml_string(&view_001().params, None);
+        let good = toml_string(&example_01().params, None);
 
         let missing: String = good
             .lines()
@@ -945,10 +937,10 @@ mod tests {
         assert!(msg.contains("absent.xml: cannot read the file"), "{msg}");
 
         // Upper-case extensions are accepted.
-        let path = write(d, "UP.XML", VIEW_001);
-        assert_eq!(load_camera(&path).expect("loads").name, "View_001");
+        let path = write(d, "UP.XML", EXAMPLE_01);
+        assert_eq!(load_camera(&path).expect("loads").name, "Example_01");
 
-        let msg = write_toml(&d.join("no/such/dir/x.toml"), &view_001().params, None)
+        let msg = write_toml(&d.join("no/such/dir/x.toml"), &example_01().params, None)
             .expect_err("cannot write")
             .to_string();
         assert!(msg.contains("cannot write the file"), "{msg}");

@@ -9,5 +9,6 @@ pub mod frames;
 pub mod lutgen;
 pub mod picture;
 pub mod score;
+pub mod shared;
 pub mod site;
 pub mod synth;
