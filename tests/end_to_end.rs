@@ -43,7 +43,7 @@ fn demo_site_maps_match_ground_truth() {
         let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
         let frames = FrameSet::new(&lut, &live, &bg).unwrap();
         compute(&frames, Variant::ImageSentinel, &mut map).unwrap();
-        for v in [Variant::ImageMasked, Variant::MapBased] {
+        for v in Variant::ALL.into_iter().skip(1) {
             compute(&frames, v, &mut other).unwrap();
             assert!(
                 other == map,

@@ -9,7 +9,13 @@
 //!   cell write to the sentinel cell after the map (section 4.1);
 //! - [`Variant::ImageMasked`]: image-based with an extra test that skips those pixels instead;
 //! - [`Variant::MapBased`]: map-based, walking `L_M` in cell order and stopping at the first
-//!   pixel that sees the floor (section 4.2), then the spilled mappings beyond `K`.
+//!   pixel that sees the floor (section 4.2), then the spilled mappings beyond `K`;
+//! - [`Variant::Fast`]: the image-based algorithm made fast ([`fast`]): row spans skip pixels
+//!   that view no cell, lanes of pixels are compared at once, stores are branch-free.
+//!
+//! The three parallel decompositions of section 4.3-4.5 are plain functions over ranges
+//! ([`image_level`], [`pixel_level`], [`map_level`], and [`merge`]) after [`begin`]; a host
+//! runs them on threads.
 //!
 //! Contract: [`FrameSet::new`] checks the images against the LUT once; [`compute`] checks the
 //! map size. After those checks nothing here can panic or allocate: every index was proved in
@@ -18,6 +24,9 @@
 
 use crate::luts::{IndexWidth, Lut};
 use crate::map::{Cell, OccupancyMap};
+
+pub mod fast;
+pub use fast::{image_level, map_level, merge, pixel_level};
 
 const FREE: u8 = Cell::Free as u8;
 const OCCUPIED: u8 = Cell::Occupied as u8;
@@ -114,14 +123,17 @@ pub enum Variant {
     ImageMasked,
     /// Map-based over `L_M` (section 4.2).
     MapBased,
+    /// The optimised image-based kernel ([`fast`]).
+    Fast,
 }
 
 impl Variant {
     /// Every variant, in a fixed order.
-    pub const ALL: [Variant; 3] = [
+    pub const ALL: [Variant; 4] = [
         Variant::ImageSentinel,
         Variant::ImageMasked,
         Variant::MapBased,
+        Variant::Fast,
     ];
 
     /// A short name, as the CLI spells it.
@@ -130,6 +142,7 @@ impl Variant {
             Variant::ImageSentinel => "image-sentinel",
             Variant::ImageMasked => "image-masked",
             Variant::MapBased => "map-based",
+            Variant::Fast => "fast",
         }
     }
 }
@@ -236,20 +249,30 @@ pub fn compute<S: AsRef<[u8]> + AsMut<[u8]>>(
     variant: Variant,
     map: &mut OccupancyMap<S>,
 ) -> Result<(), FrameError> {
-    let lut = frames.lut;
+    begin(frames.lut, map)?;
+    let store = map.storage_mut();
+    match variant {
+        Variant::ImageSentinel => image_sentinel(frames, store),
+        Variant::ImageMasked => image_masked(frames, store),
+        Variant::MapBased => map_based(frames, store),
+        Variant::Fast => fast::image_fast(frames, store),
+    }
+    Ok(())
+}
+
+/// Starts a map frame for `lut`: checks the map's size, then marks every cell some pixel views
+/// occupied and every other cell unknown. The partitioned kernels run after it.
+pub fn begin<S: AsRef<[u8]> + AsMut<[u8]>>(
+    lut: &Lut<'_>,
+    map: &mut OccupancyMap<S>,
+) -> Result<(), FrameError> {
     if (map.cols(), map.rows()) != (lut.cols(), lut.rows()) {
         return Err(FrameError::MapSize {
             expected: (lut.cols(), lut.rows()),
             got: (map.cols(), map.rows()),
         });
     }
-    let store = map.storage_mut();
-    reset(lut, store);
-    match variant {
-        Variant::ImageSentinel => image_sentinel(frames, store),
-        Variant::ImageMasked => image_masked(frames, store),
-        Variant::MapBased => map_based(frames, store),
-    }
+    reset(lut, map.storage_mut());
     Ok(())
 }
 

@@ -204,6 +204,14 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> OccupancyMap<S> {
         self.cells().filter(|&c| c == state).count()
     }
 
+    /// The cell bytes, row-major, without the sentinel: what the map-level decomposition splits
+    /// into disjoint row ranges. A byte other than a [`Cell`] value reads as unknown.
+    pub fn cells_mut(&mut self) -> &mut [u8] {
+        let s = self.storage.as_mut();
+        let n = s.len().saturating_sub(1);
+        s.get_mut(..n).unwrap_or(&mut [])
+    }
+
     /// The storage including the sentinel byte, for kernels in this crate.
     pub(crate) fn storage_mut(&mut self) -> &mut [u8] {
         self.storage.as_mut()

@@ -150,9 +150,10 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
     let mut scores = Vec::new();
     let mut montages = Vec::new();
     let mut agree = true;
-    let mut kernel_time = [0f64; 3];
+    let mut kernel_time = [0f64; Variant::ALL.len()];
     let cells = lut.cell_count();
-    let mut maps: Vec<OccupancyMap<Vec<u8>>> = (0..3)
+    let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL
+        .iter()
         .map(|_| OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; cells + 1]))
         .collect::<Result<_, _>>()?;
     for frame in 0..opts.frames {
@@ -165,7 +166,7 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
             compute(&frames, v, &mut maps[i])?;
             kernel_time[i] += t.elapsed().as_secs_f64();
         }
-        agree &= maps[1] == maps[0] && maps[2] == maps[0];
+        agree &= maps.iter().all(|m| *m == maps[0]);
         let truth = truth_of(&synth::ground_truth(&site.grid, &scene, frame).coverage);
         let floor: Vec<&[bool]> = rendered.iter().map(|r| r.sees_floor.as_slice()).collect();
         let seen = score::floor_seen(&lut, &floor);

@@ -3,6 +3,7 @@
 //! this library.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod calib;
 pub mod demo;
 pub mod frames;

@@ -4,7 +4,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
-use freespace_host::{demo, frames, lutgen, picture, site::Site};
+use freespace_host::{bench, demo, frames, lutgen, picture, site::Site};
 use freespace_luts::Lut;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -67,6 +67,26 @@ enum Command {
         #[arg(long, value_enum, default_value = "image-sentinel")]
         variant: VariantArg,
     },
+    /// Measure the kernel: maps per second of every variant and decomposition for the paper's
+    /// and other configurations, as ratios against the paper's literal loop and a plain read
+    /// of the bytes touched; writes bench.json and tau.png. Use a release build.
+    Bench {
+        /// Output folder.
+        #[arg(short, long, default_value = "out/bench")]
+        out: PathBuf,
+        /// Milliseconds spent measuring each figure.
+        #[arg(long, default_value_t = 400)]
+        budget_ms: u64,
+        /// Worker threads for the parallel runs [default: every core].
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Only these configurations (a, b, c, d, noise).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Skip the threshold sweep.
+        #[arg(long)]
+        no_sweep: bool,
+    },
     /// Run the demo on the bundled 4-camera site: render obstacles moving, map every frame,
     /// print accuracy against ground truth and speed, write pictures.
     Demo {
@@ -114,6 +134,24 @@ fn run(cli: Cli) -> Result<()> {
             out,
             variant,
         } => cmd_map(&site, &frames, lut.as_deref(), out, variant.into()),
+        Command::Bench {
+            out,
+            budget_ms,
+            threads,
+            only,
+            no_sweep,
+        } => {
+            let threads = threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            bench::run(&bench::BenchOptions {
+                out,
+                budget: std::time::Duration::from_millis(budget_ms),
+                threads,
+                only,
+                no_sweep,
+            })?;
+            Ok(())
+        }
         Command::Demo {
             out,
             frames,

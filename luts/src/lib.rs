@@ -24,6 +24,7 @@
 //! | 28 | 4 | reserved, zero |
 //! | 32 | 16 C | cameras: width u32, height u32, threshold u8, 7 reserved zero bytes |
 //! | | P w_c | `L_I`: per camera, row-major, one cell index per pixel; `P` = all pixels |
+//! | | 8 R | spans: per camera row (`R` = all rows), start u32 and end u32 of the pixels whose entry is not the sentinel; outside `start..end` every entry is the sentinel |
 //! | | N | coverage: per cell, the number of cameras with a pixel on it (`N` = cells) |
 //! | | N K w_p | `L_M`: per cell, `K` global pixel ids, used slots first |
 //! | | S (w_c + w_p) | spill: `(cell, pixel)` pairs sorted by cell, then pixel |
@@ -54,6 +55,8 @@ pub const HEADER_LEN: usize = 32;
 pub const CAMERA_LEN: usize = 16;
 /// Length of the CRC trailer.
 pub const CRC_LEN: usize = 4;
+/// Length of one row span record.
+pub const SPAN_LEN: usize = 8;
 
 /// The CRC used over the file: CRC-32/ISO-HDLC (the zlib / PNG CRC).
 pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
@@ -126,6 +129,8 @@ pub enum LutError {
     PixelIndexOutOfRange,
     /// A spill entry is out of range or the list is not sorted by cell.
     BadSpill,
+    /// A row span is out of the row, or a pixel outside its row's span views a cell.
+    BadSpan,
 }
 
 impl fmt::Display for LutError {
@@ -160,6 +165,7 @@ impl fmt::Display for LutError {
                 write!(f, "LUT map table points outside the images")
             }
             LutError::BadSpill => write!(f, "LUT spill list is out of range or unsorted"),
+            LutError::BadSpan => write!(f, "LUT row spans disagree with the image table"),
         }
     }
 }
@@ -305,6 +311,7 @@ pub struct Lut<'a> {
     spill: u32,
     total_pixels: u32,
     image_start: usize,
+    span_start: usize,
     coverage_start: usize,
     map_start: usize,
     spill_start: usize,
@@ -329,6 +336,7 @@ fn u32_at(b: &[u8], r: core::ops::Range<usize>) -> u32 {
 struct Sizes {
     total_pixels: u64,
     image: u64,
+    spans: u64,
     coverage: u64,
     map: u64,
     spill: u64,
@@ -344,6 +352,7 @@ fn sizes(
     pw: IndexWidth,
 ) -> Option<Sizes> {
     let mut total_pixels: u64 = 0;
+    let mut total_rows: u64 = 0;
     for rec in cameras.chunks_exact(CAMERA_LEN) {
         let w = u32_at(rec, field::CAM_WIDTH) as u64;
         let h = u32_at(rec, field::CAM_HEIGHT) as u64;
@@ -351,7 +360,9 @@ fn sizes(
             return None;
         }
         total_pixels = total_pixels.checked_add(w.checked_mul(h)?)?;
+        total_rows = total_rows.checked_add(h)?;
     }
+    let spans = total_rows.checked_mul(SPAN_LEN as u64)?;
     let image = total_pixels.checked_mul(cw.bytes() as u64)?;
     let coverage = cells;
     let map = cells.checked_mul(k)?.checked_mul(pw.bytes() as u64)?;
@@ -359,6 +370,7 @@ fn sizes(
     let total = (HEADER_LEN as u64)
         .checked_add(cameras.len() as u64)?
         .checked_add(image)?
+        .checked_add(spans)?
         .checked_add(coverage)?
         .checked_add(map)?
         .checked_add(spill_bytes)?
@@ -370,6 +382,7 @@ fn sizes(
     Some(Sizes {
         total_pixels,
         image,
+        spans,
         coverage,
         map,
         spill: spill_bytes,
@@ -470,7 +483,8 @@ impl<'a> Lut<'a> {
         }
         // Every size was bounded by `u32::MAX` in `sizes`, so these sums fit a usize.
         let image_start = HEADER_LEN + cam_bytes_len;
-        let coverage_start = image_start + s.image as usize;
+        let span_start = image_start + s.image as usize;
+        let coverage_start = span_start + s.spans as usize;
         let map_start = coverage_start + s.coverage as usize;
         let spill_start = map_start + s.map as usize;
         let end = spill_start + s.spill as usize;
@@ -485,6 +499,7 @@ impl<'a> Lut<'a> {
             spill,
             total_pixels: s.total_pixels as u32,
             image_start,
+            span_start,
             coverage_start,
             map_start,
             spill_start,
@@ -498,6 +513,32 @@ impl<'a> Lut<'a> {
         let cell_sentinel = self.cell_sentinel();
         if self.image_tables_all().iter().any(|c| c > cell_sentinel) {
             return Err(LutError::CellIndexOutOfRange);
+        }
+        let mut spans = self
+            .section(self.span_start, self.coverage_start)
+            .chunks_exact(SPAN_LEN);
+        for c in 0..self.camera_count() {
+            let (Some(cam), Some(table)) = (self.camera(c), self.image_table(c)) else {
+                return Err(LutError::BadSpan);
+            };
+            let w = cam.width as usize;
+            for entries in table.as_bytes().chunks_exact(w * table.width().bytes()) {
+                let span = spans.next().map(|s| (u32_at(s, 0..4), u32_at(s, 4..8)));
+                let Some((start, end)) = span else {
+                    return Err(LutError::BadSpan);
+                };
+                if start > end || end as usize > w {
+                    return Err(LutError::BadSpan);
+                }
+                let row_table = IndexTable::new(entries, table.width());
+                let outside = row_table
+                    .iter()
+                    .enumerate()
+                    .any(|(x, e)| e != cell_sentinel && (x < start as usize || x >= end as usize));
+                if outside {
+                    return Err(LutError::BadSpan);
+                }
+            }
         }
         let pixel_sentinel = self.pixel_sentinel();
         let map = self.map_table_all();
@@ -530,7 +571,7 @@ impl<'a> Lut<'a> {
 
     fn image_tables_all(&self) -> IndexTable<'a> {
         IndexTable::new(
-            self.section(self.image_start, self.coverage_start),
+            self.section(self.image_start, self.span_start),
             self.cell_width,
         )
     }
@@ -633,6 +674,41 @@ impl<'a> Lut<'a> {
         let start = cam.first_pixel as usize;
         self.image_tables_all()
             .slice(start, start + cam.pixel_count())
+    }
+
+    /// The span of row `row` of camera `c`: the pixels `start..end` hold every entry of the
+    /// row's `L_I` that is not the sentinel (pixels outside it view no cell and can be skipped).
+    /// `None` past the last camera or row.
+    pub fn row_span(&self, c: usize, row: u32) -> Option<(u32, u32)> {
+        let cam = self.camera(c)?;
+        if row >= cam.height {
+            return None;
+        }
+        let mut first_row = 0usize;
+        for prev in self.camera_records().take(c) {
+            first_row += u32_at(prev, field::CAM_HEIGHT) as usize;
+        }
+        let at = self.span_start + (first_row + row as usize) * SPAN_LEN;
+        let s = self.bytes.get(at..at + SPAN_LEN)?;
+        Some((u32_at(s, 0..4), u32_at(s, 4..8)))
+    }
+
+    /// The spans of every row of camera `c`, in row order (see [`Lut::row_span`]).
+    pub fn row_spans(&self, c: usize) -> impl Iterator<Item = (u32, u32)> + 'a {
+        let mut first_row = 0usize;
+        let mut rows = 0usize;
+        for (i, rec) in self.camera_records().enumerate() {
+            let h = u32_at(rec, field::CAM_HEIGHT) as usize;
+            if i == c {
+                rows = h;
+                break;
+            }
+            first_row += h;
+        }
+        let start = self.span_start + first_row * SPAN_LEN;
+        self.section(start, start + rows * SPAN_LEN)
+            .chunks_exact(SPAN_LEN)
+            .map(|s| (u32_at(s, 0..4), u32_at(s, 4..8)))
     }
 
     /// Per cell, the number of cameras that have at least one pixel on it (0 = unknown).

@@ -138,7 +138,7 @@ fn out_of_range_indices_rejected_even_with_valid_crc() {
     reseal(&mut b);
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::CellIndexOutOfRange);
     // L_M slot of cell 0 -> pixel 11 (past the sentinel 10).
-    let map_off = li_off + lut.total_pixels() * 2 + lut.cell_count();
+    let map_off = li_off + lut.total_pixels() * 2 + 4 * SPAN_LEN + lut.cell_count();
     let mut b = good.clone();
     b[map_off] = 11;
     reseal(&mut b);
@@ -154,6 +154,28 @@ fn out_of_range_indices_rejected_even_with_valid_crc() {
     b[spill_off] = 5; // (5, 6) then (0, 9)
     reseal(&mut b);
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadSpill);
+}
+
+#[test]
+fn row_spans() {
+    let bytes = sample();
+    let lut = Lut::parse(&bytes).unwrap();
+    // Camera 0 rows: [0, 0, 1] -> 0..3; [-, 4, 4] -> 1..3. Camera 1: [0, 1] -> 0..2; [-, 0] -> 1..2.
+    assert_eq!(lut.row_spans(0).collect::<Vec<_>>(), vec![(0, 3), (1, 3)]);
+    assert_eq!(lut.row_spans(1).collect::<Vec<_>>(), vec![(0, 2), (1, 2)]);
+    assert_eq!(lut.row_span(1, 1), Some((1, 2)));
+    assert_eq!(lut.row_span(1, 2), None);
+    let spans_off = HEADER_LEN + 2 * CAMERA_LEN + lut.total_pixels() * 2;
+    // A span that leaves out a mapped pixel: camera 0 row 1 as 2..3 hides pixel 1 (cell 4).
+    let mut b = bytes.clone();
+    b[spans_off + SPAN_LEN] = 2;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadSpan);
+    // A span past the row's end.
+    let mut b = bytes.clone();
+    b[spans_off + 4] = 4;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadSpan);
 }
 
 #[test]

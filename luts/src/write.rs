@@ -1,6 +1,6 @@
 //! Encoding LUT files on the host (feature `std`).
 
-use crate::{IndexWidth, CAMERA_LEN, CRC, HEADER_LEN, MAGIC, VERSION};
+use crate::{IndexWidth, CAMERA_LEN, CRC, HEADER_LEN, MAGIC, SPAN_LEN, VERSION};
 use std::fmt;
 
 /// Marks a pixel that views no map cell in [`CameraTable::cells`].
@@ -198,9 +198,11 @@ pub fn encode(
     spill.sort_unstable();
     let in_slots = mappings - spill.len() as u64;
 
+    let total_rows: u64 = cameras.iter().map(|c| c.height as u64).sum();
     let total = HEADER_LEN as u64
         + (cameras.len() * CAMERA_LEN) as u64
         + total_pixels * cw.bytes() as u64
+        + total_rows * SPAN_LEN as u64
         + cells as u64
         + (cells * ku * pw.bytes()) as u64
         + spill.len() as u64 * (cw.bytes() + pw.bytes()) as u64
@@ -234,6 +236,18 @@ pub fn encode(
     for cam in cameras {
         for &x in &cam.cells {
             put(&mut out, cw, if x == NO_CELL { cell_sentinel } else { x });
+        }
+    }
+    for cam in cameras {
+        for row in cam.cells.chunks_exact(cam.width as usize) {
+            let first = row.iter().position(|&x| x != NO_CELL);
+            let last = row.iter().rposition(|&x| x != NO_CELL);
+            let (start, end) = match (first, last) {
+                (Some(a), Some(b)) => (a as u32, b as u32 + 1),
+                _ => (0, 0),
+            };
+            out.extend_from_slice(&start.to_le_bytes());
+            out.extend_from_slice(&end.to_le_bytes());
         }
     }
     out.extend_from_slice(&coverage);

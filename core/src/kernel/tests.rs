@@ -40,6 +40,61 @@ fn run(lut: &Lut<'_>, live: &[Vec<u8>], bg: &[Vec<u8>], v: Variant) -> Vec<Cell>
     map.cells().collect()
 }
 
+/// Runs a decomposition with workers given the split points `cuts` of `0..n` (sorted, in
+/// range), one after another: the hazards are the same as on threads, only their timing is not.
+fn parts(n: u32, cuts: &[u32]) -> Vec<core::ops::Range<u32>> {
+    let mut points: Vec<u32> = cuts.iter().map(|&c| c % (n + 1)).collect();
+    points.push(0);
+    points.push(n);
+    points.sort_unstable();
+    points.windows(2).map(|w| w[0]..w[1]).collect()
+}
+
+fn run_parallel(
+    lut: &Lut<'_>,
+    live: &[Vec<u8>],
+    bg: &[Vec<u8>],
+    how: usize,
+    cuts: &[u32],
+) -> Vec<Cell> {
+    let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    let frames = FrameSet::new(lut, &l, &b).unwrap();
+    let new_map =
+        || OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+    let mut map = new_map();
+    begin(lut, &mut map).unwrap();
+    match how {
+        0 | 1 => {
+            let ranges = if how == 0 {
+                parts(lut.camera_count() as u32, cuts)
+            } else {
+                parts(lut.cameras().map(|c| c.height).max().unwrap(), cuts)
+            };
+            for r in ranges {
+                let mut mine = new_map();
+                begin(lut, &mut mine).unwrap();
+                if how == 0 {
+                    image_level(&frames, r.start as usize..r.end as usize, &mut mine).unwrap();
+                } else {
+                    pixel_level(&frames, r, &mut mine).unwrap();
+                }
+                merge(map.cells_mut(), mine.as_bytes());
+            }
+        }
+        _ => {
+            let cols = lut.cols() as usize;
+            let mut rest = map.cells_mut();
+            for r in parts(lut.rows(), cuts) {
+                let (mine, tail) = rest.split_at_mut(r.len() * cols);
+                map_level(&frames, r, mine);
+                rest = tail;
+            }
+        }
+    }
+    map.cells().collect()
+}
+
 #[derive(Debug, Clone)]
 struct Case {
     cols: u32,
@@ -51,10 +106,19 @@ struct Case {
 }
 
 fn case() -> impl Strategy<Value = Case> {
+    case_sized(1..9)
+}
+
+/// Images wider than the fast kernel's lanes, with masked spans at the row ends.
+fn wide_case() -> impl Strategy<Value = Case> {
+    case_sized(33..140)
+}
+
+fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
     (1u32..12, 1u32..12, 1usize..5, proptest::option::of(0u16..5)).prop_flat_map(
-        |(cols, rows, ncam, k)| {
+        move |(cols, rows, ncam, k)| {
             let cells = cols * rows;
-            let cam = (1u32..9, 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
+            let cam = (width.clone(), 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
                 let n = (w * h) as usize;
                 (
                     proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cells], n),
@@ -110,6 +174,80 @@ proptest! {
             prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {}", v.name());
         }
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(150))]
+    #[test]
+    fn wide_images_agree(c in wide_case()) {
+        let enc = encode(c.cols, c.rows, &c.tables, c.k).unwrap();
+        let lut = Lut::parse(&enc.bytes).unwrap();
+        let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
+        for v in Variant::ALL {
+            prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {}", v.name());
+        }
+    }
+
+    #[test]
+    fn decompositions_equal_sequential(
+        c in wide_case(),
+        how in 0usize..3,
+        cuts in proptest::collection::vec(any::<u32>(), 0..4),
+    ) {
+        let enc = encode(c.cols, c.rows, &c.tables, c.k).unwrap();
+        let lut = Lut::parse(&enc.bytes).unwrap();
+        let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
+        prop_assert_eq!(&run_parallel(&lut, &c.live, &c.bg, how, &cuts), &want, "decomposition {}", how);
+    }
+}
+
+#[test]
+fn decompositions_on_threads() {
+    // Two cameras of 64x6 over a 5x4 map: workers on real threads, then merged.
+    let tables: Vec<CameraTable> = (0..2)
+        .map(|c| CameraTable {
+            width: 64,
+            height: 6,
+            threshold: 20,
+            cells: (0..384u32).map(|p| (p * 7 + c) % 20).collect(),
+        })
+        .collect();
+    let bytes = encode(5, 4, &tables, None).unwrap().bytes;
+    let lut = Lut::parse(&bytes).unwrap();
+    let bg = vec![vec![100u8; 384]; 2];
+    let live: Vec<Vec<u8>> = (0..2)
+        .map(|c| {
+            (0..384u32)
+                .map(|p| if (p + c) % 5 == 0 { 100 } else { 200 })
+                .collect()
+        })
+        .collect();
+    let want = reference(20, &tables, &live, &bg);
+    let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    let frames = FrameSet::new(&lut, &l, &b).unwrap();
+    let mut a = OccupancyMap::new(5, 4, vec![0u8; 21]).unwrap();
+    let mut z = a.clone();
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            begin(&lut, &mut a).unwrap();
+            pixel_level(&frames, 0..3, &mut a).unwrap();
+        });
+        s.spawn(|| {
+            begin(&lut, &mut z).unwrap();
+            pixel_level(&frames, 3..6, &mut z).unwrap();
+        });
+    });
+    merge(a.cells_mut(), z.as_bytes());
+    assert_eq!(a.cells().collect::<Vec<_>>(), want);
+    let mut wrong = OccupancyMap::new(4, 5, vec![0u8; 21]).unwrap();
+    assert_eq!(
+        image_level(&frames, 0..2, &mut wrong).unwrap_err(),
+        FrameError::MapSize {
+            expected: (5, 4),
+            got: (4, 5)
+        }
+    );
 }
 
 fn small() -> (Vec<u8>, Vec<Vec<u8>>, Vec<Vec<u8>>) {

@@ -1,0 +1,277 @@
+//! The fast image-based kernel and the paper's parallel decompositions (sections 4.3-4.5).
+//!
+//! The hot loop is `span`: over the pixels of one image row that can view a cell (the row's
+//! span from the LUT; pixels outside it are never read), `LANES` pixels at a time, it computes
+//! "no difference" for all lanes at once (a loop the compiler vectorises), turns each lane into
+//! a cell index or the sentinel without a branch, and stores `Free` to each. Every store goes
+//! to `cells[index]` of a slice exactly `sentinel + 1` long, so the index is in range by
+//! construction (`Lut::parse` proved every entry `<= sentinel`) and is stored without a
+//! bounds check (the one `unsafe` of the kernel, checked in debug builds).
+//!
+//! Write hazards: in every decomposition workers only ever store `Free`, never clear it, so
+//! the order of their stores cannot matter. The image-level and pixel-level workers each write
+//! a map of their own (sharing one map makes two cores fight over every cache line they both
+//! write, which was measured to cost more than the work); [`merge`] then folds the workers'
+//! maps into one, free winning, which equals the sequential map. The map-level workers write
+//! disjoint rows of one map and need no merge.
+
+use super::{FrameError, FrameSet, FREE};
+use crate::luts::{IndexWidth, Lut};
+use crate::map::OccupancyMap;
+use core::ops::Range;
+
+/// Pixels processed per step of the hot loop.
+pub const LANES: usize = 32;
+
+/// Where the kernel stores free cells: a plain byte slice, or a map shared between workers.
+trait FreeStore {
+    /// Marks cell `index` free; `index` is at most the sentinel.
+    fn set_free(&mut self, index: u32);
+}
+
+/// Cells of one map frame, the sentinel included, for a single worker.
+///
+/// Invariant: `cells.len() == sentinel + 1` for the LUT of the frames it is used with, so every
+/// index `span` can produce (an `L_I` entry, which `Lut::parse` proved `<= sentinel`, or the
+/// sentinel itself) is in range.
+struct Plain<'a> {
+    cells: &'a mut [u8],
+}
+
+impl FreeStore for Plain<'_> {
+    #[inline(always)]
+    fn set_free(&mut self, index: u32) {
+        debug_assert!(
+            (index as usize) < self.cells.len(),
+            "cell {index} out of range"
+        );
+        // SAFETY: by the invariant of `Plain`, `index <= sentinel < cells.len()`. Debug builds
+        // check it above; the property tests of the kernel run every variant in debug builds
+        // over random LUTs (`variants_agree_with_reference`, `wide_images_agree`).
+        #[allow(unsafe_code)]
+        unsafe {
+            *self.cells.get_unchecked_mut(index as usize) = FREE;
+        }
+    }
+}
+
+/// Reads entry `k` of a little-endian index table chunk, or `or` past its end.
+trait Entry {
+    const BYTES: usize;
+    fn read(bytes: &[u8], k: usize, or: u32) -> u32;
+}
+
+struct U16;
+struct U32;
+
+impl Entry for U16 {
+    const BYTES: usize = 2;
+    #[inline(always)]
+    fn read(b: &[u8], k: usize, or: u32) -> u32 {
+        match b.get(2 * k..2 * k + 2) {
+            Some(&[x, y]) => u16::from_le_bytes([x, y]) as u32,
+            _ => or,
+        }
+    }
+}
+
+impl Entry for U32 {
+    const BYTES: usize = 4;
+    #[inline(always)]
+    fn read(b: &[u8], k: usize, or: u32) -> u32 {
+        match b.get(4 * k..4 * k + 4) {
+            Some(&[x, y, z, w]) => u32::from_le_bytes([x, y, z, w]),
+            _ => or,
+        }
+    }
+}
+
+/// The hot loop (paper, eq. 5 over one row span, section 4.1 with sentinel addressing): for
+/// every pixel with `|live - background| <= tau`, store `Free` to its cell.
+#[inline(always)]
+fn span<E: Entry, S: FreeStore>(
+    entries: &[u8],
+    live: &[u8],
+    bg: &[u8],
+    tau: u8,
+    sentinel: u32,
+    store: &mut S,
+) {
+    let mut target = [0u32; LANES];
+    let chunks = entries
+        .chunks_exact(LANES * E::BYTES)
+        .zip(live.chunks_exact(LANES).zip(bg.chunks_exact(LANES)));
+    let mut same = [0u8; LANES];
+    for (e, (l, b)) in chunks {
+        // Eq. 4 for all lanes at once: 0xff where the pixel shows no difference.
+        for ((s, &l), &b) in same.iter_mut().zip(l).zip(b) {
+            *s = if l.abs_diff(b) <= tau { 0xff } else { 0 };
+        }
+        // Each lane's cell, or the sentinel, selected by mask rather than by branch.
+        for (k, (t, &s)) in target.iter_mut().zip(&same).enumerate() {
+            let m = s as i8 as i32 as u32;
+            *t = (E::read(e, k, sentinel) & m) | (sentinel & !m);
+        }
+        for &t in &target {
+            store.set_free(t);
+        }
+    }
+    let done = live.len() / LANES * LANES;
+    let tail = live
+        .get(done..)
+        .unwrap_or(&[])
+        .iter()
+        .zip(bg.get(done..).unwrap_or(&[]));
+    for (k, (&l, &b)) in tail.enumerate() {
+        if l.abs_diff(b) <= tau {
+            store.set_free(E::read(entries, done + k, sentinel));
+        }
+    }
+}
+
+/// Runs [`span`] over rows `rows` of camera `c`, skipping each row's pixels outside its span.
+fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, store: &mut S) {
+    let lut: &Lut<'_> = frames.lut;
+    let (Some(cam), Some(table), Some(live), Some(bg)) = (
+        lut.camera(c),
+        lut.image_table(c),
+        frames.live.get(c),
+        frames.background.get(c),
+    ) else {
+        return;
+    };
+    let tau = frames.threshold(c);
+    let sentinel = lut.cell_sentinel();
+    let w = cam.width as usize;
+    let width = table.width();
+    let eb = width.bytes();
+    let rows = rows.start.min(cam.height)..rows.end.min(cam.height);
+    for (row, (start, end)) in lut
+        .row_spans(c)
+        .enumerate()
+        .skip(rows.start as usize)
+        .take(rows.len())
+    {
+        let (a, b) = (row * w + start as usize, row * w + end as usize);
+        let (Some(e), Some(l), Some(g)) = (
+            table.as_bytes().get(a * eb..b * eb),
+            live.get(a..b),
+            bg.get(a..b),
+        ) else {
+            continue;
+        };
+        match width {
+            IndexWidth::U16 => span::<U16, S>(e, l, g, tau, sentinel, store),
+            IndexWidth::U32 => span::<U32, S>(e, l, g, tau, sentinel, store),
+        }
+    }
+}
+
+/// The fast sequential kernel over every camera into the cells (sentinel included) of a map
+/// already reset for the frame.
+pub(super) fn image_fast(frames: &FrameSet<'_>, cells: &mut [u8]) {
+    let mut store = Plain { cells };
+    for c in 0..frames.lut.camera_count() {
+        camera_rows(frames, c, 0..u32::MAX, &mut store);
+    }
+}
+
+fn worker_cells<'m, S: AsRef<[u8]> + AsMut<[u8]>>(
+    frames: &FrameSet<'_>,
+    map: &'m mut OccupancyMap<S>,
+) -> Result<&'m mut [u8], FrameError> {
+    let lut = frames.lut;
+    if (map.cols(), map.rows()) != (lut.cols(), lut.rows()) {
+        return Err(FrameError::MapSize {
+            expected: (lut.cols(), lut.rows()),
+            got: (map.cols(), map.rows()),
+        });
+    }
+    Ok(map.storage_mut())
+}
+
+/// Image-level decomposition (paper, section 4.3): the fast kernel over cameras `cameras`
+/// only, into `map`, this worker's own map started with [`super::begin`]. The workers' maps,
+/// for camera ranges that together cover all cameras, [`merge`] into the map of
+/// [`super::compute`].
+pub fn image_level<S: AsRef<[u8]> + AsMut<[u8]>>(
+    frames: &FrameSet<'_>,
+    cameras: Range<usize>,
+    map: &mut OccupancyMap<S>,
+) -> Result<(), FrameError> {
+    let mut store = Plain {
+        cells: worker_cells(frames, map)?,
+    };
+    for c in cameras {
+        camera_rows(frames, c, 0..u32::MAX, &mut store);
+    }
+    Ok(())
+}
+
+/// Pixel-level decomposition (paper, section 4.4): the fast kernel over image rows `rows` of
+/// every camera, into this worker's own map started with [`super::begin`]. The workers' maps,
+/// for row ranges that together cover all rows, [`merge`] into the map of [`super::compute`].
+pub fn pixel_level<S: AsRef<[u8]> + AsMut<[u8]>>(
+    frames: &FrameSet<'_>,
+    rows: Range<u32>,
+    map: &mut OccupancyMap<S>,
+) -> Result<(), FrameError> {
+    let mut store = Plain {
+        cells: worker_cells(frames, map)?,
+    };
+    for c in 0..frames.lut.camera_count() {
+        camera_rows(frames, c, rows.clone(), &mut store);
+    }
+    Ok(())
+}
+
+/// Folds a worker's cells into `into`, cell by cell, free winning: with the states ordered
+/// `Free < Occupied < Unknown` this is the minimum, and since every worker's map started from
+/// the same frame ([`super::begin`]) a cell ends free exactly when some worker saw it free.
+/// `into` and `from` are the same rows of two maps ([`OccupancyMap::cells_mut`] and
+/// [`OccupancyMap::as_bytes`]); workers may merge disjoint row ranges in parallel.
+pub fn merge(into: &mut [u8], from: &[u8]) {
+    for (a, &b) in into.iter_mut().zip(from) {
+        *a = (*a).min(b);
+    }
+}
+
+/// Map-level decomposition (paper, section 4.5): the map-based algorithm over map rows
+/// `rows`, writing only `cells`, the bytes of those rows (`rows.len() * cols`, as split from
+/// [`crate::map::OccupancyMap::cells_mut`] after [`super::begin`]). No two workers write the
+/// same cell, so there are no write hazards.
+pub fn map_level(frames: &FrameSet<'_>, rows: Range<u32>, cells: &mut [u8]) {
+    let lut = frames.lut;
+    let cols = lut.cols() as usize;
+    let rows = rows.start.min(lut.rows())..rows.end.min(lut.rows());
+    let first = rows.start as usize * cols;
+    let last = rows.end as usize * cols;
+    let sentinel = lut.pixel_sentinel();
+    for (cell, out) in (first..last).zip(cells.iter_mut()) {
+        let Some(slots) = lut.map_slots(cell) else {
+            continue;
+        };
+        if slots
+            .iter()
+            .take_while(|&p| p != sentinel)
+            .any(|p| frames.pixel_sees_floor(p))
+        {
+            *out = FREE;
+        }
+    }
+    // The spill list is sorted by cell: skip to this range and stop after it.
+    for (cell, pixel) in lut.spill_entries() {
+        let cell = cell as usize;
+        if cell >= last {
+            break;
+        }
+        if cell < first {
+            continue;
+        }
+        if let Some(out) = cells.get_mut(cell - first) {
+            if *out != FREE && frames.pixel_sees_floor(pixel) {
+                *out = FREE;
+            }
+        }
+    }
+}
