@@ -129,7 +129,13 @@ fn span<E: Entry, S: FreeStore>(
     }
 }
 
-/// Runs [`span`] over rows `rows` of camera `c`, skipping each row's pixels outside its span.
+/// Runs `span` over rows `rows` of camera `c`, skipping the pixels outside the rows' spans.
+///
+/// Spans of consecutive rows closer than [`LANES`] pixels (in row-major order) are joined, and
+/// every run is widened to a whole number of lanes where the image allows. Pixels added this
+/// way are real pixels of the image: those outside any span hold the sentinel and store
+/// nowhere that matters, the others are simply processed twice, which cannot change a map in
+/// which free is only ever set. So the scalar tail runs at most once per camera.
 fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, store: &mut S) {
     let lut: &Lut<'_> = frames.lut;
     let (Some(cam), Some(table), Some(live), Some(bg)) = (
@@ -143,27 +149,48 @@ fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, 
     let tau = frames.threshold(c);
     let sentinel = lut.cell_sentinel();
     let w = cam.width as usize;
+    let total = live.len();
     let width = table.width();
     let eb = width.bytes();
+    let mut run = |a: usize, b: usize| {
+        let padded = (b - a).div_ceil(LANES) * LANES;
+        let b = (a + padded).min(total);
+        let a = b.saturating_sub(padded);
+        let (Some(e), Some(l), Some(g)) = (
+            table.as_bytes().get(a * eb..b * eb),
+            live.get(a..b),
+            bg.get(a..b),
+        ) else {
+            return;
+        };
+        match width {
+            IndexWidth::U16 => span::<U16, S>(e, l, g, tau, sentinel, store),
+            IndexWidth::U32 => span::<U32, S>(e, l, g, tau, sentinel, store),
+        }
+    };
     let rows = rows.start.min(cam.height)..rows.end.min(cam.height);
+    let mut current: Option<(usize, usize)> = None;
     for (row, (start, end)) in lut
         .row_spans(c)
         .enumerate()
         .skip(rows.start as usize)
         .take(rows.len())
     {
-        let (a, b) = (row * w + start as usize, row * w + end as usize);
-        let (Some(e), Some(l), Some(g)) = (
-            table.as_bytes().get(a * eb..b * eb),
-            live.get(a..b),
-            bg.get(a..b),
-        ) else {
+        if start >= end {
             continue;
-        };
-        match width {
-            IndexWidth::U16 => span::<U16, S>(e, l, g, tau, sentinel, store),
-            IndexWidth::U32 => span::<U32, S>(e, l, g, tau, sentinel, store),
         }
+        let (a, b) = (row * w + start as usize, row * w + end as usize);
+        current = match current {
+            Some((ca, cb)) if a <= cb + LANES => Some((ca, b)),
+            Some((ca, cb)) => {
+                run(ca, cb);
+                Some((a, b))
+            }
+            None => Some((a, b)),
+        };
+    }
+    if let Some((a, b)) = current {
+        run(a, b);
     }
 }
 
