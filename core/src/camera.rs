@@ -3,10 +3,16 @@
 //! [`CameraModel`] is the one interface every tool (LUT generation, rendering, calibration
 //! reports) goes through. [`TsaiCamera`] implements Tsai's model with the conventions of
 //! Willson's reference implementation (paper, section 3.1 for the forward steps, section 3.2
-//! for the five inverse steps). Units: world and sensor in millimetres, images in pixels, pixel
-//! `(i, j)` has its centre at image coordinates `(i as f64, j as f64)`.
+//! for the five inverse steps); [`BrownCamera`] the pinhole + Brown-Conrady model of OpenCV
+//! calibrations (module [`brown`]). [`Camera`] holds either and is what sites and tools store.
+//! Units: world and sensor in millimetres, images in pixels, pixel `(i, j)` has its centre at
+//! image coordinates `(i as f64, j as f64)`.
 
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
+
+pub mod brown;
+
+pub use brown::{rotation_from_rvec, rvec_from_rotation, BrownCamera, BrownParams};
 
 /// A ray in world coordinates: `origin + s * direction` for `s >= 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -416,6 +422,114 @@ impl CameraModel for TsaiCamera {
 
     fn centre(&self) -> Point3<f64> {
         self.centre
+    }
+}
+
+/// The parameters of either camera model, as calibration files store them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CameraParams {
+    /// Tsai's model (Willson's conventions).
+    Tsai(TsaiParams),
+    /// The pinhole + Brown-Conrady model (OpenCV's conventions).
+    Brown(BrownParams),
+}
+
+impl From<TsaiParams> for CameraParams {
+    fn from(p: TsaiParams) -> Self {
+        CameraParams::Tsai(p)
+    }
+}
+
+impl From<BrownParams> for CameraParams {
+    fn from(p: BrownParams) -> Self {
+        CameraParams::Brown(p)
+    }
+}
+
+/// A camera of either model behind the one [`CameraModel`] interface: what sites, LUT
+/// generation, rendering and calibration tools hold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Camera {
+    /// Tsai's model.
+    Tsai(TsaiCamera),
+    /// The pinhole + Brown-Conrady model.
+    Brown(BrownCamera),
+}
+
+impl Camera {
+    /// Checks a parameter set of either model and builds the camera.
+    pub fn new(params: CameraParams) -> Result<Camera, CameraError> {
+        match params {
+            CameraParams::Tsai(p) => TsaiCamera::new(p).map(Camera::Tsai),
+            CameraParams::Brown(p) => BrownCamera::new(p).map(Camera::Brown),
+        }
+    }
+
+    /// The parameters this camera was built from.
+    pub fn params(&self) -> CameraParams {
+        match self {
+            Camera::Tsai(c) => CameraParams::Tsai(*c.params()),
+            Camera::Brown(c) => CameraParams::Brown(*c.params()),
+        }
+    }
+
+    /// The rotation matrix `R` (world to camera).
+    pub fn rotation(&self) -> &Matrix3<f64> {
+        match self {
+            Camera::Tsai(c) => c.rotation(),
+            Camera::Brown(c) => c.rotation(),
+        }
+    }
+
+    /// World to camera coordinates (`R p + T`); the camera looks along its `+z`.
+    pub fn world_to_camera(&self, world: Point3<f64>) -> Vector3<f64> {
+        match self {
+            Camera::Tsai(c) => c.world_to_camera(world),
+            Camera::Brown(c) => c.world_to_camera(world),
+        }
+    }
+
+    /// The model's name: `"tsai"` or `"brown"` (the `model` key of native calibration files).
+    pub fn model_name(&self) -> &'static str {
+        match self {
+            Camera::Tsai(_) => "tsai",
+            Camera::Brown(_) => "brown",
+        }
+    }
+}
+
+impl From<TsaiCamera> for Camera {
+    fn from(c: TsaiCamera) -> Self {
+        Camera::Tsai(c)
+    }
+}
+
+impl From<BrownCamera> for Camera {
+    fn from(c: BrownCamera) -> Self {
+        Camera::Brown(c)
+    }
+}
+
+impl CameraModel for Camera {
+    fn project(&self, world: Point3<f64>) -> Option<Point2<f64>> {
+        match self {
+            Camera::Tsai(c) => c.project(world),
+            Camera::Brown(c) => c.project(world),
+        }
+    }
+
+    fn back_project(&self, pixel: Point2<f64>) -> Option<Ray> {
+        match self {
+            Camera::Tsai(c) => c.back_project(pixel),
+            Camera::Brown(c) => c.back_project(pixel),
+        }
+    }
+
+    fn centre(&self) -> Point3<f64> {
+        match self {
+            Camera::Tsai(c) => c.centre(),
+            Camera::Brown(c) => c.centre(),
+        }
     }
 }
 

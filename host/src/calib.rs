@@ -1,14 +1,19 @@
-//! Camera calibration files: reading and writing [`TsaiParams`].
+//! Camera calibration files: reading and writing [`CameraParams`] (Tsai or pinhole +
+//! Brown-Conrady).
 //!
 //! Two formats are supported, chosen by file extension in [`load_camera`]:
 //!
-//! * **Native TOML** (`.toml`): exactly the serde form of [`TsaiParams`], top-level keys
+//! * **Native TOML** (`.toml`). The key `model` names the camera model: `"tsai"` or `"brown"`.
+//!   A file without `model` is a Tsai file (the form of the first releases, e.g. the files of
+//!   `luts/demo/`). A Tsai file holds exactly the serde form of [`TsaiParams`]: top-level keys
 //!   `f kappa1 cx cy sx tx ty tz rx ry rz` and a `[sensor]` table `ncx nfx dx dy dpx dpy`.
-//!   [`write_toml`] puts a comment header above it stating the units and conventions:
+//!   [`write_toml`] writes `model` and puts a comment header above it stating the units and
+//!   conventions:
 //!
 //!   ```toml
 //!   # freespace camera calibration: Tsai's camera model, Willson's conventions.
 //!   # ...
+//!   model = "tsai"
 //!   f = 4.2
 //!   kappa1 = 0.006
 //!   cx = 381.0
@@ -30,6 +35,24 @@
 //!   dpy = 0.005
 //!   ```
 //!
+//!   A Brown file holds the serde form of [`BrownParams`] (OpenCV's conventions; `fx fy cx cy`
+//!   in pixels, `rvec` a Rodrigues vector in radians, `tvec` in mm):
+//!
+//!   ```toml
+//!   model = "brown"
+//!   fx = 535.9
+//!   fy = 535.9
+//!   cx = 342.3
+//!   cy = 235.6
+//!   k1 = -0.266
+//!   k2 = -0.0386
+//!   p1 = 0.00178
+//!   p2 = -0.000281
+//!   k3 = 0.238
+//!   rvec = [0.1687, 0.2757, 0.0135]
+//!   tvec = [-75.2, -109.0, 399.7]
+//!   ```
+//!
 //! * **Tsai XML** (`.xml`), the schema of the PETS 2009 and EPFL calibrations:
 //!
 //!   ```xml
@@ -48,13 +71,14 @@
 //! `cx, cy`; 1/mm² for `kappa1`; radians for the roll-pitch-yaw angles `rx, ry, rz`
 //! (`R = Rz(rz) Ry(ry) Rx(rx)`, world to camera `R p + T`). See [`freespace_core::camera`].
 //!
-//! Every reader validates the parameters with [`TsaiCamera::new`]. Every error is a
+//! Every reader validates the parameters with [`Camera::new`]. Every error is a
 //! [`CalibError`] whose `Display` is one line naming the file, the field and what was expected.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use freespace_core::camera::{CameraError, Sensor, TsaiCamera, TsaiParams};
+use freespace_core::camera::{BrownParams, Camera, CameraError, CameraParams, Sensor, TsaiParams};
+use serde::{Deserialize, Serialize};
 
 /// Why a calibration file could not be read or written. `Display` is a single line that starts
 /// with the file's path.
@@ -162,8 +186,17 @@ pub enum CalibError {
     Camera {
         /// The file.
         file: PathBuf,
-        /// What [`TsaiCamera::new`] rejected.
+        /// What [`Camera::new`] rejected.
         source: CameraError,
+    },
+    /// The calibration is of a model the operation cannot handle (e.g. a Brown camera
+    /// written as Tsai XML).
+    #[error("{}: {message}", .file.display())]
+    WrongModel {
+        /// The file.
+        file: PathBuf,
+        /// What was expected and found.
+        message: String,
     },
 }
 
@@ -186,10 +219,10 @@ pub struct TsaiXml {
 pub struct LoadedCamera {
     /// The camera's name: the XML `name` attribute, or the file stem for a TOML file.
     pub name: String,
-    /// The Tsai parameters.
-    pub params: TsaiParams,
+    /// The parameters, of either model.
+    pub params: CameraParams,
     /// The camera built from `params`.
-    pub camera: TsaiCamera,
+    pub camera: Camera,
     /// The image size `(width, height)` when the file states it (Tsai XML), `None` for TOML.
     pub image_size: Option<(u32, u32)>,
 }
@@ -212,10 +245,11 @@ pub fn load_camera(path: &Path) -> Result<LoadedCamera, CalibError> {
         }
         Some("xml") => {
             let xml = read_tsai_xml(path)?;
+            let params = CameraParams::Tsai(xml.params);
             Ok(LoadedCamera {
                 name: xml.name,
-                params: xml.params,
-                camera: validate(xml.params, path)?,
+                params,
+                camera: validate(params, path)?,
                 image_size: Some((xml.width, xml.height)),
             })
         }
@@ -227,39 +261,182 @@ pub fn load_camera(path: &Path) -> Result<LoadedCamera, CalibError> {
 }
 
 /// Reads and validates a native TOML calibration file.
-pub fn read_toml(path: &Path) -> Result<TsaiParams, CalibError> {
+pub fn read_toml(path: &Path) -> Result<CameraParams, CalibError> {
     parse_toml(&read_text(path)?, path)
 }
 
-/// Parses and validates the text of a native TOML calibration; `file` names it in errors.
-pub fn parse_toml(text: &str, file: &Path) -> Result<TsaiParams, CalibError> {
-    let params: TsaiParams = toml::from_str(text).map_err(|e| CalibError::Toml {
+/// Only the `model` key of a native file, to choose the model before reading the rest.
+#[derive(Deserialize)]
+struct ModelProbe {
+    model: Option<String>,
+}
+
+/// The native Tsai form: [`TsaiParams`] plus the optional `model = "tsai"`.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TsaiFile {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    model: Option<String>,
+    f: f64,
+    kappa1: f64,
+    cx: f64,
+    cy: f64,
+    sx: f64,
+    tx: f64,
+    ty: f64,
+    tz: f64,
+    rx: f64,
+    ry: f64,
+    rz: f64,
+    sensor: Sensor,
+}
+
+/// The native Brown form: `model = "brown"` plus [`BrownParams`].
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BrownFile {
+    model: String,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    k1: f64,
+    k2: f64,
+    p1: f64,
+    p2: f64,
+    k3: f64,
+    rvec: [f64; 3],
+    tvec: [f64; 3],
+}
+
+/// Parses and validates the text of a native TOML calibration of either model (chosen by the
+/// `model` key, Tsai when absent); `file` names it in errors.
+pub fn parse_toml(text: &str, file: &Path) -> Result<CameraParams, CalibError> {
+    let toml_err = |e: toml::de::Error| CalibError::Toml {
         file: file.to_path_buf(),
         message: toml_error_line(text, &e),
-    })?;
+    };
+    let probe: ModelProbe = toml::from_str(text).map_err(toml_err)?;
+    let params = match probe.model.as_deref() {
+        None | Some("tsai") => {
+            let t: TsaiFile = toml::from_str(text).map_err(toml_err)?;
+            CameraParams::Tsai(TsaiParams {
+                sensor: t.sensor,
+                f: t.f,
+                kappa1: t.kappa1,
+                cx: t.cx,
+                cy: t.cy,
+                sx: t.sx,
+                tx: t.tx,
+                ty: t.ty,
+                tz: t.tz,
+                rx: t.rx,
+                ry: t.ry,
+                rz: t.rz,
+            })
+        }
+        Some("brown") => {
+            let b: BrownFile = toml::from_str(text).map_err(toml_err)?;
+            CameraParams::Brown(BrownParams {
+                fx: b.fx,
+                fy: b.fy,
+                cx: b.cx,
+                cy: b.cy,
+                k1: b.k1,
+                k2: b.k2,
+                p1: b.p1,
+                p2: b.p2,
+                k3: b.k3,
+                rvec: b.rvec,
+                tvec: b.tvec,
+            })
+        }
+        Some(other) => {
+            let line = text
+                .lines()
+                .position(|l| l.trim_start().starts_with("model"))
+                .map_or_else(String::new, |i| format!("line {}: ", i + 1));
+            return Err(CalibError::Toml {
+                file: file.to_path_buf(),
+                message: format!(
+                    "{line}unknown camera model \"{other}\" (key \"model\"), expected \"tsai\" or \"brown\""
+                ),
+            });
+        }
+    };
     validate(params, file)?;
     Ok(params)
 }
 
-/// The native TOML text for `params`, with a comment header stating units and conventions.
-/// `name`, when given, is recorded in the header (the format itself has no name key).
-pub fn toml_string(params: &TsaiParams, name: Option<&str>) -> String {
+/// The native TOML text for `params`, with `model` and a comment header stating units and
+/// conventions. `name`, when given, is recorded in the header (the format has no name key).
+pub fn toml_string(params: &CameraParams, name: Option<&str>) -> String {
     let mut out = String::new();
-    out.push_str("# freespace camera calibration: Tsai's camera model, Willson's conventions.\n");
+    let header = match params {
+        CameraParams::Tsai(_) => {
+            "# freespace camera calibration: Tsai's camera model, Willson's conventions.\n"
+        }
+        CameraParams::Brown(_) => {
+            "# freespace camera calibration: pinhole + Brown-Conrady model, OpenCV's conventions.\n"
+        }
+    };
+    out.push_str(header);
     if let Some(name) = name {
         // Keep the header one comment line even if the name holds a line break.
         let name: String = name.chars().filter(|c| !c.is_control()).collect();
         let _ = writeln!(out, "# Camera: {name}");
     }
-    out.push_str(
-        "# Units: f, sensor spacings (dx dy dpx dpy) and translation (tx ty tz) in mm;\n\
-         # cx, cy in pixels; kappa1 in 1/mm^2; rx, ry, rz in radians.\n\
-         # World to camera: R p + T with R = Rz(rz) Ry(ry) Rx(rx) (roll-pitch-yaw).\n\
-         # Distortion from the distorted side: Xu = Xd (1 + kappa1 Rd^2), Yu likewise.\n\
-         # Image: Xf = sx Xd / dpx + cx, Yf = Yd / dpy + cy, with dpx = dx ncx / nfx.\n\n",
-    );
+    let body = match params {
+        CameraParams::Tsai(p) => {
+            out.push_str(
+                "# Units: f, sensor spacings (dx dy dpx dpy) and translation (tx ty tz) in mm;\n\
+                 # cx, cy in pixels; kappa1 in 1/mm^2; rx, ry, rz in radians.\n\
+                 # World to camera: R p + T with R = Rz(rz) Ry(ry) Rx(rx) (roll-pitch-yaw).\n\
+                 # Distortion from the distorted side: Xu = Xd (1 + kappa1 Rd^2), Yu likewise.\n\
+                 # Image: Xf = sx Xd / dpx + cx, Yf = Yd / dpy + cy, with dpx = dx ncx / nfx.\n\n",
+            );
+            toml::to_string(&TsaiFile {
+                model: Some("tsai".into()),
+                f: p.f,
+                kappa1: p.kappa1,
+                cx: p.cx,
+                cy: p.cy,
+                sx: p.sx,
+                tx: p.tx,
+                ty: p.ty,
+                tz: p.tz,
+                rx: p.rx,
+                ry: p.ry,
+                rz: p.rz,
+                sensor: p.sensor,
+            })
+        }
+        CameraParams::Brown(p) => {
+            out.push_str(
+                "# Units: fx, fy, cx, cy in pixels; k1 k2 p1 p2 k3 on normalised coordinates;\n\
+                 # rvec a Rodrigues vector (axis * angle, radians); tvec in mm.\n\
+                 # World to camera: R(rvec) p + tvec; x = X/Z, y = Y/Z, r^2 = x^2 + y^2,\n\
+                 # xd = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2), yd likewise;\n\
+                 # u = fx xd + cx, v = fy yd + cy.\n\n",
+            );
+            toml::to_string(&BrownFile {
+                model: "brown".into(),
+                fx: p.fx,
+                fy: p.fy,
+                cx: p.cx,
+                cy: p.cy,
+                k1: p.k1,
+                k2: p.k2,
+                p1: p.p1,
+                p2: p.p2,
+                k3: p.k3,
+                rvec: p.rvec,
+                tvec: p.tvec,
+            })
+        }
+    };
     // Serialising plain f64 fields cannot fail; fall back to a message rather than panic.
-    match toml::to_string(params) {
+    match body {
         Ok(body) => out.push_str(&body),
         Err(e) => {
             let _ = writeln!(out, "# serialisation failed: {e}");
@@ -269,7 +446,11 @@ pub fn toml_string(params: &TsaiParams, name: Option<&str>) -> String {
 }
 
 /// Writes `params` as a native TOML calibration file (see [`toml_string`]).
-pub fn write_toml(path: &Path, params: &TsaiParams, name: Option<&str>) -> Result<(), CalibError> {
+pub fn write_toml(
+    path: &Path,
+    params: &CameraParams,
+    name: Option<&str>,
+) -> Result<(), CalibError> {
     write_text(path, &toml_string(params, name))
 }
 
@@ -327,7 +508,7 @@ pub fn parse_tsai_xml(text: &str, file: &Path) -> Result<TsaiXml, CalibError> {
         ry: e("ry")?,
         rz: e("rz")?,
     };
-    validate(params, file)?;
+    validate(CameraParams::Tsai(params), file)?;
     let name = root
         .attribute("name")
         .map(str::to_string)
@@ -412,8 +593,8 @@ fn line_column(text: &str, at: usize) -> (usize, usize) {
     (line, column)
 }
 
-fn validate(params: TsaiParams, file: &Path) -> Result<TsaiCamera, CalibError> {
-    TsaiCamera::new(params).map_err(|source| CalibError::Camera {
+fn validate(params: CameraParams, file: &Path) -> Result<Camera, CalibError> {
+    Camera::new(params).map_err(|source| CalibError::Camera {
         file: file.to_path_buf(),
         source,
     })
@@ -561,7 +742,7 @@ impl XmlReader<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use freespace_core::camera::CameraModel;
+    use freespace_core::camera::{CameraModel, TsaiCamera};
 
     fn pets_dir() -> Option<PathBuf> {
         crate::shared::data_dir("pets2009-tsai-calib")
@@ -617,7 +798,7 @@ mod tests {
             let s = xml.params.sensor;
             assert!((s.dpx - s.dx * s.ncx / s.nfx).abs() < 1e-12, "{stem}");
             let loaded = load_camera(&path).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(loaded.params, xml.params);
+            assert_eq!(loaded.params, CameraParams::Tsai(xml.params));
             assert_eq!(loaded.image_size, Some((xml.width, xml.height)));
         }
     }
@@ -683,18 +864,21 @@ mod tests {
         for path in pets_files(&dir) {
             let xml = read_tsai_xml(&path).unwrap_or_else(|e| panic!("{e}"));
             let toml_path = tmp.path().join(format!("{}.toml", xml.name));
-            write_toml(&toml_path, &xml.params, Some(&xml.name)).expect("write toml");
+            write_toml(&toml_path, &xml.params.into(), Some(&xml.name)).expect("write toml");
             let text = std::fs::read_to_string(&toml_path).expect("read back");
             assert!(text.starts_with("# freespace camera calibration"));
             assert!(text.contains("radians") && text.contains("mm"));
             let loaded = load_camera(&toml_path).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(loaded.params, xml.params);
+            assert_eq!(loaded.params, CameraParams::Tsai(xml.params));
             assert_eq!(loaded.name, xml.name);
             assert_eq!(loaded.image_size, None);
             let xml_path = tmp.path().join(format!("{}.xml", xml.name));
+            let CameraParams::Tsai(params) = loaded.params else {
+                panic!("a Tsai file loads as Tsai");
+            };
             let again = TsaiXml {
                 name: loaded.name,
-                params: loaded.params,
+                params,
                 width: xml.width,
                 height: xml.height,
             };
@@ -706,15 +890,19 @@ mod tests {
 
     #[test]
     fn toml_form_is_the_serde_form() {
-        let params = example_01().params;
+        let params = CameraParams::Tsai(example_01().params);
         let text = toml_string(&params, None);
         let table: toml::Table = toml::from_str(&text).expect("valid toml");
         let mut keys: Vec<&str> = table.keys().map(String::as_str).collect();
         keys.sort_unstable();
         assert_eq!(
             keys,
-            ["cx", "cy", "f", "kappa1", "rx", "ry", "rz", "sensor", "sx", "tx", "ty", "tz"]
+            [
+                "cx", "cy", "f", "kappa1", "model", "rx", "ry", "rz", "sensor", "sx", "tx", "ty",
+                "tz"
+            ]
         );
+        assert_eq!(table["model"].as_str(), Some("tsai"));
         let sensor = table["sensor"].as_table().expect("[sensor] table");
         let mut skeys: Vec<&str> = sensor.keys().map(String::as_str).collect();
         skeys.sort_unstable();
@@ -722,6 +910,72 @@ mod tests {
         assert_eq!(
             parse_toml(&text, Path::new("x.toml")).expect("parses"),
             params
+        );
+    }
+
+    fn brown_example() -> BrownParams {
+        BrownParams {
+            fx: 535.915_733_961_632,
+            fy: 535.915_733_961_632,
+            cx: 342.283_154_733_083_73,
+            cy: 235.570_829_097_881_73,
+            k1: -0.266_372_609_096_606_8,
+            k2: -0.038_588_898_922_304_65,
+            p1: 0.001_783_194_704_285_296_4,
+            p2: -0.000_281_221_004_411_154_7,
+            k3: 0.238_391_530_808_784_86,
+            rvec: [0.168_666_730_977, 0.275_671_953_837, 0.013_463_666_678],
+            tvec: [-75.217_911_266_9, -108.959_439_26, 399.702_069_499],
+        }
+    }
+
+    #[test]
+    fn brown_toml_round_trip_is_exact() {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let params = CameraParams::Brown(brown_example());
+        let path = tmp.path().join("left.toml");
+        write_toml(&path, &params, Some("left")).expect("write");
+        let text = std::fs::read_to_string(&path).expect("read back");
+        assert!(text.contains("model = \"brown\""), "{text}");
+        let loaded = load_camera(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(loaded.params, params);
+        assert_eq!(loaded.camera.model_name(), "brown");
+        assert_eq!(loaded.camera.params(), params);
+        // The loaded camera is usable through the one interface.
+        let q = loaded
+            .camera
+            .project([50.0, 25.0, 0.0].into())
+            .expect("in view");
+        let p = loaded
+            .camera
+            .pixel_to_plane(q, 0.0)
+            .expect("sees the plane");
+        assert!((p - nalgebra::Point3::new(50.0, 25.0, 0.0)).norm() < 1e-6);
+    }
+
+    #[test]
+    fn model_key_errors() {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let d = tmp.path();
+        let good = toml_string(&CameraParams::Brown(brown_example()), None);
+        let msg = load_err(d, "m.toml", &good.replace("\"brown\"", "\"fisheye\""));
+        assert!(
+            msg.contains("unknown camera model \"fisheye\"") && msg.contains("line "),
+            "{msg}"
+        );
+        let msg = load_err(d, "k.toml", &good.replace("\nk2 = ", "\nkappa2 = "));
+        assert!(msg.contains("kappa2"), "{msg}");
+        let msg = load_err(d, "f.toml", &good.replace("\nfx = ", "\nfx = -3.0 #"));
+        assert!(
+            msg.ends_with("camera parameter `fx` must be greater than zero"),
+            "{msg}"
+        );
+        // A Tsai file without the model key (the first form) still loads.
+        let tsai = toml_string(&example_01().params.into(), None).replace("model = \"tsai\"\n", "");
+        let path = write(d, "old.toml", &tsai);
+        assert_eq!(
+            load_camera(&path).expect("loads").params,
+            CameraParams::Tsai(example_01().params)
         );
     }
 
@@ -863,7 +1117,7 @@ mod tests {
     fn toml_errors() {
         let tmp = tempfile::tempdir().expect("tempdir");
         let d = tmp.path();
-        let good = toml_string(&example_01().params, None);
+        let good = toml_string(&example_01().params.into(), None);
 
         let missing: String = good
             .lines()
@@ -880,7 +1134,7 @@ mod tests {
         let msg = load_err(d, "type.toml", &wrong_type);
         assert!(
             msg.contains(
-                "line 10, column 6 (key \"cx\"): invalid type: string \"abc\", expected f64"
+                "line 11, column 6 (key \"cx\"): invalid type: string \"abc\", expected f64"
             ),
             "{msg}"
         );
@@ -940,9 +1194,13 @@ mod tests {
         let path = write(d, "UP.XML", EXAMPLE_01);
         assert_eq!(load_camera(&path).expect("loads").name, "Example_01");
 
-        let msg = write_toml(&d.join("no/such/dir/x.toml"), &example_01().params, None)
-            .expect_err("cannot write")
-            .to_string();
+        let msg = write_toml(
+            &d.join("no/such/dir/x.toml"),
+            &example_01().params.into(),
+            None,
+        )
+        .expect_err("cannot write")
+        .to_string();
         assert!(msg.contains("cannot write the file"), "{msg}");
     }
 }

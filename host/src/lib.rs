@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod calib;
+pub mod calibrate;
 pub mod demo;
 pub mod frames;
 pub mod lutgen;

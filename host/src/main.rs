@@ -37,6 +37,11 @@ impl From<VariantArg> for Variant {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Calibrate a camera: Tsai's method from world <-> image points, or a checkerboard with
+    /// Zhang's method; `calibrate check` prints the calibration figures.
+    Calibrate(freespace_host::calibrate::cli::CalibrateArgs),
+    /// Convert an OpenCV (FileStorage XML/YAML) or Tsai XML calibration to the native TOML.
+    ImportCalib(freespace_host::calibrate::cli::ImportArgs),
     /// Generate the LUTs of a site (image->map L_I, map->image L_M, coverage) and print their
     /// figures; also writes a coverage picture (cameras per cell) beside the LUT.
     Lutgen {
@@ -126,6 +131,8 @@ fn bar(len: u64, msg: &str) -> ProgressBar {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Calibrate(a) => freespace_host::calibrate::cli::run_calibrate(a),
+        Command::ImportCalib(a) => freespace_host::calibrate::cli::run_import(a),
         Command::Lutgen { site, out, k } => cmd_lutgen(&site, out, k),
         Command::Map {
             site,

@@ -51,7 +51,7 @@
 
 use std::path::{Path, PathBuf};
 
-use freespace_core::camera::{TsaiCamera, TsaiParams};
+use freespace_core::camera::{Camera, CameraParams};
 use freespace_core::map::Grid;
 use serde::Deserialize;
 
@@ -81,10 +81,10 @@ pub struct Site {
 pub struct SiteCamera {
     /// The camera's name, unique within the site.
     pub name: String,
-    /// The Tsai parameters from the calibration file.
-    pub params: TsaiParams,
-    /// The camera built from `params`.
-    pub camera: TsaiCamera,
+    /// The camera parameters from the calibration file (either model).
+    pub params: CameraParams,
+    /// The camera built from `params` (Tsai or pinhole + Brown-Conrady).
+    pub camera: Camera,
     /// Image width in pixels.
     pub width: u32,
     /// Image height in pixels.
@@ -626,8 +626,11 @@ threshold = 0
         let c0 = &site.cameras[0];
         assert_eq!(c0.name, "cam0");
         assert_eq!((c0.width, c0.height, c0.threshold), (640, 480, 25));
-        assert_eq!(c0.params.f, 4.0);
-        assert_eq!(c0.camera.params(), &c0.params);
+        let CameraParams::Tsai(p0) = c0.params else {
+            panic!("Tsai calibration")
+        };
+        assert_eq!(p0.f, 4.0);
+        assert_eq!(c0.camera.params(), c0.params);
         assert!(matches!(&c0.mask, FloorMask::Polygons(p) if p.len() == 1 && p[0].len() == 4));
         // The polygon through pixel centres includes its boundary rows and columns.
         assert!(
@@ -638,7 +641,10 @@ threshold = 0
         assert_eq!(raster.iter().filter(|&&f| f).count(), 640 * 280);
 
         let c1 = &site.cameras[1];
-        assert_eq!(c1.params.kappa1, 5.1113043639e-03);
+        let CameraParams::Tsai(p1) = c1.params else {
+            panic!("Tsai calibration")
+        };
+        assert_eq!(p1.kappa1, 5.1113043639e-03);
         assert_eq!(c1.threshold, DEFAULT_THRESHOLD);
         assert!(c1.mask.contains(10, 300) && !c1.mask.contains(10, 299));
         assert!(!c1.mask.contains(768, 400), "outside the image");

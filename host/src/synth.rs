@@ -39,7 +39,7 @@
 //! four independent uniform variates (Irwin-Hall, scaled to unit variance; bounded at
 //! `±2·sqrt(3) ≈ ±3.46`), rounded and clamped to 0..=255.
 
-use freespace_core::camera::{CameraModel, Sensor, TsaiCamera, TsaiParams};
+use freespace_core::camera::{Camera, CameraModel, CameraParams, Sensor, TsaiParams};
 use freespace_core::map::Grid;
 use rayon::prelude::*;
 
@@ -399,7 +399,7 @@ fn cast_room(room: &Room, o: [f64; 3], d: [f64; 3]) -> (f64, Surface, u8) {
 /// room it meets, so that a frame only has to test the obstacles' boxes.
 #[derive(Debug, Clone)]
 pub struct CameraView {
-    camera: TsaiCamera,
+    camera: Camera,
     width: u32,
     height: u32,
     origin: [f64; 3],
@@ -452,7 +452,7 @@ impl CameraView {
     ///
     /// Only `scene.room` is used; obstacles, noise and seed are taken from the scene given to
     /// [`CameraView::render`].
-    pub fn new(camera: &TsaiCamera, width: u32, height: u32, scene: &Scene) -> CameraView {
+    pub fn new(camera: &Camera, width: u32, height: u32, scene: &Scene) -> CameraView {
         let c = camera.centre();
         let origin = [c.x, c.y, c.z];
         let rot = camera.rotation();
@@ -486,16 +486,26 @@ impl CameraView {
             })
             .collect();
         // The noise stream of this camera: a hash of its parameters and image size.
-        let p = camera.params();
-        let s = &p.sensor;
-        let noise_key = [
-            s.ncx, s.nfx, s.dx, s.dy, s.dpx, s.dpy, p.f, p.kappa1, p.cx, p.cy, p.sx, p.tx, p.ty,
-            p.tz, p.rx, p.ry, p.rz,
-        ]
-        .iter()
-        .fold(mix64(((width as u64) << 32) | height as u64), |h, v| {
-            mix64(h ^ v.to_bits())
-        });
+        let key_values: Vec<f64> = match camera.params() {
+            CameraParams::Tsai(p) => {
+                let s = &p.sensor;
+                vec![
+                    s.ncx, s.nfx, s.dx, s.dy, s.dpx, s.dpy, p.f, p.kappa1, p.cx, p.cy, p.sx, p.tx,
+                    p.ty, p.tz, p.rx, p.ry, p.rz,
+                ]
+            }
+            CameraParams::Brown(p) => {
+                let mut v = vec![p.fx, p.fy, p.cx, p.cy, p.k1, p.k2, p.p1, p.p2, p.k3];
+                v.extend(p.rvec);
+                v.extend(p.tvec);
+                v
+            }
+        };
+        let noise_key = key_values
+            .iter()
+            .fold(mix64(((width as u64) << 32) | height as u64), |h, v| {
+                mix64(h ^ v.to_bits())
+            });
         CameraView {
             camera: *camera,
             width,
@@ -517,7 +527,7 @@ impl CameraView {
     }
 
     /// The camera this view was cast for.
-    pub fn camera(&self) -> &TsaiCamera {
+    pub fn camera(&self) -> &Camera {
         &self.camera
     }
 
@@ -871,6 +881,7 @@ pub fn demo_grid() -> Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use freespace_core::camera::TsaiCamera;
     use std::path::PathBuf;
 
     fn demo_dir() -> PathBuf {
@@ -887,7 +898,12 @@ mod tests {
                 p.sensor = Sensor::square(width as f64, 0.0075 * s);
                 p.cx = (p.cx + 0.5) / s - 0.5;
                 p.cy = (p.cy + 0.5) / s - 0.5;
-                CameraView::new(&TsaiCamera::new(p).unwrap(), width, height, scene)
+                CameraView::new(
+                    &Camera::Tsai(TsaiCamera::new(p).unwrap()),
+                    width,
+                    height,
+                    scene,
+                )
             })
             .collect()
     }
@@ -1263,7 +1279,7 @@ mod tests {
             [0.0, 0.0, 0.0],
         );
         let cam = TsaiCamera::new(p).unwrap();
-        let view = CameraView::new(&cam, 200, 200, &scene);
+        let view = CameraView::new(&Camera::Tsai(cam), 200, 200, &scene);
         let r = view.render(&scene, 0);
         let mut hits = 0;
         for j in 0..200u32 {

@@ -1,0 +1,137 @@
+//! Camera calibration: Tsai's method from world <-> image correspondences (coplanar and
+//! non-coplanar, as in Willson's reference implementation), reports in the manner of Willson's
+//! tools, import of OpenCV calibrations, and checkerboard detection with Zhang's multi-view
+//! method for the pinhole + Brown-Conrady model.
+//!
+//! * [`points`]: Willson's point files (`xw yw zw Xf Yf` per line) and split world / image
+//!   files.
+//! * [`tsai`]: Tsai's two-stage method, then a Levenberg-Marquardt refinement ([`lm`]) of every
+//!   parameter.
+//! * [`report`]: error statistics (distorted and undistorted image plane, object space), the
+//!   parameter listing and the residual plot.
+//! * [`opencv`]: OpenCV `FileStorage` XML / YAML files to a [`BrownParams`] camera.
+//! * [`checkerboard`]: inner corners of a printed checkerboard, sub-pixel refined.
+//! * [`zhang`]: Zhang's method (homographies, closed-form intrinsics, then refinement of all
+//!   views with Brown-Conrady distortion).
+//! * [`check`]: the figures of issue 3 (accuracy on the reference sets, speed), printed by
+//!   `freespace calibrate check`.
+//! * [`cli`]: the `freespace calibrate` and `freespace import-calib` commands.
+//!
+//! Every failure is a [`CalibrateError`] whose `Display` is one line naming the file (and line)
+//! or the condition at fault.
+//!
+//! [`BrownParams`]: freespace_core::camera::BrownParams
+
+pub mod check;
+pub mod checkerboard;
+pub mod cli;
+pub mod lm;
+pub mod opencv;
+pub mod points;
+pub mod report;
+pub mod synthetic;
+pub mod tsai;
+pub mod zhang;
+
+use std::path::PathBuf;
+
+/// Why a calibration could not be made or a file not read.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    /// A file could not be read.
+    #[error("{}: cannot read the file: {source}", .file.display())]
+    Read {
+        /// The file.
+        file: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A file could not be written.
+    #[error("{}: cannot write the file: {message}", .file.display())]
+    Write {
+        /// The file.
+        file: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// A line or field of an input file is malformed (unparsable, NaN, wrong count).
+    #[error("{}:{line}: {message}", .file.display())]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A file is malformed in a way that has no single line (missing key, bad structure).
+    #[error("{}: {message}", .file.display())]
+    Format {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Fewer points than the method needs.
+    #[error("{method}: needs at least {needed} points, found {found}")]
+    TooFewPoints {
+        /// The method.
+        method: &'static str,
+        /// Points needed.
+        needed: usize,
+        /// Points given.
+        found: usize,
+    },
+    /// The data cannot determine the camera (collinear points, coplanar points given to the
+    /// non-coplanar method, a target parallel to the image plane, ...).
+    #[error("{method}: {reason}")]
+    Degenerate {
+        /// The method.
+        method: &'static str,
+        /// Why, and what to do.
+        reason: String,
+    },
+    /// The calibration produced an unusable camera.
+    #[error("{method}: the calibrated parameters do not make a camera: {reason}")]
+    Failed {
+        /// The method.
+        method: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// An image could not be decoded.
+    #[error("{}: cannot decode the image: {message}", .file.display())]
+    Image {
+        /// The image file.
+        file: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
+    /// Not enough checkerboard views were found.
+    #[error("checkerboard: {found} of {total} images show the {cols}x{rows} board, at least {needed} are needed")]
+    TooFewViews {
+        /// Views where the board was found.
+        found: usize,
+        /// Images given.
+        total: usize,
+        /// Inner corners per row.
+        cols: usize,
+        /// Inner corners per column.
+        rows: usize,
+        /// Views needed.
+        needed: usize,
+    },
+    /// A calibration file of the project could not be read or written.
+    #[error(transparent)]
+    Calib(#[from] crate::calib::CalibError),
+}
+
+/// One world <-> image correspondence: a world point (mm) and where it is seen (pixels,
+/// Willson's frame-buffer coordinates `Xf, Yf`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Correspondence {
+    /// World coordinates `xw, yw, zw`, mm.
+    pub world: [f64; 3],
+    /// Image coordinates `Xf, Yf`, pixels.
+    pub image: [f64; 2],
+}
