@@ -38,4 +38,44 @@ step "no_std crates build for $TARGET"
 cargo build -p freespace-luts -p freespace-core --target "$TARGET"
 cargo clippy -p freespace-luts -p freespace-core --target "$TARGET" -- -D warnings
 
+# ---- firmware (issue 5): the Cortex-M4F binary in QEMU against the host ----
+# Needs qemu-system-arm (Debian package) and defmt-print (cargo install, about 1.5 minutes
+# to build once); both are installed only when missing.
+if ! command -v qemu-system-arm >/dev/null 2>&1; then
+    step "installing qemu-system-arm"
+    SUDO=""
+    if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq qemu-system-arm >/dev/null
+fi
+if ! command -v defmt-print >/dev/null 2>&1; then
+    step "installing defmt-print (decodes the firmware's defmt log)"
+    cargo install --locked defmt-print
+fi
+
+step "firmware data: small-node LUT, backgrounds, replay, expected map frames"
+cargo run -q -p freespace-host -- export-firmware firmware/data
+
+step "firmware: fmt, clippy ($TARGET), build"
+(cd firmware && cargo fmt --check && cargo clippy --release --all-targets -- -D warnings \
+    && cargo build --release)
+
+step "firmware in QEMU (mps2-an386): replay the session, send map frames"
+(cd firmware && cargo run --release)
+step "device map frames against the host's, byte for byte"
+cargo run -q -p freespace-host -- check-frames firmware/data/expected.bin firmware/data/device.bin
+
+step "firmware in QEMU: a bad LUT is a logged error and a non-zero exit"
+if (cd firmware && cargo run --release -- truncate-lut); then
+    echo "error: the firmware accepted a truncated LUT" >&2
+    exit 1
+fi
+
+step "core unit tests on the target (defmt-test in QEMU)"
+(cd firmware && cargo test --release)
+
+step "firmware budget (flash, static RAM, bytes per camera, inner loop)"
+cargo run -q -p freespace-host -- budget \
+    firmware/target/thumbv7em-none-eabihf/release/freespace-firmware --data firmware/data
+
 step "all checks passed"

@@ -15,7 +15,14 @@
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod capture;
+pub mod evidence;
 pub mod kernel;
 pub mod map;
+pub mod stream;
+pub mod wire;
+
+#[cfg(test)]
+mod testcase;
 
 pub use freespace_luts as luts;

@@ -4,9 +4,11 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod budget;
 pub mod calib;
 pub mod calibrate;
 pub mod demo;
+pub mod firmware_data;
 pub mod frames;
 pub mod lutgen;
 pub mod picture;

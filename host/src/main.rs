@@ -37,6 +37,14 @@ impl From<VariantArg> for Variant {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Write the firmware's data (small-node LUT, backgrounds, a replayed capture session and
+    /// the map frames the device must send for it) into DIR (see `firmware/README.md`).
+    ExportFirmware(freespace_host::firmware_data::ExportArgs),
+    /// Compare the device's map frames with the host's, byte for byte (decodes both streams).
+    CheckFrames(freespace_host::firmware_data::CheckArgs),
+    /// Print the firmware's flash and static RAM from its ELF, the LUT and background bytes
+    /// per camera, and the inner loop's instructions per pixel from the disassembly.
+    Budget(freespace_host::budget::BudgetArgs),
     /// Calibrate a camera: Tsai's method from world <-> image points, or a checkerboard with
     /// Zhang's method; `calibrate check` prints the calibration figures.
     Calibrate(freespace_host::calibrate::cli::CalibrateArgs),
@@ -131,6 +139,9 @@ fn bar(len: u64, msg: &str) -> ProgressBar {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::ExportFirmware(a) => freespace_host::firmware_data::run_export(&a),
+        Command::CheckFrames(a) => freespace_host::firmware_data::run_check(&a),
+        Command::Budget(a) => freespace_host::budget::run(&a),
         Command::Calibrate(a) => freespace_host::calibrate::cli::run_calibrate(a),
         Command::ImportCalib(a) => freespace_host::calibrate::cli::run_import(a),
         Command::Lutgen { site, out, k } => cmd_lutgen(&site, out, k),

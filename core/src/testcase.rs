@@ -1,0 +1,114 @@
+//! Random sites for the tests of the streaming kernel, evidence and wire format: LUTs with
+//! cameras of random sizes, masked pixels, backgrounds and live images.
+
+use crate::kernel::{compute, FrameSet, Variant};
+use crate::luts::{encode, CameraTable, Lut, NO_CELL};
+use crate::map::{Cell, OccupancyMap};
+use proptest::prelude::*;
+use std::vec::Vec;
+
+/// One random site and frame.
+#[derive(Debug, Clone)]
+pub struct Case {
+    pub cols: u32,
+    pub rows: u32,
+    pub tables: Vec<CameraTable>,
+    pub live: Vec<Vec<u8>>,
+    pub bg: Vec<Vec<u8>>,
+}
+
+impl Case {
+    pub fn lut_bytes(&self) -> Vec<u8> {
+        encode(self.cols, self.rows, &self.tables, None)
+            .unwrap()
+            .bytes
+    }
+
+    pub fn cells(&self) -> usize {
+        (self.cols * self.rows) as usize
+    }
+
+    /// The frame-based kernel's map of the whole frame.
+    pub fn frame_map(&self, lut: &Lut<'_>) -> Vec<u8> {
+        let l: Vec<&[u8]> = self.live.iter().map(|x| x.as_slice()).collect();
+        let b: Vec<&[u8]> = self.bg.iter().map(|x| x.as_slice()).collect();
+        let frames = FrameSet::new(lut, &l, &b).unwrap();
+        let mut map =
+            OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; self.cells() + 1]).unwrap();
+        compute(&frames, Variant::ImageSentinel, &mut map).unwrap();
+        map.as_bytes().to_vec()
+    }
+
+    /// Equation 5 written out over the pixels of the delivered lines only.
+    pub fn reference(&self, delivered: impl Fn(usize, usize) -> bool) -> Vec<u8> {
+        let cells = self.cells();
+        let mut seen = vec![false; cells];
+        let mut free = vec![false; cells];
+        for (c, t) in self.tables.iter().enumerate() {
+            for (p, &cell) in t.cells.iter().enumerate() {
+                if cell == NO_CELL || !delivered(c, p / t.width as usize) {
+                    continue;
+                }
+                seen[cell as usize] = true;
+                if self.live[c][p].abs_diff(self.bg[c][p]) <= t.threshold {
+                    free[cell as usize] = true;
+                }
+            }
+        }
+        (0..cells)
+            .map(|i| match (seen[i], free[i]) {
+                (false, _) => Cell::Unknown as u8,
+                (true, true) => Cell::Free as u8,
+                (true, false) => Cell::Occupied as u8,
+            })
+            .collect()
+    }
+}
+
+pub fn case() -> impl Strategy<Value = Case> {
+    (1u32..12, 1u32..12, 1usize..5).prop_flat_map(|(cols, rows, ncam)| {
+        let cells = cols * rows;
+        let cam = (1u32..10, 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
+            let n = (w * h) as usize;
+            (
+                proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cells], n),
+                proptest::collection::vec(any::<u8>(), n),
+                proptest::collection::vec(-80i16..80, n),
+            )
+                .prop_map(move |(cells, bg, delta)| {
+                    let live: Vec<u8> = bg
+                        .iter()
+                        .zip(&delta)
+                        .map(|(&b, &d)| (b as i16 + d).clamp(0, 255) as u8)
+                        .collect();
+                    (
+                        CameraTable {
+                            width: w,
+                            height: h,
+                            threshold: tau,
+                            cells,
+                        },
+                        bg,
+                        live,
+                    )
+                })
+        });
+        proptest::collection::vec(cam, ncam).prop_map(move |cams| {
+            let mut tables = Vec::new();
+            let mut bg = Vec::new();
+            let mut live = Vec::new();
+            for (t, b, l) in cams {
+                tables.push(t);
+                bg.push(b);
+                live.push(l);
+            }
+            Case {
+                cols,
+                rows,
+                tables,
+                live,
+                bg,
+            }
+        })
+    })
+}

@@ -1,0 +1,644 @@
+//! The map-frame wire format: how a device sends an occupancy map over a serial link.
+//!
+//! The paper's output is the map of each frame (section 3); this is its byte form for a UART
+//! or any byte stream. One frame is, before framing:
+//!
+//! | bytes | field |
+//! |---|---|
+//! | 2 | magic `b"FM"` |
+//! | 1 | format version, [`VERSION`] |
+//! | 6..=31 | header, postcard: site id `u32`, sequence number `u32`, timestamp µs `u64`, columns `u32`, rows `u32`, encoding `u8` (varints) |
+//! | ... | payload: the cells in row-major order, [`Encoding::Packed`] or [`Encoding::RunLength`] |
+//! | 4 | CRC-32/ISO-HDLC of every byte before it, little-endian |
+//!
+//! The whole is COBS-encoded (no zero byte inside) and closed by one `0x00` delimiter, so a
+//! receiver that joins mid-stream or loses bytes resynchronises at the next zero
+//! ([`Deframer`]). The encoder picks run-length encoding when it is shorter than bit packing.
+//!
+//! - **Packed**: 2 bits per cell (the [`Cell`] value), four cells per byte, cell `i` in bits
+//!   `2 (i % 4)` of byte `i / 4`; unused bits of the last byte are zero.
+//! - **RunLength**: runs of equal cells, each a byte `state | n << 2` (`state` the [`Cell`]
+//!   value, `n` in 0..=63): `n < 63` is a run of `n + 1` cells, `n = 63` is followed by a
+//!   LEB128 varint `v` for a run of `64 + v` cells. The runs cover exactly `cols * rows` cells.
+//!
+//! Decoding checks, in order: COBS, length, magic ([`WireError::Foreign`]), CRC, version,
+//! header, and the whole payload; a [`MapFrame`] that parsed cannot fail afterwards except
+//! against a map of another size. Nothing here allocates or panics.
+
+use crate::map::{Cell, OccupancyMap};
+use serde::{Deserialize, Serialize};
+
+/// The magic bytes that open every map frame.
+pub const MAGIC: [u8; 2] = *b"FM";
+/// The wire format version this crate writes and reads.
+pub const VERSION: u8 = 1;
+/// The CRC over a frame: CRC-32/ISO-HDLC, as in the LUT format.
+pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+/// The longest postcard header (every varint at its widest).
+pub const MAX_HEADER_LEN: usize = 5 + 5 + 10 + 5 + 5 + 1;
+const PREFIX_LEN: usize = MAGIC.len() + 1;
+const CRC_LEN: usize = 4;
+const MIN_FRAME_LEN: usize = PREFIX_LEN + 6 + CRC_LEN;
+
+/// How the cells of a frame are encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Encoding {
+    /// Two bits per cell.
+    Packed = 0,
+    /// Runs of equal cells.
+    RunLength = 1,
+}
+
+/// What a sender says about a map besides its cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FrameMeta {
+    /// Which site (LUT) the map belongs to; the firmware sends the LUT's CRC-32.
+    pub site_id: u32,
+    /// Frame sequence number from the capture interface.
+    pub seq: u32,
+    /// Capture time of the frame, microseconds since the capture started.
+    pub timestamp_us: u64,
+}
+
+/// The decoded header of a map frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FrameHeader {
+    /// Site id, sequence number and timestamp.
+    pub meta: FrameMeta,
+    /// Map columns.
+    pub cols: u32,
+    /// Map rows.
+    pub rows: u32,
+    /// Encoding of the payload.
+    pub encoding: Encoding,
+}
+
+#[derive(Serialize, Deserialize)]
+struct HeaderRepr {
+    site_id: u32,
+    seq: u32,
+    timestamp_us: u64,
+    cols: u32,
+    rows: u32,
+    encoding: u8,
+}
+
+/// Why a map frame cannot be encoded or decoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum WireError {
+    /// The output buffer is too small for the frame.
+    BufferTooSmall {
+        /// Bytes needed at most.
+        needed: usize,
+        /// Bytes given.
+        got: usize,
+    },
+    /// The COBS framing is broken (a block runs past the frame's end).
+    Cobs,
+    /// Fewer bytes than the smallest frame.
+    Truncated,
+    /// The frame does not start with [`MAGIC`]: another protocol, or a damaged start.
+    Foreign,
+    /// The CRC does not match: the frame is corrupted.
+    Crc {
+        /// CRC in the frame.
+        stored: u32,
+        /// CRC of the bytes received.
+        computed: u32,
+    },
+    /// A format version this build does not read.
+    UnsupportedVersion(u8),
+    /// The header does not decode, or names an unknown encoding or an empty map.
+    Header,
+    /// The payload does not decode to exactly `cols * rows` valid cells.
+    Payload,
+    /// A decoded map does not fit the map it is written into.
+    MapSize {
+        /// `(cols, rows)` of the frame.
+        frame: (u32, u32),
+        /// `(cols, rows)` of the map.
+        map: (u32, u32),
+    },
+    /// The [`Deframer`]'s buffer overflowed; the bytes up to the next delimiter were dropped.
+    Overflow,
+}
+
+impl core::fmt::Display for WireError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            WireError::BufferTooSmall { needed, got } => {
+                write!(
+                    f,
+                    "map frame needs up to {needed} bytes, the buffer has {got}"
+                )
+            }
+            WireError::Cobs => write!(f, "map frame: broken COBS framing"),
+            WireError::Truncated => write!(f, "map frame truncated"),
+            WireError::Foreign => write!(f, "not a map frame (bad magic)"),
+            WireError::Crc { stored, computed } => write!(
+                f,
+                "map frame CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
+            ),
+            WireError::UnsupportedVersion(v) => write!(
+                f,
+                "map frame version {v} is not supported (this build reads {VERSION})"
+            ),
+            WireError::Header => write!(f, "map frame header does not decode"),
+            WireError::Payload => write!(f, "map frame cells do not decode"),
+            WireError::MapSize { frame, map } => write!(
+                f,
+                "map frame is {}x{} cells, the map {}x{}",
+                frame.0, frame.1, map.0, map.1
+            ),
+            WireError::Overflow => write!(f, "map frame longer than the receive buffer"),
+        }
+    }
+}
+
+impl core::error::Error for WireError {}
+
+/// Payload bytes of the packed encoding for `cells` cells.
+pub const fn packed_len(cells: usize) -> usize {
+    cells.div_ceil(4)
+}
+
+/// The longest frame before COBS for `cells` cells (the encoder never exceeds packing).
+pub const fn max_raw_len(cells: usize) -> usize {
+    PREFIX_LEN + MAX_HEADER_LEN + packed_len(cells) + CRC_LEN
+}
+
+const fn cobs_overhead(raw: usize) -> usize {
+    1 + raw / 254
+}
+
+/// The buffer size [`encode_frame`] needs for a map of `cells` cells: the longest frame, its
+/// COBS overhead and the delimiter.
+pub const fn max_frame_len(cells: usize) -> usize {
+    let raw = max_raw_len(cells);
+    raw + cobs_overhead(raw) + 1
+}
+
+/// A bounded writer over a byte slice.
+struct Cursor<'a> {
+    buf: &'a mut [u8],
+    pos: usize,
+}
+
+impl Cursor<'_> {
+    fn put(&mut self, b: u8) -> Result<(), ()> {
+        let slot = self.buf.get_mut(self.pos).ok_or(())?;
+        *slot = b;
+        self.pos += 1;
+        Ok(())
+    }
+
+    fn put_all(&mut self, bytes: &[u8]) -> Result<(), ()> {
+        bytes.iter().try_for_each(|&b| self.put(b))
+    }
+}
+
+fn varint_len(mut v: usize) -> usize {
+    let mut n = 1;
+    while v >= 0x80 {
+        v >>= 7;
+        n += 1;
+    }
+    n
+}
+
+fn put_varint(out: &mut Cursor<'_>, mut v: usize) -> Result<(), ()> {
+    while v >= 0x80 {
+        out.put((v as u8 & 0x7f) | 0x80)?;
+        v >>= 7;
+    }
+    out.put(v as u8)
+}
+
+/// Runs of equal cells, in order.
+fn runs(cells: &[u8]) -> impl Iterator<Item = (u8, usize)> + '_ {
+    let mut i = 0;
+    core::iter::from_fn(move || {
+        let first = Cell::from_byte(*cells.get(i)?) as u8;
+        let len = cells
+            .get(i..)?
+            .iter()
+            .take_while(|&&c| Cell::from_byte(c) as u8 == first)
+            .count();
+        i += len;
+        Some((first, len))
+    })
+}
+
+fn run_len_bytes(len: usize) -> usize {
+    if len < 64 {
+        1
+    } else {
+        1 + varint_len(len - 64)
+    }
+}
+
+/// Payload bytes of the run-length encoding of `cells` (values of [`Cell`] as bytes).
+pub fn run_length_len(cells: &[u8]) -> usize {
+    runs(cells).map(|(_, len)| run_len_bytes(len)).sum()
+}
+
+fn put_payload(out: &mut Cursor<'_>, cells: &[u8], encoding: Encoding) -> Result<(), ()> {
+    match encoding {
+        Encoding::Packed => {
+            for chunk in cells.chunks(4) {
+                let mut b = 0u8;
+                for (k, &c) in chunk.iter().enumerate() {
+                    b |= (Cell::from_byte(c) as u8) << (2 * k);
+                }
+                out.put(b)?;
+            }
+        }
+        Encoding::RunLength => {
+            for (state, len) in runs(cells) {
+                if len < 64 {
+                    out.put(state | ((len - 1) as u8) << 2)?;
+                } else {
+                    out.put(state | 63 << 2)?;
+                    put_varint(out, len - 64)?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Encodes `map` with `meta` as one complete frame (COBS, trailing `0x00`) into `out`, which
+/// must hold [`max_frame_len`] bytes; returns the frame's length. Run-length encoding is
+/// chosen when shorter than packing.
+pub fn encode_frame<S: AsRef<[u8]> + AsMut<[u8]>>(
+    meta: &FrameMeta,
+    map: &OccupancyMap<S>,
+    out: &mut [u8],
+) -> Result<usize, WireError> {
+    let cells = map.as_bytes();
+    let needed = max_frame_len(cells.len());
+    if out.len() < needed {
+        return Err(WireError::BufferTooSmall {
+            needed,
+            got: out.len(),
+        });
+    }
+    let encoding = if run_length_len(cells) < packed_len(cells.len()) {
+        Encoding::RunLength
+    } else {
+        Encoding::Packed
+    };
+    let header = HeaderRepr {
+        site_id: meta.site_id,
+        seq: meta.seq,
+        timestamp_us: meta.timestamp_us,
+        cols: map.cols(),
+        rows: map.rows(),
+        encoding: encoding as u8,
+    };
+    let too_small = WireError::BufferTooSmall {
+        needed,
+        got: out.len(),
+    };
+    // The raw frame goes after room for the COBS overhead, then is COBS-encoded forwards in
+    // place: the write position never passes the read position.
+    let off = cobs_overhead(max_raw_len(cells.len()));
+    let raw_len = {
+        let raw = out.get_mut(off..).ok_or(too_small)?;
+        let mut cur = Cursor { buf: raw, pos: 0 };
+        cur.put_all(&MAGIC).map_err(|_| too_small)?;
+        cur.put(VERSION).map_err(|_| too_small)?;
+        let pos = cur.pos;
+        let rest = cur.buf.get_mut(pos..).ok_or(too_small)?;
+        let used = postcard::to_slice(&header, rest)
+            .map_err(|_| too_small)?
+            .len();
+        cur.pos += used;
+        put_payload(&mut cur, cells, encoding).map_err(|_| too_small)?;
+        let crc = CRC.checksum(cur.buf.get(..cur.pos).ok_or(too_small)?);
+        cur.put_all(&crc.to_le_bytes()).map_err(|_| too_small)?;
+        cur.pos
+    };
+    let n = cobs_encode_in_place(out, off, raw_len).ok_or(too_small)?;
+    let delim = out.get_mut(n).ok_or(too_small)?;
+    *delim = 0;
+    Ok(n + 1)
+}
+
+/// COBS-encodes `buf[off..off + len]` into `buf[0..]`; returns the encoded length. Needs
+/// `off >= 1 + len / 254`.
+fn cobs_encode_in_place(buf: &mut [u8], off: usize, len: usize) -> Option<usize> {
+    let mut code_pos = 0;
+    let mut w = 1;
+    let mut code = 1u8;
+    for i in off..off + len {
+        let b = *buf.get(i)?;
+        if b == 0 {
+            *buf.get_mut(code_pos)? = code;
+            code_pos = w;
+            w += 1;
+            code = 1;
+        } else {
+            *buf.get_mut(w)? = b;
+            w += 1;
+            code += 1;
+            if code == 0xff {
+                *buf.get_mut(code_pos)? = code;
+                code_pos = w;
+                w += 1;
+                code = 1;
+            }
+        }
+    }
+    *buf.get_mut(code_pos)? = code;
+    Some(w)
+}
+
+/// COBS-decodes `buf` (no delimiter) in place; returns the decoded length.
+fn cobs_decode_in_place(buf: &mut [u8]) -> Result<usize, WireError> {
+    let mut r = 0;
+    let mut w = 0;
+    let n = buf.len();
+    while r < n {
+        let code = *buf.get(r).ok_or(WireError::Cobs)? as usize;
+        if code == 0 || r + code > n {
+            return Err(WireError::Cobs);
+        }
+        r += 1;
+        for _ in 1..code {
+            let b = *buf.get(r).ok_or(WireError::Cobs)?;
+            if b == 0 {
+                return Err(WireError::Cobs);
+            }
+            *buf.get_mut(w).ok_or(WireError::Cobs)? = b;
+            w += 1;
+            r += 1;
+        }
+        if code != 0xff && r < n {
+            *buf.get_mut(w).ok_or(WireError::Cobs)? = 0;
+            w += 1;
+        }
+    }
+    Ok(w)
+}
+
+/// A checked view of one decoded map frame. Built by [`MapFrame::decode`]; every cell of the
+/// payload was validated, so [`MapFrame::cells`] and [`MapFrame::write_map`] cannot fail on
+/// the content.
+#[derive(Debug, Clone, Copy)]
+pub struct MapFrame<'a> {
+    header: FrameHeader,
+    payload: &'a [u8],
+}
+
+impl<'a> MapFrame<'a> {
+    /// Decodes one frame in place: `frame` holds the COBS bytes between two delimiters
+    /// (without them). Checks COBS, length, magic, CRC, version, header and payload.
+    pub fn decode(frame: &'a mut [u8]) -> Result<MapFrame<'a>, WireError> {
+        let n = cobs_decode_in_place(frame)?;
+        let raw: &'a [u8] = frame.get(..n).ok_or(WireError::Cobs)?;
+        if raw.len() < MIN_FRAME_LEN {
+            return Err(WireError::Truncated);
+        }
+        if raw.get(..MAGIC.len()) != Some(&MAGIC[..]) {
+            return Err(WireError::Foreign);
+        }
+        let (body, crc) = raw.split_at(raw.len() - CRC_LEN);
+        let stored = match *crc {
+            [a, b, c, d] => u32::from_le_bytes([a, b, c, d]),
+            _ => return Err(WireError::Truncated),
+        };
+        let computed = CRC.checksum(body);
+        if stored != computed {
+            return Err(WireError::Crc { stored, computed });
+        }
+        let version = body.get(MAGIC.len()).copied().unwrap_or(0);
+        if version != VERSION {
+            return Err(WireError::UnsupportedVersion(version));
+        }
+        let rest = body.get(PREFIX_LEN..).ok_or(WireError::Truncated)?;
+        let (h, payload) =
+            postcard::take_from_bytes::<HeaderRepr>(rest).map_err(|_| WireError::Header)?;
+        let encoding = match h.encoding {
+            0 => Encoding::Packed,
+            1 => Encoding::RunLength,
+            _ => return Err(WireError::Header),
+        };
+        let cells = h.cols as u64 * h.rows as u64;
+        if cells == 0 || cells > u32::MAX as u64 {
+            return Err(WireError::Header);
+        }
+        let frame = MapFrame {
+            header: FrameHeader {
+                meta: FrameMeta {
+                    site_id: h.site_id,
+                    seq: h.seq,
+                    timestamp_us: h.timestamp_us,
+                },
+                cols: h.cols,
+                rows: h.rows,
+                encoding,
+            },
+            payload,
+        };
+        frame.check_payload()?;
+        Ok(frame)
+    }
+
+    /// The header.
+    pub fn header(&self) -> &FrameHeader {
+        &self.header
+    }
+
+    /// Number of cells, `cols * rows`.
+    pub fn cell_count(&self) -> usize {
+        self.header.cols as usize * self.header.rows as usize
+    }
+
+    /// The encoded payload bytes.
+    pub fn payload(&self) -> &'a [u8] {
+        self.payload
+    }
+
+    fn check_payload(&self) -> Result<(), WireError> {
+        let cells = self.cell_count();
+        match self.header.encoding {
+            Encoding::Packed => {
+                if self.payload.len() != packed_len(cells) {
+                    return Err(WireError::Payload);
+                }
+                for (i, &b) in self.payload.iter().enumerate() {
+                    for k in 0..4 {
+                        let v = (b >> (2 * k)) & 3;
+                        let past_end = i * 4 + k >= cells;
+                        if v == 3 || (past_end && v != 0) {
+                            return Err(WireError::Payload);
+                        }
+                    }
+                }
+                Ok(())
+            }
+            Encoding::RunLength => {
+                let mut total = 0usize;
+                let mut it = RunDecoder {
+                    bytes: self.payload,
+                    pos: 0,
+                };
+                while let Some(run) = it.next_run() {
+                    let (_, len) = run?;
+                    total = total.checked_add(len).ok_or(WireError::Payload)?;
+                    if total > cells {
+                        return Err(WireError::Payload);
+                    }
+                }
+                if total == cells {
+                    Ok(())
+                } else {
+                    Err(WireError::Payload)
+                }
+            }
+        }
+    }
+
+    /// The cells in row-major order.
+    pub fn cells(&self) -> impl Iterator<Item = Cell> + 'a {
+        let cells = self.cell_count();
+        let payload = self.payload;
+        let packed = self.header.encoding == Encoding::Packed;
+        let mut runs = RunDecoder {
+            bytes: payload,
+            pos: 0,
+        };
+        let mut current = (Cell::Unknown, 0usize);
+        let mut i = 0usize;
+        core::iter::from_fn(move || {
+            if i >= cells {
+                return None;
+            }
+            let cell = if packed {
+                let b = payload.get(i / 4).copied().unwrap_or(0xff);
+                Cell::from_byte((b >> (2 * (i % 4))) & 3)
+            } else {
+                while current.1 == 0 {
+                    match runs.next_run() {
+                        Some(Ok((state, len))) => current = (Cell::from_byte(state), len),
+                        _ => return None,
+                    }
+                }
+                current.1 -= 1;
+                current.0
+            };
+            i += 1;
+            Some(cell)
+        })
+    }
+
+    /// Writes the cells into `map`, which must have the frame's columns and rows.
+    pub fn write_map<S: AsRef<[u8]> + AsMut<[u8]>>(
+        &self,
+        map: &mut OccupancyMap<S>,
+    ) -> Result<(), WireError> {
+        if (map.cols(), map.rows()) != (self.header.cols, self.header.rows) {
+            return Err(WireError::MapSize {
+                frame: (self.header.cols, self.header.rows),
+                map: (map.cols(), map.rows()),
+            });
+        }
+        for (m, c) in map.storage_mut().iter_mut().zip(self.cells()) {
+            *m = c as u8;
+        }
+        Ok(())
+    }
+}
+
+struct RunDecoder<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl RunDecoder<'_> {
+    fn next_run(&mut self) -> Option<Result<(u8, usize), WireError>> {
+        let b = *self.bytes.get(self.pos)?;
+        self.pos += 1;
+        let state = b & 3;
+        if state == 3 {
+            return Some(Err(WireError::Payload));
+        }
+        let n = (b >> 2) as usize;
+        if n < 63 {
+            return Some(Ok((state, n + 1)));
+        }
+        let mut v = 0usize;
+        for shift in (0..35).step_by(7) {
+            let Some(&byte) = self.bytes.get(self.pos) else {
+                return Some(Err(WireError::Payload));
+            };
+            self.pos += 1;
+            v |= ((byte & 0x7f) as usize) << shift;
+            if byte & 0x80 == 0 {
+                return Some(
+                    v.checked_add(64)
+                        .map(|l| (state, l))
+                        .ok_or(WireError::Payload),
+                );
+            }
+        }
+        Some(Err(WireError::Payload))
+    }
+}
+
+/// Splits a byte stream into frames at `0x00` delimiters and decodes each, over a caller
+/// buffer of at least [`max_frame_len`] bytes. After any error it resynchronises at the next
+/// delimiter: a frame longer than the buffer is dropped and reported as
+/// [`WireError::Overflow`]; empty frames (repeated delimiters) are skipped.
+#[derive(Debug)]
+pub struct Deframer<B> {
+    buf: B,
+    len: usize,
+    overflow: bool,
+}
+
+impl<B: AsRef<[u8]> + AsMut<[u8]>> Deframer<B> {
+    /// A deframer over `buf`, waiting for the first frame.
+    pub fn new(buf: B) -> Self {
+        Deframer {
+            buf,
+            len: 0,
+            overflow: false,
+        }
+    }
+
+    /// Takes one byte; at a delimiter that closes a frame, returns the decoded frame or why it
+    /// was rejected.
+    pub fn push(&mut self, byte: u8) -> Option<Result<MapFrame<'_>, WireError>> {
+        if byte != 0 {
+            match self.buf.as_mut().get_mut(self.len) {
+                Some(slot) if !self.overflow => {
+                    *slot = byte;
+                    self.len += 1;
+                }
+                _ => self.overflow = true,
+            }
+            return None;
+        }
+        let (len, overflow) = (self.len, self.overflow);
+        self.len = 0;
+        self.overflow = false;
+        if overflow {
+            return Some(Err(WireError::Overflow));
+        }
+        if len == 0 {
+            return None;
+        }
+        let frame = self.buf.as_mut().get_mut(..len)?;
+        Some(MapFrame::decode(frame))
+    }
+}
+
+#[cfg(test)]
+mod tests;

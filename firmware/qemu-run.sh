@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Cargo runner for the firmware: runs an ELF on QEMU's mps2-an386 (Cortex-M4F) with
+# semihosting, decodes the defmt log on stdout with defmt-print when it is installed (else
+# keeps the raw frames in <elf>.defmt), and exits with QEMU's status (the firmware's
+# semihosting exit code). Extra arguments become the semihosting command line (after the
+# program name, as QEMU's `-semihosting-config arg=`).
+set -uo pipefail
+elf=$1
+shift
+semi="enable=on,target=native,arg=$(basename "$elf")"
+for a in "$@"; do
+    semi="$semi,arg=$a"
+done
+qemu=(qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic
+    -semihosting-config "$semi" -kernel "$elf")
+if command -v defmt-print >/dev/null 2>&1; then
+    "${qemu[@]}" | defmt-print -e "$elf"
+    exit "${PIPESTATUS[0]}"
+else
+    echo "(defmt-print not installed: raw defmt log in $elf.defmt)" >&2
+    "${qemu[@]}" >"$elf.defmt"
+fi

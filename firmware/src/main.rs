@@ -1,0 +1,175 @@
+//! The freespace small-node firmware: 4 cameras 320x240 -> a 160x120 occupancy map per frame
+//! (the paper's image-based algorithm, section 4.1, streamed line by line).
+//!
+//! Boot: the embedded LUT is checked once with `Lut::parse` (a bad LUT is a logged error and
+//! exit failure), the backgrounds against it. Then camera lines come from the capture
+//! interface (here the simulated source replaying `data/replay.bin` over semihosting), each
+//! consumed at once by the streaming kernel; at every frame end the map is encoded as a wire
+//! frame and written to the output link (here `data/device.bin` on the host). Zero heap: there
+//! is no allocator; the two maps and the frame buffer are statics.
+//!
+//! Semihosting command line (QEMU `-semihosting-config arg=`, see `qemu-run.sh`): `truncate-lut` hands the LUT check a truncated
+//! LUT, to show the boot-time rejection.
+#![no_std]
+#![no_main]
+
+use cortex_m_rt::entry;
+use freespace_core::capture::{next_map, Finished, ReplayCapture};
+use freespace_core::stream::StreamKernel;
+use freespace_core::wire::{self, FrameMeta};
+use freespace_firmware::{
+    command_line, exit_failure, exit_success, paint_stack, stack_peak, HostFile, BACKGROUNDS,
+    CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
+};
+use freespace_luts::Lut;
+
+const FRAME_LEN: usize = wire::max_frame_len(CELLS);
+
+#[entry]
+fn main() -> ! {
+    paint_stack();
+    let mut cmd = [0u8; 64];
+    // "<program> <arguments>" (see qemu-run.sh): look for the word.
+    let truncate = command_line(&mut cmd)
+        .split(|&b| b == b' ')
+        .any(|w| w == b"truncate-lut");
+    defmt::info!(
+        "freespace small node: {} cameras {}x{}, LUT {} bytes, backgrounds {} bytes",
+        CAMERAS,
+        WIDTH,
+        HEIGHT,
+        LUT.len(),
+        BACKGROUNDS.len()
+    );
+    let lut_bytes = if truncate { &LUT[..LUT.len() - 1] } else { LUT };
+    let lut = match Lut::parse(lut_bytes) {
+        Ok(l) => l,
+        Err(e) => {
+            defmt::error!("bad LUT, halting: {}", e);
+            exit_failure()
+        }
+    };
+    if lut.camera_count() != CAMERAS || lut.cell_count() != CELLS {
+        defmt::error!(
+            "LUT is for {} cameras and {} cells, this node has {} and {}",
+            lut.camera_count(),
+            lut.cell_count(),
+            CAMERAS,
+            CELLS
+        );
+        exit_failure()
+    }
+    let mut backgrounds: [&[u8]; CAMERAS] = [&[]; CAMERAS];
+    for (c, bg) in backgrounds.iter_mut().enumerate() {
+        *bg = BACKGROUNDS
+            .get(c * WIDTH * HEIGHT..(c + 1) * WIDTH * HEIGHT)
+            .unwrap_or(&[]);
+    }
+    // The map being built, the map published, and the outgoing frame: statics, no heap.
+    let (Some(build), Some(front), Some(frame)) = (
+        cortex_m::singleton!(: [u8; CELLS + 1] = [0; CELLS + 1]),
+        cortex_m::singleton!(: [u8; CELLS + 1] = [0; CELLS + 1]),
+        cortex_m::singleton!(: [u8; FRAME_LEN] = [0; FRAME_LEN]),
+    ) else {
+        exit_failure()
+    };
+    let mut kernel: StreamKernel<'_, &mut [u8], CAMERAS> =
+        match StreamKernel::new(&lut, &backgrounds, &mut build[..], &mut front[..]) {
+            Ok(k) => k,
+            Err(e) => {
+                defmt::error!("cannot start the kernel: {}", e);
+                exit_failure()
+            }
+        };
+    defmt::info!(
+        "LUT ok: {}x{} map, {}-byte cell indices, site id {=u32:#010x}",
+        lut.cols(),
+        lut.rows(),
+        lut.cell_index_width().bytes(),
+        site_id(LUT)
+    );
+
+    let (Ok(source), Ok(mut link)) = (
+        HostFile::open_read(c"data/replay.bin"),
+        HostFile::create(c"data/device.bin"),
+    ) else {
+        defmt::error!("cannot open data/replay.bin or data/device.bin on the host");
+        exit_failure()
+    };
+    let mut capture: ReplayCapture<HostFile, WIDTH> = ReplayCapture::new(source);
+    let mut start = None;
+    let mut frames = 0u32;
+    loop {
+        let Finished {
+            seq,
+            timestamp_us,
+            report,
+        } = match next_map(&mut capture, &mut kernel, &mut start) {
+            Ok(Some(done)) => done,
+            Ok(None) => break,
+            Err(e) => {
+                defmt::error!("capture failed: {}", e);
+                exit_failure()
+            }
+        };
+        let meta = FrameMeta {
+            site_id: site_id(LUT),
+            seq,
+            timestamp_us,
+        };
+        let n = match wire::encode_frame(&meta, kernel.map(), &mut frame[..]) {
+            Ok(n) => n,
+            Err(e) => {
+                defmt::error!("cannot encode map frame {}: {}", seq, e);
+                exit_failure()
+            }
+        };
+        if embedded_io::Write::write_all(&mut link, &frame[..n]).is_err() {
+            defmt::error!("output link failed");
+            exit_failure()
+        }
+        let map = kernel.map();
+        defmt::info!(
+            "frame {}: {} free, {} occupied, {} unknown; {} bytes sent",
+            seq,
+            map.count(freespace_core::map::Cell::Free),
+            map.count(freespace_core::map::Cell::Occupied),
+            map.count(freespace_core::map::Cell::Unknown),
+            n
+        );
+        for c in 0..report.cameras {
+            if report.missing_lines(c) > 0 {
+                defmt::warn!(
+                    "frame {}: camera {} missed {} of {} lines{}",
+                    seq,
+                    c,
+                    report.missing_lines(c),
+                    report.expected[c],
+                    if report.camera_missing(c) {
+                        " (whole frame)"
+                    } else {
+                        ""
+                    }
+                );
+            }
+        }
+        if report.rejected > 0 {
+            defmt::warn!("frame {}: {} lines rejected", seq, report.rejected);
+        }
+        frames += 1;
+    }
+    defmt::info!(
+        "replay done: {} map frames sent; stack peak {} bytes",
+        frames,
+        stack_peak()
+    );
+    exit_success()
+}
+
+/// The site id sent in every frame: the LUT's CRC-32 (its last four bytes).
+fn site_id(lut: &[u8]) -> u32 {
+    match lut {
+        [.., a, b, c, d] => u32::from_le_bytes([*a, *b, *c, *d]),
+        _ => 0,
+    }
+}
