@@ -18,6 +18,7 @@ pub mod camera;
 pub mod capture;
 pub mod evidence;
 pub mod kernel;
+pub mod layers;
 pub mod map;
 pub mod stream;
 pub mod wire;

@@ -219,8 +219,18 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
     };
     if opts.pictures {
         write_pictures(opts, &montages, &summary)?;
+        write_longterm(opts, &site)?;
     }
     Ok(summary)
+}
+
+/// The long-term map of the same sequence, with an object placed and left (issue 7):
+/// `longterm/layers.gif`, `layers.png`, `tracks.jsonl` and the static layer as a ROS map.
+fn write_longterm(opts: &DemoOptions, site: &Site) -> Result<()> {
+    let pb = bar(1, "long-term", opts.progress);
+    crate::longterm::demo_outputs(site, opts.seed, opts.frames, &opts.out)?;
+    pb.finish_and_clear();
+    Ok(())
 }
 
 fn write_pictures(

@@ -10,6 +10,7 @@ pub mod calibrate;
 pub mod demo;
 pub mod firmware_data;
 pub mod frames;
+pub mod longterm;
 pub mod lutgen;
 pub mod picture;
 pub mod score;

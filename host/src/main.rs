@@ -42,6 +42,9 @@ enum Command {
     ExportFirmware(freespace_host::firmware_data::ExportArgs),
     /// Compare the device's map frames with the host's, byte for byte (decodes both streams).
     CheckFrames(freespace_host::firmware_data::CheckArgs),
+    /// The long-term map (issue 7): tracking, heights, static layer, background adaptation on
+    /// rendered sequences; prints every accuracy figure and writes layers, tracks and a ROS map.
+    Longterm(freespace_host::longterm::LongtermArgs),
     /// Print the firmware's flash and static RAM from its ELF, the LUT and background bytes
     /// per camera, and the inner loop's instructions per pixel from the disassembly.
     Budget(freespace_host::budget::BudgetArgs),
@@ -142,6 +145,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::ExportFirmware(a) => freespace_host::firmware_data::run_export(&a),
         Command::CheckFrames(a) => freespace_host::firmware_data::run_check(&a),
         Command::Budget(a) => freespace_host::budget::run(&a),
+        Command::Longterm(a) => freespace_host::longterm::run(&a),
         Command::Calibrate(a) => freespace_host::calibrate::cli::run_calibrate(a),
         Command::ImportCalib(a) => freespace_host::calibrate::cli::run_import(a),
         Command::Lutgen { site, out, k } => cmd_lutgen(&site, out, k),

@@ -1,0 +1,386 @@
+//! Backgrounds that adapt: the continuous background monitoring the source paper proposes as
+//! future work (section 6: "the background images could also adjust for variable lighting",
+//! and "as new objects take up permanent residence ... the background images could adjust for
+//! their presence"). The paper's background is one image per camera taken while the floor is
+//! empty (section 3).
+//!
+//! - **Slow change** (selective running average): a pixel that shows no difference against
+//!   the background (eq. 4, `|live - background| <= tau`) is blended in,
+//!   `b += (live - b) / 2^rate_shift`, in 8.8 fixed point so slow drifts are not rounded
+//!   away. Pixels that differ (objects) are left alone, so objects are not learned. To keep
+//!   the cost a fraction of the kernel's, one row in `period` is updated per frame (rows
+//!   `r` with `r % period == frame % period`).
+//! - **Sudden global change** (lights switched): when more than `switch_percent` % of the
+//!   rows updated in a frame differ, the camera re-learns for `relearn_frames` frames and is
+//!   not trusted meanwhile ([`AdaptiveBackground::trusted`]; give the kernel
+//!   [`fill_distrusted`] as its background so it says "free" nowhere). Each re-learning frame
+//!   rescales the background by the median ratio `live / background` over all pixels (objects
+//!   are a minority, so they do not move the median), then blends the pixels that agree with
+//!   the rescaled background at rate 1/2.
+//! - **Absorbing objects** ([`AdaptiveBackground::absorb`]): only when the user asks, pixels
+//!   chosen by the caller (those viewing static cells) take the live value.
+
+/// Why a background cannot be built or updated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum BackgroundError {
+    /// `period` is zero, `rate_shift` above 8, `switch_percent` above 100 or
+    /// `relearn_frames` zero.
+    BadParams,
+    /// An image or storage has the wrong number of pixels.
+    Size {
+        /// Pixels expected (`width * height`).
+        expected: usize,
+        /// Pixels given.
+        got: usize,
+    },
+}
+
+impl core::fmt::Display for BackgroundError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            BackgroundError::BadParams => write!(
+                f,
+                "background parameters out of range (period >= 1, rate_shift <= 8, switch_percent <= 100, relearn_frames >= 1)"
+            ),
+            BackgroundError::Size { expected, got } => {
+                write!(f, "background has {expected} pixels, {got} given")
+            }
+        }
+    }
+}
+
+impl core::error::Error for BackgroundError {}
+
+/// Parameters of background adaptation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct BackgroundParams {
+    /// Blend rate `1 / 2^rate_shift` per update of a row.
+    pub rate_shift: u8,
+    /// One row in `period` is updated per frame.
+    pub period: u8,
+    /// Share of differing pixels (percent) in a frame's updated rows that means a sudden
+    /// global change.
+    pub switch_percent: u8,
+    /// Frames a camera re-learns (and is not trusted) after a sudden change.
+    pub relearn_frames: u16,
+}
+
+impl Default for BackgroundParams {
+    /// Rate 1/2 per update, every 8th row per frame (an effective time constant of about 16
+    /// frames), switch at 60% of pixels differing, 10 frames of re-learning.
+    fn default() -> Self {
+        BackgroundParams {
+            rate_shift: 1,
+            period: 8,
+            switch_percent: 60,
+            relearn_frames: 10,
+        }
+    }
+}
+
+/// What an update found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum BackgroundEvent {
+    /// Normal adaptation.
+    Adapted,
+    /// A sudden global change was detected; re-learning started.
+    Switched,
+    /// Still re-learning; frames left after this one.
+    Relearning(u16),
+    /// Re-learning finished: the camera is trusted again.
+    Relearned,
+}
+
+/// One camera's background over caller storage: a `u16` accumulator (8.8 fixed point) and the
+/// `u8` image the kernel reads, one of each per pixel.
+#[derive(Debug, Clone)]
+pub struct AdaptiveBackground<A, B> {
+    width: usize,
+    params: BackgroundParams,
+    acc: A,
+    image: B,
+    relearn_left: u16,
+    frame: u32,
+}
+
+/// Writes `live ^ 0x80` into `out`: as a camera's background for the kernel, every pixel
+/// differs from `live` by 128, more than any threshold below 128, so the camera gives no free
+/// evidence. Copies `min(live.len(), out.len())` pixels.
+pub fn fill_distrusted(live: &[u8], out: &mut [u8]) {
+    for (o, &l) in out.iter_mut().zip(live) {
+        *o = l ^ 0x80;
+    }
+}
+
+impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackground<A, B> {
+    /// A background of `width x height` pixels starting from `initial`, over `acc` and
+    /// `image` (each `width * height` long).
+    pub fn new(
+        width: u32,
+        height: u32,
+        params: BackgroundParams,
+        initial: &[u8],
+        mut acc: A,
+        mut image: B,
+    ) -> Result<Self, BackgroundError> {
+        if params.period == 0
+            || params.rate_shift > 8
+            || params.switch_percent > 100
+            || params.relearn_frames == 0
+        {
+            return Err(BackgroundError::BadParams);
+        }
+        let expected = width as usize * height as usize;
+        for got in [initial.len(), acc.as_ref().len(), image.as_ref().len()] {
+            if got != expected {
+                return Err(BackgroundError::Size { expected, got });
+            }
+        }
+        for ((a, i), &v) in acc
+            .as_mut()
+            .iter_mut()
+            .zip(image.as_mut().iter_mut())
+            .zip(initial)
+        {
+            *a = (v as u16) << 8;
+            *i = v;
+        }
+        Ok(AdaptiveBackground {
+            width: width as usize,
+            params,
+            acc,
+            image,
+            relearn_left: 0,
+            frame: 0,
+        })
+    }
+
+    /// The background image, what the kernel compares against.
+    pub fn image(&self) -> &[u8] {
+        self.image.as_ref()
+    }
+
+    /// Whether the camera's free evidence can be trusted (it is not re-learning).
+    pub fn trusted(&self) -> bool {
+        self.relearn_left == 0
+    }
+
+    /// Adapts to the live image `live` with threshold `tau`; see the module documentation.
+    pub fn update(&mut self, live: &[u8], tau: u8) -> Result<BackgroundEvent, BackgroundError> {
+        let n = self.image.as_ref().len();
+        if live.len() != n {
+            return Err(BackgroundError::Size {
+                expected: n,
+                got: live.len(),
+            });
+        }
+        let frame = self.frame;
+        self.frame = self.frame.wrapping_add(1);
+        if self.relearn_left > 0 {
+            return Ok(self.relearn_step(live, tau));
+        }
+        let p = self.params;
+        let period = p.period as usize;
+        let w = self.width.max(1);
+        let (mut sampled, mut differ) = (0usize, 0usize);
+        let first = frame as usize % period;
+        let acc = self.acc.as_mut();
+        let img = self.image.as_mut();
+        let mut row = first;
+        while row * w < n {
+            let (a, b) = (row * w, (row * w + w).min(n));
+            if let (Some(acc), Some(img), Some(live)) =
+                (acc.get_mut(a..b), img.get_mut(a..b), live.get(a..b))
+            {
+                sampled += live.len();
+                differ += blend(acc, img, live, tau, p.rate_shift);
+            }
+            row += period;
+        }
+        if differ * 100 > p.switch_percent as usize * sampled.max(1) {
+            self.relearn_left = p.relearn_frames;
+            let _ = self.relearn_step(live, tau);
+            return Ok(BackgroundEvent::Switched);
+        }
+        Ok(BackgroundEvent::Adapted)
+    }
+
+    fn relearn_step(&mut self, live: &[u8], tau: u8) -> BackgroundEvent {
+        // Median of live / background in 1/64 steps, over pixels with a usable background.
+        let mut hist = [0u32; 256];
+        let mut total = 0u32;
+        for (&l, &b) in live.iter().zip(self.image.as_ref()) {
+            if b >= 16 {
+                let q = ((l as u32) << 6) / b as u32;
+                if let Some(h) = hist.get_mut(q.min(255) as usize) {
+                    *h += 1;
+                }
+                total += 1;
+            }
+        }
+        let mut median = 64u32;
+        let mut seen = 0u32;
+        for (q, &h) in hist.iter().enumerate() {
+            seen += h;
+            if 2 * seen >= total && total > 0 {
+                median = q as u32;
+                break;
+            }
+        }
+        let acc = self.acc.as_mut();
+        let img = self.image.as_mut();
+        for (a, i) in acc.iter_mut().zip(img.iter_mut()) {
+            let v = ((*a as u32 * median) >> 6).min(255 << 8);
+            *a = v as u16;
+            *i = ((v + 128) >> 8).min(255) as u8;
+        }
+        blend(acc, img, live, tau, 1);
+        self.relearn_left = self.relearn_left.saturating_sub(1);
+        if self.relearn_left == 0 {
+            BackgroundEvent::Relearned
+        } else {
+            BackgroundEvent::Relearning(self.relearn_left)
+        }
+    }
+
+    /// Sets the background to `live` at every pixel `i` for which `select(i)` is true (the
+    /// pixels viewing static cells, say): what the user asks for when a static object should
+    /// become part of the background. Returns the pixels changed; nothing when sizes differ.
+    pub fn absorb(&mut self, live: &[u8], select: impl Fn(usize) -> bool) -> u32 {
+        if live.len() != self.image.as_ref().len() {
+            return 0;
+        }
+        let mut changed = 0;
+        let acc = self.acc.as_mut();
+        let img = self.image.as_mut();
+        for (k, ((a, i), &l)) in acc.iter_mut().zip(img.iter_mut()).zip(live).enumerate() {
+            if select(k) {
+                *a = (l as u16) << 8;
+                *i = l;
+                changed += 1;
+            }
+        }
+        changed
+    }
+}
+
+/// Blends the pixels of one stretch that agree with the background; returns how many differ.
+#[inline]
+fn blend(acc: &mut [u16], img: &mut [u8], live: &[u8], tau: u8, shift: u8) -> usize {
+    let mut differ = 0;
+    for ((a, i), &l) in acc.iter_mut().zip(img.iter_mut()).zip(live) {
+        let same = l.abs_diff(*i) <= tau;
+        differ += !same as usize;
+        let cur = *a as i32;
+        let next = cur + ((((l as i32) << 8) - cur) >> shift);
+        let v = if same { next } else { cur };
+        *a = v as u16;
+        *i = ((v + 128) >> 8).min(255) as u8;
+    }
+    differ
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    extern crate std;
+    use std::vec;
+    use std::vec::Vec;
+
+    fn bg(
+        initial: &[u8],
+        w: u32,
+        params: BackgroundParams,
+    ) -> AdaptiveBackground<Vec<u16>, Vec<u8>> {
+        let n = initial.len();
+        AdaptiveBackground::new(w, (n as u32) / w, params, initial, vec![0; n], vec![0; n]).unwrap()
+    }
+
+    #[test]
+    fn slow_drift_is_followed_objects_are_not() {
+        let (w, h) = (16u32, 16u32);
+        let n = (w * h) as usize;
+        let mut b = bg(&vec![100; n], w, BackgroundParams::default());
+        // Brightness rises by 20 over 100 frames; pixel 0 is covered by a dark object.
+        for f in 0..100u32 {
+            let v = 100 + (20 * f / 100) as u8;
+            let mut live = vec![v; n];
+            live[0] = 20;
+            assert_eq!(b.update(&live, 25).unwrap(), BackgroundEvent::Adapted);
+            assert!(b.trusted());
+        }
+        assert!(
+            b.image()[1..].iter().all(|&x| (114..=120).contains(&x)),
+            "{:?}",
+            &b.image()[..20]
+        );
+        assert_eq!(b.image()[0], 100, "an object is not blended in");
+    }
+
+    #[test]
+    fn sudden_switch_relearns() {
+        let (w, h) = (32u32, 8u32);
+        let n = (w * h) as usize;
+        let initial: Vec<u8> = (0..n).map(|i| 80 + (i % 90) as u8).collect();
+        let p = BackgroundParams {
+            period: 1,
+            ..BackgroundParams::default()
+        };
+        let mut b = bg(&initial, w, p);
+        // Lights dimmed to 60%, with an object on a few pixels.
+        let live: Vec<u8> = initial
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i < 20 {
+                    10
+                } else {
+                    (v as u32 * 6 / 10) as u8
+                }
+            })
+            .collect();
+        assert_eq!(b.update(&live, 25).unwrap(), BackgroundEvent::Switched);
+        assert!(!b.trusted());
+        let mut events = vec![];
+        for _ in 0..p.relearn_frames - 1 {
+            events.push(b.update(&live, 25).unwrap());
+        }
+        assert_eq!(events.last(), Some(&BackgroundEvent::Relearned));
+        assert!(b.trusted());
+        for (i, (&v, &l)) in b.image().iter().zip(&live).enumerate().skip(20) {
+            assert!(v.abs_diff(l) <= 2, "pixel {i}");
+        }
+        assert!(
+            b.image()[..20].iter().all(|&v| v > 40),
+            "the object is not learned"
+        );
+        let mut out = vec![0u8; n];
+        fill_distrusted(&live, &mut out);
+        assert!(out.iter().zip(&live).all(|(&o, &l)| o.abs_diff(l) == 128));
+    }
+
+    #[test]
+    fn absorb_and_errors() {
+        let mut b = bg(&[100; 4], 2, BackgroundParams::default());
+        assert_eq!(b.absorb(&[10, 20, 30, 40], |i| i % 2 == 0), 2);
+        assert_eq!(b.image(), &[10, 100, 30, 100]);
+        assert_eq!(
+            b.update(&[0; 3], 25),
+            Err(BackgroundError::Size {
+                expected: 4,
+                got: 3
+            })
+        );
+        let p = BackgroundParams {
+            period: 0,
+            ..BackgroundParams::default()
+        };
+        assert_eq!(
+            AdaptiveBackground::new(2, 2, p, &[0; 4], vec![0u16; 4], vec![0u8; 4]).unwrap_err(),
+            BackgroundError::BadParams
+        );
+    }
+}
