@@ -31,6 +31,8 @@ pub use fast::{image_level, map_level, merge, pixel_level};
 const FREE: u8 = Cell::Free as u8;
 const OCCUPIED: u8 = Cell::Occupied as u8;
 const UNKNOWN: u8 = Cell::Unknown as u8;
+/// A worker map's "no free evidence yet" (see [`begin_worker`]).
+const NO_EVIDENCE: u8 = 0xff;
 
 /// Why a set of frames or a map does not fit a LUT.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -257,6 +259,25 @@ pub fn compute<S: AsRef<[u8]> + AsMut<[u8]>>(
         Variant::MapBased => map_based(frames, store),
         Variant::Fast => fast::image_fast(frames, store),
     }
+    Ok(())
+}
+
+/// Starts a worker's map of the image-level or pixel-level decomposition: checks its size and
+/// marks every cell "no evidence yet" (`0xff`, read as unknown). It then holds only the free
+/// evidence of its worker, and [`merge`] folds it into a map started with [`begin`]: `0xff`
+/// never wins the minimum, so this is cheaper than [`begin`] (a fill, no table to read) and
+/// gives the same merged map.
+pub fn begin_worker<S: AsRef<[u8]> + AsMut<[u8]>>(
+    lut: &Lut<'_>,
+    map: &mut OccupancyMap<S>,
+) -> Result<(), FrameError> {
+    if (map.cols(), map.rows()) != (lut.cols(), lut.rows()) {
+        return Err(FrameError::MapSize {
+            expected: (lut.cols(), lut.rows()),
+            got: (map.cols(), map.rows()),
+        });
+    }
+    map.storage_mut().fill(NO_EVIDENCE);
     Ok(())
 }
 

@@ -222,6 +222,81 @@ pub fn time_per_call(budget: Duration, mut f: impl FnMut()) -> f64 {
     samples[samples.len() / 2]
 }
 
+/// Times each of `jobs` for about `budget` in all, interleaved: nine rounds, each timing a
+/// batch of every job in turn. Returns seconds per call of each job (median over rounds).
+pub fn time_interleaved(budget: Duration, jobs: &mut [Box<dyn FnMut() + '_>]) -> Vec<f64> {
+    let per = budget.as_secs_f64() / jobs.len().max(1) as f64 / 9.0;
+    let batch: Vec<usize> = jobs
+        .iter_mut()
+        .map(|f| {
+            f();
+            let t = Instant::now();
+            f();
+            ((per / t.elapsed().as_secs_f64().max(1e-7)) as usize).max(1)
+        })
+        .collect();
+    let mut samples = vec![Vec::new(); jobs.len()];
+    for _ in 0..9 {
+        for ((f, &b), s) in jobs.iter_mut().zip(&batch).zip(samples.iter_mut()) {
+            let t = Instant::now();
+            for _ in 0..b {
+                f();
+            }
+            s.push(t.elapsed().as_secs_f64() / b as f64);
+        }
+    }
+    samples
+        .into_iter()
+        .map(|mut s| {
+            s.sort_by(f64::total_cmp);
+            s[s.len() / 2]
+        })
+        .collect()
+}
+
+/// Speedup of decomposition `d` on `threads` workers over the sequential `seq` variant:
+/// rounds alternate a batch of the sequential kernel with a batch on a fresh team (whose idle
+/// spinning would otherwise slow the sequential run). Returns the parallel seconds per map and
+/// the median ratio of the rounds.
+fn speedup_of(
+    budget: Duration,
+    threads: usize,
+    frame_sets: &[FrameSet<'_>],
+    seq: Variant,
+    d: Decomposition,
+    map: &mut OccupancyMap<Vec<u8>>,
+) -> (f64, f64) {
+    let n = frame_sets.len();
+    let t = Instant::now();
+    compute(&frame_sets[0], seq, map).ok();
+    let once = t.elapsed().as_secs_f64().max(1e-7);
+    let batch = ((budget.as_secs_f64() / 14.0 / once) as usize).max(1);
+    let mut par = Vec::new();
+    let mut ratio = Vec::new();
+    for round in 0..7 {
+        let t = Instant::now();
+        for i in 0..batch {
+            compute(&frame_sets[(round + i) % n], seq, map).ok();
+            black_box(&*map);
+        }
+        let s = t.elapsed().as_secs_f64() / batch as f64;
+        let p = with_team(threads, frame_sets, |team| {
+            team.compute(0, d, map).ok();
+            let t = Instant::now();
+            for i in 0..batch * 2 {
+                team.compute((round + i) % n, d, map).ok();
+                black_box(&*map);
+            }
+            t.elapsed().as_secs_f64() / (batch * 2) as f64
+        });
+        par.push(p);
+        ratio.push(s / p);
+    }
+    par.sort_by(f64::total_cmp);
+    ratio.sort_by(f64::total_cmp);
+    (par[par.len() / 2], ratio[ratio.len() / 2])
+}
+
 /// The memory limit: reads every byte of `slices` once (wide loads, folded so the reads
 /// cannot be optimised away).
 pub fn read_bytes(slices: &[&[u8]]) -> u64 {
@@ -335,99 +410,213 @@ fn split(n: u32, parts: usize) -> Vec<std::ops::Range<u32>> {
         .collect()
 }
 
-/// Maps of the workers of a parallel run, allocated once: worker 0 writes the output map,
-/// the others their own.
-pub struct Workers {
-    pool: rayon::ThreadPool,
-    scratch: Vec<OccupancyMap<Vec<u8>>>,
+/// Image rows split into `n` ranges holding about the same number of pixels inside the row
+/// spans of all cameras (the pixels the fast kernel reads): plain equal row ranges would give
+/// one worker the rows that look at the walls and the other the floor.
+pub fn balanced_rows(lut: &Lut<'_>, n: usize) -> Vec<std::ops::Range<u32>> {
+    let h = lut.cameras().map(|c| c.height).max().unwrap_or(0) as usize;
+    let mut weight = vec![0u64; h];
+    for c in 0..lut.camera_count() {
+        for (row, (s, e)) in lut.row_spans(c).enumerate() {
+            weight[row] += (e - s) as u64;
+        }
+    }
+    let total: u64 = weight.iter().sum();
+    let n = n.max(1);
+    let mut cuts = vec![0u32];
+    let mut acc = 0u64;
+    for (row, w) in weight.iter().enumerate() {
+        acc += w;
+        while cuts.len() < n && acc * n as u64 >= total * cuts.len() as u64 {
+            cuts.push(row as u32 + 1);
+        }
+    }
+    while cuts.len() < n {
+        cuts.push(h as u32);
+    }
+    cuts.push(h as u32);
+    cuts.windows(2).map(|w| w[0]..w[1].max(w[0])).collect()
 }
 
-impl Workers {
-    /// `threads` workers for maps of `lut`'s size.
-    pub fn new(threads: usize, lut: &Lut<'_>) -> Result<Workers> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()?;
-        let scratch = (1..threads.max(1))
-            .map(|_| OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]))
-            .collect::<Result<_, _>>()?;
-        Ok(Workers { pool, scratch })
+/// The work of one worker in one map frame: its part of decomposition `d` into `map` (its own
+/// map for image- and pixel-level, its rows of its own map for map-level).
+fn part(
+    frames: &FrameSet<'_>,
+    d: Decomposition,
+    k: usize,
+    n: usize,
+    map: &mut OccupancyMap<Vec<u8>>,
+) -> Result<(), kernel::FrameError> {
+    let lut = frames.lut();
+    // Worker 0 writes the output map; the others only collect free evidence to merge.
+    match (d, k) {
+        (Decomposition::MapLevel, _) | (_, 0) => kernel::begin(lut, map)?,
+        _ => kernel::begin_worker(lut, map)?,
     }
+    match d {
+        Decomposition::ImageLevel => {
+            let r = &split(lut.camera_count() as u32, n)[k];
+            kernel::image_level(frames, r.start as usize..r.end as usize, map)
+        }
+        Decomposition::PixelLevel => {
+            kernel::pixel_level(frames, balanced_rows(lut, n)[k].clone(), map)
+        }
+        Decomposition::MapLevel => {
+            let r = split(lut.rows(), n)[k].clone();
+            let cols = lut.cols() as usize;
+            let cells = &mut map.cells_mut()[r.start as usize * cols..r.end as usize * cols];
+            kernel::map_level(frames, r, cells);
+            Ok(())
+        }
+    }
+}
 
-    /// Number of workers.
+/// Folds worker `k`'s map into the output: free wins (image- and pixel-level), or its rows are
+/// copied (map-level, whose workers write disjoint rows).
+fn fold(
+    lut: &Lut<'_>,
+    d: Decomposition,
+    k: usize,
+    n: usize,
+    out: &mut OccupancyMap<Vec<u8>>,
+    from: &OccupancyMap<Vec<u8>>,
+) {
+    match d {
+        Decomposition::MapLevel => {
+            let r = split(lut.rows(), n)[k].clone();
+            let cols = lut.cols() as usize;
+            let span = r.start as usize * cols..r.end as usize * cols;
+            out.cells_mut()[span.clone()].copy_from_slice(&from.as_bytes()[span]);
+        }
+        _ => kernel::merge(out.cells_mut(), from.as_bytes()),
+    }
+}
+
+/// A team of worker threads for the parallel decompositions, alive for the duration of
+/// [`with_team`]. Between frames the workers spin instead of sleeping: waking a sleeping
+/// thread costs tens of microseconds here, a sizeable share of a map frame that takes a few
+/// hundred, and a capture board would pin its workers the same way.
+pub struct Team<'s, 'f> {
+    frames: &'s [FrameSet<'f>],
+    threads: usize,
+    generation: &'s std::sync::atomic::AtomicUsize,
+    job: &'s std::sync::atomic::AtomicUsize,
+    done: &'s std::sync::atomic::AtomicUsize,
+    scratch: &'s [std::sync::Mutex<OccupancyMap<Vec<u8>>>],
+}
+
+const STOP: usize = usize::MAX;
+
+fn encode_job(frame: usize, d: Decomposition) -> usize {
+    frame * 4
+        + match d {
+            Decomposition::ImageLevel => 0,
+            Decomposition::PixelLevel => 1,
+            Decomposition::MapLevel => 2,
+        }
+}
+
+fn decode_job(job: usize) -> (usize, Decomposition) {
+    let d = match job % 4 {
+        0 => Decomposition::ImageLevel,
+        1 => Decomposition::PixelLevel,
+        _ => Decomposition::MapLevel,
+    };
+    (job / 4, d)
+}
+
+/// Runs `body` with a [`Team`] of `threads` workers (the calling thread is worker 0) over
+/// `frames`; the team stops when `body` returns.
+pub fn with_team<'f, R>(
+    threads: usize,
+    frames: &[FrameSet<'f>],
+    body: impl FnOnce(&Team<'_, 'f>) -> R,
+) -> R {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let threads = threads.max(1);
+    let lut = frames.first().map(|f| f.lut());
+    let new_map = || {
+        let (cols, rows, cells) = lut.map_or((1, 1, 1), |l| (l.cols(), l.rows(), l.cell_count()));
+        std::sync::Mutex::new(
+            OccupancyMap::new(cols, rows, vec![0u8; cells + 1])
+                .unwrap_or_else(|_| unreachable!("size from the LUT")),
+        )
+    };
+    let scratch: Vec<_> = (1..threads).map(|_| new_map()).collect();
+    let (generation, job, done) = (
+        AtomicUsize::new(0),
+        AtomicUsize::new(0),
+        AtomicUsize::new(0),
+    );
+    std::thread::scope(|s| {
+        for k in 1..threads {
+            let (generation, job, done, scratch) = (&generation, &job, &done, &scratch);
+            s.spawn(move || {
+                let mut seen = 0;
+                loop {
+                    let g = loop {
+                        let g = generation.load(Ordering::Acquire);
+                        if g != seen {
+                            break g;
+                        }
+                        std::hint::spin_loop();
+                    };
+                    seen = g;
+                    let j = job.load(Ordering::Acquire);
+                    if j == STOP {
+                        break;
+                    }
+                    let (f, d) = decode_job(j);
+                    if let (Some(frames), Ok(mut m)) = (frames.get(f), scratch[k - 1].lock()) {
+                        part(frames, d, k, threads, &mut m).ok();
+                    }
+                    done.fetch_add(1, Ordering::AcqRel);
+                }
+            });
+        }
+        let team = Team {
+            frames,
+            threads,
+            generation: &generation,
+            job: &job,
+            done: &done,
+            scratch: &scratch,
+        };
+        let r = body(&team);
+        job.store(STOP, Ordering::Release);
+        generation.fetch_add(1, Ordering::AcqRel);
+        r
+    })
+}
+
+impl Team<'_, '_> {
+    /// Number of workers, the calling thread included.
     pub fn threads(&self) -> usize {
-        self.scratch.len() + 1
+        self.threads
     }
 
-    /// One map frame with decomposition `d`; the result equals [`compute`]'s.
+    /// Map frame `frame` (an index into the team's frames) with decomposition `d` into `map`;
+    /// the result equals [`compute`]'s.
     pub fn compute(
-        &mut self,
-        frames: &FrameSet<'_>,
+        &self,
+        frame: usize,
         d: Decomposition,
         map: &mut OccupancyMap<Vec<u8>>,
     ) -> Result<()> {
-        let lut = frames.lut();
-        let n = self.threads();
-        let cols = lut.cols() as usize;
-        let map_rows = split(lut.rows(), n);
-        match d {
-            Decomposition::ImageLevel | Decomposition::PixelLevel => {
-                let ranges = match d {
-                    Decomposition::ImageLevel => split(lut.camera_count() as u32, n),
-                    _ => split(lut.cameras().map(|c| c.height).max().unwrap_or(0), n),
-                };
-                let run = |r: std::ops::Range<u32>,
-                           m: &mut OccupancyMap<Vec<u8>>|
-                 -> Result<(), kernel::FrameError> {
-                    kernel::begin(lut, m)?;
-                    match d {
-                        Decomposition::ImageLevel => {
-                            kernel::image_level(frames, r.start as usize..r.end as usize, m)
-                        }
-                        _ => kernel::pixel_level(frames, r, m),
-                    }
-                };
-                let mut results = vec![Ok(()); n];
-                {
-                    let (first, others) = results.split_at_mut(1);
-                    let scratch = &mut self.scratch;
-                    self.pool.scope(|s| {
-                        let mut rs = ranges.into_iter();
-                        let r0 = rs.next().unwrap_or(0..0);
-                        for ((r, m), out) in rs.zip(scratch.iter_mut()).zip(others.iter_mut()) {
-                            s.spawn(move |_| *out = run(r, m));
-                        }
-                        first[0] = run(r0, map);
-                    });
-                }
-                results.into_iter().collect::<Result<Vec<()>, _>>()?;
-                // Merge in parallel over map rows: free wins.
-                let scratch = &self.scratch;
-                let mut rest = map.cells_mut();
-                self.pool.scope(|s| {
-                    for r in &map_rows {
-                        let (mine, tail) = std::mem::take(&mut rest).split_at_mut(r.len() * cols);
-                        rest = tail;
-                        let span = r.start as usize * cols..r.end as usize * cols;
-                        s.spawn(move |_| {
-                            for other in scratch {
-                                kernel::merge(mine, &other.as_bytes()[span.clone()]);
-                            }
-                        });
-                    }
-                });
-            }
-            Decomposition::MapLevel => {
-                kernel::begin(lut, map)?;
-                let mut rest = map.cells_mut();
-                self.pool.scope(|s| {
-                    for r in map_rows {
-                        let (mine, tail) = std::mem::take(&mut rest).split_at_mut(r.len() * cols);
-                        rest = tail;
-                        s.spawn(move |_| kernel::map_level(frames, r, mine));
-                    }
-                });
-            }
+        use std::sync::atomic::Ordering;
+        let frames = self.frames.get(frame).context("no such frame")?;
+        let n = self.threads;
+        self.done.store(0, Ordering::Release);
+        self.job.store(encode_job(frame, d), Ordering::Release);
+        self.generation.fetch_add(1, Ordering::AcqRel);
+        let mine = part(frames, d, 0, n, map);
+        while self.done.load(Ordering::Acquire) < n - 1 {
+            std::hint::spin_loop();
+        }
+        mine?;
+        for (k, m) in self.scratch.iter().enumerate() {
+            let m = m.lock().map_err(|_| anyhow::anyhow!("a worker panicked"))?;
+            fold(frames.lut(), d, k + 1, n, map, &m);
         }
         Ok(())
     }
@@ -555,53 +744,52 @@ pub fn run_config(
         .collect::<Result<_, _>>()?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
 
-    let mut mps = Vec::new();
-    let mut secs = std::collections::HashMap::new();
-    for v in Variant::ALL {
-        progress.set_message(format!("({}) {}", cfg.name, v.name()));
-        let mut i = 0;
-        let t = time_per_call(budget, || {
-            let f = &frame_sets[i % frame_sets.len()];
-            i += 1;
-            compute(f, v, &mut map).ok();
-            black_box(&map);
-        });
-        secs.insert(v, t);
-        mps.push((v.name().to_string(), 1.0 / t));
-    }
-    progress.set_message(format!("({}) memory limit", cfg.name));
+    // Everything compared in a ratio is measured interleaved, round after round, so that a
+    // change in the machine's load hits both sides alike.
+    progress.set_message(format!("({}) variants and memory limit", cfg.name));
     let full: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(&lut, l, &bg, false)).collect();
     let fast: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(&lut, l, &bg, true)).collect();
     let bytes = |t: &Vec<&[u8]>| t.iter().map(|s| s.len()).sum::<usize>();
-    let mut i = 0;
-    let read_full_s = time_per_call(budget, || {
-        black_box(read_bytes(&full[i % full.len()]));
-        i += 1;
-    });
-    let mut i = 0;
-    let read_fast_s = time_per_call(budget, || {
-        black_box(read_bytes(&fast[i % fast.len()]));
-        i += 1;
-    });
+    let n_sets = frame_sets.len();
+    let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL.iter().map(|_| map.clone()).collect();
+    let mut jobs: Vec<Box<dyn FnMut() + '_>> = Vec::new();
+    for (v, m) in Variant::ALL.into_iter().zip(maps.iter_mut()) {
+        let frame_sets = &frame_sets;
+        let mut i = 0usize;
+        jobs.push(Box::new(move || {
+            compute(&frame_sets[i % n_sets], v, m).ok();
+            i += 1;
+            black_box(&*m);
+        }));
+    }
+    for slices in [&full, &fast] {
+        let mut i = 0usize;
+        jobs.push(Box::new(move || {
+            black_box(read_bytes(&slices[i % slices.len()]));
+            i += 1;
+        }));
+    }
+    let t = time_interleaved(budget * 3, &mut jobs);
+    drop(jobs);
+    let mut secs = std::collections::HashMap::new();
+    let mut mps = Vec::new();
+    for (v, &ti) in Variant::ALL.iter().zip(&t) {
+        secs.insert(*v, ti);
+        mps.push((v.name().to_string(), 1.0 / ti));
+    }
+    let (read_full_s, read_fast_s) = (t[4], t[5]);
 
-    let mut workers = Workers::new(threads, &lut)?;
     let mut pmps = Vec::new();
     let mut speedup = Vec::new();
     for d in Decomposition::ALL {
         progress.set_message(format!("({}) {}", cfg.name, d.name()));
-        let mut i = 0;
-        let t = time_per_call(budget, || {
-            let f = &frame_sets[i % frame_sets.len()];
-            i += 1;
-            workers.compute(f, d, &mut map).ok();
-            black_box(&map);
-        });
-        pmps.push((d.name().to_string(), 1.0 / t));
-        let seq = match d {
-            Decomposition::MapLevel => secs[&Variant::MapBased],
-            _ => secs[&Variant::Fast],
+        let seq_variant = match d {
+            Decomposition::MapLevel => Variant::MapBased,
+            _ => Variant::Fast,
         };
-        speedup.push((d.name().to_string(), seq / t));
+        let (par_s, ratio) = speedup_of(budget, threads, &frame_sets, seq_variant, d, &mut map);
+        pmps.push((d.name().to_string(), 1.0 / par_s));
+        speedup.push((d.name().to_string(), ratio));
     }
     let fast_s = secs[&Variant::Fast];
     let literal_s = secs[&Variant::ImageSentinel];
@@ -701,7 +889,6 @@ pub fn tau_sweep(
         .iter()
         .map(|s| s.iter().map(|x| x.as_slice()).collect())
         .collect();
-    let mut workers = Workers::new(threads, &lut)?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
     let taus: Vec<u8> = (1..=10).map(|i| i * 5).collect();
     let mut series: Vec<(String, Vec<f64>)> = Variant::ALL
@@ -729,10 +916,12 @@ pub fn tau_sweep(
             series[k].1.push(1.0 / t);
         }
         for (k, d) in Decomposition::ALL.into_iter().enumerate() {
-            let mut i = 0;
-            let t = time_per_call(budget, || {
-                workers.compute(&frame_sets[i % 2], d, &mut map).ok();
-                i += 1;
+            let t = with_team(threads, &frame_sets, |team| {
+                let mut i = 0;
+                time_per_call(budget, || {
+                    team.compute(i % 2, d, &mut map).ok();
+                    i += 1;
+                })
             });
             series[Variant::ALL.len() + k].1.push(1.0 / t);
         }
@@ -954,4 +1143,57 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
         .with_context(|| format!("{}: cannot write", json.display()))?;
     println!("wrote {}", json.display());
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn team_decompositions_equal_the_sequential_map() {
+        let cfg = configs().into_iter().find(|c| c.name == "b").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let (site, scene) = make_site(&cfg, dir.path()).unwrap();
+        let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden()).unwrap();
+        let lut = Lut::parse(&enc.bytes).unwrap();
+        let fr = make_frames(&cfg, &site, &scene, 2);
+        let bg: Vec<&[u8]> = fr.background.iter().map(|b| b.as_slice()).collect();
+        let sets: Vec<Vec<&[u8]>> = fr
+            .live
+            .iter()
+            .map(|s| s.iter().map(|x| x.as_slice()).collect())
+            .collect();
+        let frame_sets: Vec<FrameSet<'_>> = sets
+            .iter()
+            .map(|l| FrameSet::new(&lut, l, &bg).unwrap())
+            .collect();
+        let new_map =
+            || OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+        for threads in [1, 2, 3] {
+            let rows = balanced_rows(&lut, threads);
+            assert_eq!(rows.len(), threads);
+            assert_eq!(rows.first().unwrap().start, 0);
+            assert_eq!(rows.last().unwrap().end, cfg.height);
+            with_team(threads, &frame_sets, |team| {
+                for (f, frames) in frame_sets.iter().enumerate() {
+                    let mut want = new_map();
+                    compute(frames, Variant::ImageSentinel, &mut want).unwrap();
+                    assert!(want.count(freespace_core::map::Cell::Occupied) > 0);
+                    for d in Decomposition::ALL {
+                        let mut got = new_map();
+                        team.compute(f, d, &mut got).unwrap();
+                        assert!(got == want, "{} on {threads} threads, frame {f}", d.name());
+                    }
+                }
+            });
+        }
+    }
+
+    #[test]
+    fn read_bytes_reads_everything() {
+        let a = [1u8, 2, 3, 4, 5, 6, 7, 8, 9];
+        let b = [0x10u8; 3];
+        let want = u64::from_le_bytes([1, 2, 3, 4, 5, 6, 7, 8]) ^ 9 ^ 0x10;
+        assert_eq!(read_bytes(&[&a, &b]), want);
+    }
 }

@@ -71,9 +71,14 @@ fn run_parallel(
             } else {
                 parts(lut.cameras().map(|c| c.height).max().unwrap(), cuts)
             };
-            for r in ranges {
+            for (i, r) in ranges.into_iter().enumerate() {
                 let mut mine = new_map();
-                begin(lut, &mut mine).unwrap();
+                // Worker maps may start either way: as a full frame or as evidence only.
+                if i % 2 == 0 {
+                    begin(lut, &mut mine).unwrap();
+                } else {
+                    begin_worker(lut, &mut mine).unwrap();
+                }
                 if how == 0 {
                     image_level(&frames, r.start as usize..r.end as usize, &mut mine).unwrap();
                 } else {
