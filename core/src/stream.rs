@@ -472,14 +472,42 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
     }
 }
 
+/// `|l - b|` (eq. 4) in one instruction on a Cortex-M with the DSP extension: USAD8 sums the
+/// absolute differences of four byte lanes, and the three upper lanes are zero here.
+#[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
+#[inline(always)]
+fn abs_diff(l: u8, b: u8) -> u32 {
+    let d: u32;
+    // SAFETY: USAD8 reads two registers and writes one; it touches no memory, stack or flags.
+    // The firmware's map frames, computed with it, must equal the host's (computed with the
+    // portable definition) byte for byte: `tests/run.sh` checks that in QEMU.
+    #[allow(unsafe_code)]
+    unsafe {
+        core::arch::asm!(
+            "usad8 {d}, {l}, {b}",
+            d = lateout(reg) d,
+            l = in(reg) l as u32,
+            b = in(reg) b as u32,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+    }
+    d
+}
+
+/// `|l - b|` (eq. 4), portable.
+#[cfg(not(all(target_arch = "arm", feature = "arm-dsp")))]
+#[inline(always)]
+fn abs_diff(l: u8, b: u8) -> u32 {
+    l.abs_diff(b) as u32
+}
+
 /// The inner loop for a LUT with 2-byte cell indices (paper, section 4.1, sentinel
 /// addressing): for each pixel of one line, `|live - background| <= tau` (eq. 4) marks the
 /// cell of its `L_I` entry free (eq. 5). Pixels that view no cell point at the sentinel byte
 /// after the map. `table` holds the line's little-endian entries; the shortest of the three
 /// inputs bounds the loop.
 ///
-/// The difference test is one compare: `|l - b| <= tau` exactly when
-/// `(l - b + tau) mod 2^32 <= 2 tau`.
+/// The difference is one instruction on the target ([`abs_diff`], USAD8) and one compare.
 ///
 /// # Safety
 ///
@@ -501,10 +529,9 @@ unsafe fn free_line_u16(
         return;
     }
     let tau = tau as u32;
-    let span = 2 * tau;
     let (entries, _) = table.as_chunks::<2>();
     for ((e, &l), &b) in entries.iter().zip(live).zip(background) {
-        if (l as u32).wrapping_sub(b as u32).wrapping_add(tau) <= span {
+        if abs_diff(l, b) <= tau {
             let cell = u16::from_le_bytes(*e) as usize;
             // SAFETY: `cell <= sentinel < map.len()` by the caller's contract and the check
             // above.
