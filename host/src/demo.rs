@@ -171,14 +171,19 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
         let floor: Vec<&[bool]> = rendered.iter().map(|r| r.sees_floor.as_slice()).collect();
         let seen = score::floor_seen(&lut, &floor);
         let s = score::score(&maps[0], &truth, &seen);
-        pb.println(format!(
-            "frame {frame:3}: recall {:.4}  precision {:.4}  plain precision {:.4}  ({} obstacle cells, {} occupied)",
-            s.recall(),
-            s.precision(),
-            s.precision_plain(),
-            s.obstacle_cells,
-            s.occupied
-        ));
+        if opts.progress {
+            // Printed above the bar, and also when output is not a terminal (no bar then).
+            pb.suspend(|| {
+                println!(
+                    "frame {frame:3}: recall {:.4}  precision {:.4}  plain precision {:.4}  ({} obstacle cells, {} occupied)",
+                    s.recall(),
+                    s.precision(),
+                    s.precision_plain(),
+                    s.obstacle_cells,
+                    s.occupied
+                )
+            });
+        }
         scores.push(s);
         if opts.pictures {
             let map_img = picture::map_image(&maps[0], 4);

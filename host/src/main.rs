@@ -320,12 +320,14 @@ fn cmd_map(
         picture::map_image(&map, 4)
             .save(&p)
             .with_context(|| format!("{}: cannot write", p.display()))?;
-        pb.println(format!(
-            "frame {n}: {} free, {} occupied, {} unknown",
-            map.count(Cell::Free),
-            map.count(Cell::Occupied),
-            map.count(Cell::Unknown)
-        ));
+        pb.suspend(|| {
+            println!(
+                "frame {n}: {} free, {} occupied, {} unknown",
+                map.count(Cell::Free),
+                map.count(Cell::Occupied),
+                map.count(Cell::Unknown)
+            )
+        });
         pb.inc(1);
     }
     pb.finish_and_clear();

@@ -104,6 +104,12 @@ fn map_from_image_files() {
         dir.path().to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Per-frame figures reach a pipe too (no progress bar is drawn there).
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("frame 7: ") && out.contains(" occupied"),
+        "{out}"
+    );
     let map = image::open(dir.path().join("maps/map_0007.png"))
         .unwrap()
         .into_rgb8();
