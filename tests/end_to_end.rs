@@ -11,6 +11,17 @@ use freespace_host::synth::{self, CameraView, Scene};
 use freespace_luts::Lut;
 use indicatif::ProgressBar;
 
+/// Every camera of `site` set up to render `scene`, and its background.
+fn render_setup(site: &Site, scene: &Scene) -> (Vec<CameraView>, Vec<Vec<u8>>) {
+    let views: Vec<CameraView> = site
+        .cameras
+        .iter()
+        .map(|c| CameraView::new(&c.camera, c.width, c.height, scene))
+        .collect();
+    let bgs = views.iter().map(|v| v.background()).collect();
+    (views, bgs)
+}
+
 #[test]
 fn demo_site_maps_match_ground_truth() {
     let site = Site::load(&demo::default_site()).expect("bundled site loads");
@@ -27,12 +38,7 @@ fn demo_site_maps_match_ground_truth() {
     );
     let lut = Lut::parse(&enc.bytes).unwrap();
     let scene = Scene::demo();
-    let views: Vec<CameraView> = site
-        .cameras
-        .iter()
-        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
-        .collect();
-    let bgs: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
+    let (views, bgs) = render_setup(&site, &scene);
     let bg: Vec<&[u8]> = bgs.iter().map(|b| b.as_slice()).collect();
     let mut map =
         OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
@@ -83,12 +89,7 @@ fn empty_scene_is_all_free() {
     let lut = Lut::parse(&enc.bytes).unwrap();
     let mut scene = Scene::demo();
     scene.obstacles.clear();
-    let views: Vec<CameraView> = site
-        .cameras
-        .iter()
-        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
-        .collect();
-    let bgs: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
+    let (views, bgs) = render_setup(&site, &scene);
     let bg: Vec<&[u8]> = bgs.iter().map(|b| b.as_slice()).collect();
     let rendered: Vec<synth::Rendered> = views.iter().map(|v| v.render(&scene, 5)).collect();
     let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();

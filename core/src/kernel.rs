@@ -262,6 +262,21 @@ pub fn compute<S: AsRef<[u8]> + AsMut<[u8]>>(
     Ok(())
 }
 
+/// Checks that `map` has the LUT's columns and rows.
+fn check_map<S: AsRef<[u8]> + AsMut<[u8]>>(
+    lut: &Lut<'_>,
+    map: &OccupancyMap<S>,
+) -> Result<(), FrameError> {
+    if (map.cols(), map.rows()) == (lut.cols(), lut.rows()) {
+        Ok(())
+    } else {
+        Err(FrameError::MapSize {
+            expected: (lut.cols(), lut.rows()),
+            got: (map.cols(), map.rows()),
+        })
+    }
+}
+
 /// Starts a worker's map of the image-level or pixel-level decomposition: checks its size and
 /// marks every cell "no evidence yet" (`0xff`, read as unknown). It then holds only the free
 /// evidence of its worker, and [`merge`] folds it into a map started with [`begin`]: `0xff`
@@ -271,12 +286,7 @@ pub fn begin_worker<S: AsRef<[u8]> + AsMut<[u8]>>(
     lut: &Lut<'_>,
     map: &mut OccupancyMap<S>,
 ) -> Result<(), FrameError> {
-    if (map.cols(), map.rows()) != (lut.cols(), lut.rows()) {
-        return Err(FrameError::MapSize {
-            expected: (lut.cols(), lut.rows()),
-            got: (map.cols(), map.rows()),
-        });
-    }
+    check_map(lut, map)?;
     map.storage_mut().fill(NO_EVIDENCE);
     Ok(())
 }
@@ -287,12 +297,7 @@ pub fn begin<S: AsRef<[u8]> + AsMut<[u8]>>(
     lut: &Lut<'_>,
     map: &mut OccupancyMap<S>,
 ) -> Result<(), FrameError> {
-    if (map.cols(), map.rows()) != (lut.cols(), lut.rows()) {
-        return Err(FrameError::MapSize {
-            expected: (lut.cols(), lut.rows()),
-            got: (map.cols(), map.rows()),
-        });
-    }
+    check_map(lut, map)?;
     reset(lut, map.storage_mut());
     Ok(())
 }

@@ -622,6 +622,27 @@ impl Team<'_, '_> {
     }
 }
 
+/// Frame sets over borrowed images: one live image per camera of each set, one background
+/// per camera, checked against `lut`.
+fn frame_sets<'a>(
+    lut: &'a Lut<'a>,
+    sets: &'a [Vec<&'a [u8]>],
+    bg: &'a [&'a [u8]],
+) -> Result<Vec<FrameSet<'a>>, kernel::FrameError> {
+    sets.iter().map(|l| FrameSet::new(lut, l, bg)).collect()
+}
+
+/// Borrowed views of frames: backgrounds, and live images per set.
+fn views(fr: &Frames) -> (Vec<&[u8]>, Vec<Vec<&[u8]>>) {
+    let bg = fr.background.iter().map(|b| b.as_slice()).collect();
+    let sets = fr
+        .live
+        .iter()
+        .map(|s| s.iter().map(|x| x.as_slice()).collect())
+        .collect();
+    (bg, sets)
+}
+
 /// Live frames of a configuration: rendered frames (or noise), repeated with fresh noise into
 /// a pool when asked.
 struct Frames {
@@ -732,16 +753,8 @@ pub fn run_config(
     progress.set_message(format!("({}) frames", cfg.name));
     let distinct = if cfg.cameras > 4 { 2 } else { 4 };
     let fr = make_frames(cfg, &site, &scene, distinct);
-    let bg: Vec<&[u8]> = fr.background.iter().map(|b| b.as_slice()).collect();
-    let sets: Vec<Vec<&[u8]>> = fr
-        .live
-        .iter()
-        .map(|s| s.iter().map(|x| x.as_slice()).collect())
-        .collect();
-    let frame_sets: Vec<FrameSet<'_>> = sets
-        .iter()
-        .map(|l| FrameSet::new(&lut, l, &bg))
-        .collect::<Result<_, _>>()?;
+    let (bg, sets) = views(&fr);
+    let frame_sets = frame_sets(&lut, &sets, &bg)?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
 
     // Everything compared in a ratio is measured interleaved, round after round, so that a
@@ -883,12 +896,7 @@ pub fn tau_sweep(
     let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden())?;
     let lut = Lut::parse(&enc.bytes)?;
     let fr = make_frames(cfg, &site, &scene, 2);
-    let bg: Vec<&[u8]> = fr.background.iter().map(|b| b.as_slice()).collect();
-    let sets: Vec<Vec<&[u8]>> = fr
-        .live
-        .iter()
-        .map(|s| s.iter().map(|x| x.as_slice()).collect())
-        .collect();
+    let (bg, sets) = views(&fr);
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
     let taus: Vec<u8> = (1..=10).map(|i| i * 5).collect();
     let mut series: Vec<(String, Vec<f64>)> = Variant::ALL
@@ -1157,16 +1165,8 @@ mod tests {
         let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden()).unwrap();
         let lut = Lut::parse(&enc.bytes).unwrap();
         let fr = make_frames(&cfg, &site, &scene, 2);
-        let bg: Vec<&[u8]> = fr.background.iter().map(|b| b.as_slice()).collect();
-        let sets: Vec<Vec<&[u8]>> = fr
-            .live
-            .iter()
-            .map(|s| s.iter().map(|x| x.as_slice()).collect())
-            .collect();
-        let frame_sets: Vec<FrameSet<'_>> = sets
-            .iter()
-            .map(|l| FrameSet::new(&lut, l, &bg).unwrap())
-            .collect();
+        let (bg, sets) = views(&fr);
+        let frame_sets = frame_sets(&lut, &sets, &bg).unwrap();
         let new_map =
             || OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
         for threads in [1, 2, 3] {

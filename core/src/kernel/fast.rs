@@ -207,13 +207,7 @@ fn worker_cells<'m, S: AsRef<[u8]> + AsMut<[u8]>>(
     frames: &FrameSet<'_>,
     map: &'m mut OccupancyMap<S>,
 ) -> Result<&'m mut [u8], FrameError> {
-    let lut = frames.lut;
-    if (map.cols(), map.rows()) != (lut.cols(), lut.rows()) {
-        return Err(FrameError::MapSize {
-            expected: (lut.cols(), lut.rows()),
-            got: (map.cols(), map.rows()),
-        });
-    }
+    super::check_map(frames.lut, map)?;
     Ok(map.storage_mut())
 }
 
