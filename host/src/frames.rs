@@ -67,8 +67,39 @@ fn split_name<'a>(stem: &'a str, cameras: &[&str]) -> Option<(usize, &'a str)> {
     best
 }
 
-/// Finds backgrounds and frames in `dir` for the named cameras (see the module doc).
+/// Finds backgrounds and frames in `dir` for the named cameras (see the module doc); every
+/// camera must have a background.
 pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {
+    let (backgrounds, frames) = scan(dir, cameras)?;
+    let backgrounds = backgrounds
+        .into_iter()
+        .zip(cameras)
+        .map(|(b, c)| {
+            b.with_context(|| {
+                format!(
+                    "{}: no background for camera `{c}` (expected {c}_background.pgm or .png)",
+                    dir.display()
+                )
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(FrameFiles {
+        backgrounds,
+        frames: complete(dir, cameras, frames)?,
+    })
+}
+
+/// The live frames in `dir` for the named cameras, by frame number, without backgrounds (to
+/// take a background from).
+pub fn find_frames(dir: &Path, cameras: &[&str]) -> Result<Vec<(u64, Vec<PathBuf>)>> {
+    complete(dir, cameras, scan(dir, cameras)?.1)
+}
+
+/// Files of one folder: per camera its background if any, and per frame number each camera's
+/// file if any.
+type Scanned = (Vec<Option<PathBuf>>, BTreeMap<u64, Vec<Option<PathBuf>>>);
+
+fn scan(dir: &Path, cameras: &[&str]) -> Result<Scanned> {
     let entries =
         std::fs::read_dir(dir).with_context(|| format!("{}: cannot list folder", dir.display()))?;
     let mut backgrounds: Vec<Option<PathBuf>> = vec![None; cameras.len()];
@@ -101,18 +132,15 @@ pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {
             slot[cam] = Some(path.clone());
         }
     }
-    let backgrounds = backgrounds
-        .into_iter()
-        .zip(cameras)
-        .map(|(b, c)| {
-            b.with_context(|| {
-                format!(
-                    "{}: no background for camera `{c}` (expected {c}_background.pgm or .png)",
-                    dir.display()
-                )
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
+    Ok((backgrounds, frames))
+}
+
+/// Every frame number with a file for every camera, or an error naming the first gap.
+fn complete(
+    dir: &Path,
+    cameras: &[&str],
+    frames: BTreeMap<u64, Vec<Option<PathBuf>>>,
+) -> Result<Vec<(u64, Vec<PathBuf>)>> {
     if frames.is_empty() {
         bail!(
             "{}: no frames found (expected files such as {}_0000.pgm)",
@@ -120,7 +148,7 @@ pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {
             cameras.first().unwrap_or(&"NAME")
         );
     }
-    let frames = frames
+    frames
         .into_iter()
         .map(|(n, files)| {
             let files = files
@@ -134,11 +162,7 @@ pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {
                 .collect::<Result<Vec<_>>>()?;
             Ok((n, files))
         })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(FrameFiles {
-        backgrounds,
-        frames,
-    })
+        .collect()
 }
 
 #[cfg(test)]

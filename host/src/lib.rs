@@ -3,6 +3,7 @@
 //! this library.
 #![warn(missing_docs)]
 
+pub mod background;
 pub mod bench;
 pub mod budget;
 pub mod calib;
@@ -10,6 +11,7 @@ pub mod calibrate;
 pub mod demo;
 pub mod firmware_data;
 pub mod frames;
+pub mod grouping;
 pub mod longterm;
 pub mod lutgen;
 pub mod picture;

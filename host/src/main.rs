@@ -103,6 +103,22 @@ enum Command {
         #[arg(long)]
         no_sweep: bool,
     },
+    /// Take every camera's background while the floor is empty: the per-pixel median of its
+    /// frames in FRAMES (`<camera>_<number>.pgm|png`, the first COUNT numbers), written as
+    /// `<camera>_background.png`; warns when something moved during the frames.
+    Background {
+        /// The site file (TOML).
+        site: PathBuf,
+        /// Folder with the frames.
+        #[arg(long)]
+        frames: PathBuf,
+        /// Output folder [default: FRAMES, where `freespace map` looks for backgrounds].
+        #[arg(short, long)]
+        out: Option<PathBuf>,
+        /// Frames to use.
+        #[arg(long, default_value_t = freespace_host::background::DEFAULT_FRAMES)]
+        count: usize,
+    },
     /// Run the demo on the bundled 4-camera site: render obstacles moving, map every frame,
     /// print accuracy against ground truth and speed, write pictures.
     Demo {
@@ -149,6 +165,12 @@ fn run(cli: Cli) -> Result<()> {
         Command::Calibrate(a) => freespace_host::calibrate::cli::run_calibrate(a),
         Command::ImportCalib(a) => freespace_host::calibrate::cli::run_import(a),
         Command::Lutgen { site, out, k } => cmd_lutgen(&site, out, k),
+        Command::Background {
+            site,
+            frames,
+            out,
+            count,
+        } => cmd_background(&site, &frames, out, count),
         Command::Map {
             site,
             frames,
@@ -338,5 +360,45 @@ fn cmd_map(
         out.display(),
         files.frames.len() as f64 / kernel.max(1e-9)
     );
+    Ok(())
+}
+
+fn cmd_background(site_path: &Path, dir: &Path, out: Option<PathBuf>, count: usize) -> Result<()> {
+    let site = Site::load(site_path)?;
+    let names: Vec<&str> = site.cameras.iter().map(|c| c.name.as_str()).collect();
+    let mut numbered = frames::find_frames(dir, &names)?;
+    numbered.truncate(count.max(1));
+    let out = out.unwrap_or_else(|| dir.to_path_buf());
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("{}: cannot create folder", out.display()))?;
+    let pb = bar(site.cameras.len() as u64, "cameras");
+    for (c, cam) in site.cameras.iter().enumerate() {
+        let images = numbered
+            .iter()
+            .map(|(_, files)| frames::load_gray(&files[c], cam.width, cam.height).map(|g| g.pixels))
+            .collect::<Result<Vec<_>>>()?;
+        let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
+        let bg = freespace_host::background::median(&refs, cam.threshold)
+            .with_context(|| format!("camera `{}`", cam.name))?;
+        let p = out.join(format!("{}_background.png", cam.name));
+        image::GrayImage::from_raw(cam.width, cam.height, bg.pixels.clone())
+            .context("background size")?
+            .save(&p)
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+        pb.suspend(|| {
+            println!(
+                "{}: median of {} frames, {:.2}% unstable pixels -> {}",
+                cam.name,
+                bg.frames,
+                100.0 * bg.unstable_share,
+                p.display()
+            );
+            if let Some(w) = bg.warning() {
+                eprintln!("warning: camera `{}`: {w}", cam.name);
+            }
+        });
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
     Ok(())
 }

@@ -142,3 +142,82 @@ fn map_from_image_files() {
         "{e}"
     );
 }
+
+#[test]
+fn background_from_frames_with_people_walking_through() {
+    use freespace_host::site::Site;
+    use freespace_host::synth::{CameraView, Scene};
+    let site = Site::load(&demo_site()).unwrap();
+    let scene = Scene::demo();
+    let dir = tempfile::tempdir().unwrap();
+    let views: Vec<CameraView> = site
+        .cameras
+        .iter()
+        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
+        .collect();
+    // Eleven frames 30 apart, with the obstacles moving through; per pixel, how many of them
+    // show an obstacle.
+    let mut covered: Vec<Vec<u32>> = Vec::new();
+    for (c, v) in site.cameras.iter().zip(&views) {
+        let mut cov = vec![0u32; (c.width * c.height) as usize];
+        for k in 0..11u32 {
+            let r = v.render(&scene, k * 30);
+            for (n, &o) in cov.iter_mut().zip(&r.obstacle) {
+                *n += (o != 0) as u32;
+            }
+            image::GrayImage::from_raw(c.width, c.height, r.pixels)
+                .unwrap()
+                .save(dir.path().join(format!("{}_{k:04}.pgm", c.name)))
+                .unwrap();
+        }
+        covered.push(cov);
+    }
+    let out = dir.path().join("bg");
+    let o = freespace(&[
+        "background",
+        demo_site().to_str().unwrap(),
+        "--frames",
+        dir.path().to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (c, v) in site.cameras.iter().zip(&views) {
+        let got = image::open(out.join(format!("{}_background.png", c.name)))
+            .unwrap()
+            .into_luma8()
+            .into_raw();
+        let want = v.background();
+        // Every pixel an obstacle covered in fewer than half of the frames is the empty room
+        // within the renderer's noise bound (3.5 sigma of 3 levels: when 5 of 11 frames are an
+        // obstacle, the median is an extreme of the 6 noisy floor samples); the others cannot
+        // be, and are few.
+        let cov = &covered[site.cameras.iter().position(|x| x.name == c.name).unwrap()];
+        let mostly_free: Vec<usize> = (0..want.len()).filter(|&p| cov[p] < 6).collect();
+        let wrong = mostly_free
+            .iter()
+            .filter(|&&p| got[p].abs_diff(want[p]) > 11)
+            .count();
+        assert_eq!(
+            wrong, 0,
+            "{}: pixels free in most frames but not the floor",
+            c.name
+        );
+        let share = mostly_free.len() as f64 / want.len() as f64;
+        assert!(
+            share >= 0.9,
+            "{}: only {share:.3} of the pixels free in most frames",
+            c.name
+        );
+    }
+    // No frames at all is one clear line.
+    let empty = tempfile::tempdir().unwrap();
+    let o = freespace(&[
+        "background",
+        demo_site().to_str().unwrap(),
+        "--frames",
+        empty.path().to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("no frames found"));
+}
