@@ -1332,14 +1332,13 @@ pub fn demo_outputs(site: &Site, seed: u64, frames: u32, out: &Path) -> Result<(
 mod tests {
     use super::*;
 
-    /// The accuracy targets of issue 7 on the rendered sequence of `freespace longterm`
-    /// (640x480 cameras, the demo's 50 mm cells, 300 frames).
-    #[test]
-    fn accuracy_targets() {
+    /// The evaluation of `freespace longterm` with `width`-pixel cameras over `frames` frames
+    /// (50 mm cells, no cost measurement), printed.
+    fn figures(width: u32, frames: u32) -> Figures {
         let fig = evaluate(&EvalOptions {
-            width: 640,
+            width,
             cols: 160,
-            frames: 300,
+            frames,
             seed: 1,
             cost: false,
             out: None,
@@ -1347,6 +1346,14 @@ mod tests {
         })
         .unwrap();
         eprintln!("{}", fig.to_text());
+        fig
+    }
+
+    /// The accuracy targets of issue 7 on the rendered sequence of `freespace longterm`
+    /// (640x480 cameras, the demo's 50 mm cells, 300 frames).
+    #[test]
+    fn accuracy_targets() {
+        let fig = figures(640, 300);
         assert_eq!(fig.id_switches, 0);
         assert!(
             fig.track_samples > 300 && fig.track_misses * 20 <= fig.track_samples,
@@ -1374,17 +1381,7 @@ mod tests {
     /// leave more than 1% of the floor falsely occupied, adaptation must not.
     #[test]
     fn lighting_targets_with_small_cameras() {
-        let fig = evaluate(&EvalOptions {
-            width: 320,
-            cols: 160,
-            frames: 140,
-            seed: 1,
-            cost: false,
-            out: None,
-            progress: false,
-        })
-        .unwrap();
-        eprintln!("{}", fig.to_text());
+        let fig = figures(320, 140);
         assert!(
             fig.ramp_false_pct_fixed > 1.0,
             "the ramp matters without adaptation"
