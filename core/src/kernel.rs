@@ -324,28 +324,53 @@ fn image_sentinel(frames: &FrameSet<'_>, store: &mut [u8]) {
             continue;
         };
         let tau = frames.threshold(c);
-        let pixels = live.iter().zip(bg.iter());
         match table.width() {
-            IndexWidth::U16 => {
-                for (e, (&l, &b)) in table.as_bytes().chunks_exact(2).zip(pixels) {
-                    if l.abs_diff(b) <= tau {
-                        let cell = u16::from_le_bytes([e[0], e[1]]) as usize;
-                        if let Some(m) = store.get_mut(cell) {
-                            *m = FREE;
-                        }
-                    }
-                }
+            IndexWidth::U16 => sentinel_loop::<U16>(table.as_bytes(), live, bg, tau, store),
+            IndexWidth::U32 => sentinel_loop::<U32>(table.as_bytes(), live, bg, tau, store),
+        }
+    }
+}
+
+/// The paper's image-based loop over one camera, translated literally: a branch per pixel on
+/// the difference, then a store to the `L_I` cell (the sentinel for pixels that view none).
+fn sentinel_loop<E: Entry>(entries: &[u8], live: &[u8], bg: &[u8], tau: u8, store: &mut [u8]) {
+    for (e, (&l, &b)) in entries.chunks_exact(E::BYTES).zip(live.iter().zip(bg)) {
+        if l.abs_diff(b) <= tau {
+            if let Some(m) = store.get_mut(E::read(e, 0, u32::MAX) as usize) {
+                *m = FREE;
             }
-            IndexWidth::U32 => {
-                for (e, (&l, &b)) in table.as_bytes().chunks_exact(4).zip(pixels) {
-                    if l.abs_diff(b) <= tau {
-                        let cell = u32::from_le_bytes([e[0], e[1], e[2], e[3]]) as usize;
-                        if let Some(m) = store.get_mut(cell) {
-                            *m = FREE;
-                        }
-                    }
-                }
-            }
+        }
+    }
+}
+
+/// The width of `L_I` entries as a type: reads entry `k` of a little-endian index table chunk,
+/// or `or` past its end. Shared by the literal and the fast image-based loops.
+pub(crate) trait Entry {
+    const BYTES: usize;
+    fn read(bytes: &[u8], k: usize, or: u32) -> u32;
+}
+
+pub(crate) struct U16;
+pub(crate) struct U32;
+
+impl Entry for U16 {
+    const BYTES: usize = 2;
+    #[inline(always)]
+    fn read(b: &[u8], k: usize, or: u32) -> u32 {
+        match b.get(2 * k..2 * k + 2) {
+            Some(&[x, y]) => u16::from_le_bytes([x, y]) as u32,
+            _ => or,
+        }
+    }
+}
+
+impl Entry for U32 {
+    const BYTES: usize = 4;
+    #[inline(always)]
+    fn read(b: &[u8], k: usize, or: u32) -> u32 {
+        match b.get(4 * k..4 * k + 4) {
+            Some(&[x, y, z, w]) => u32::from_le_bytes([x, y, z, w]),
+            _ => or,
         }
     }
 }

@@ -7,6 +7,13 @@ use crate::map::{Cell, OccupancyMap};
 use proptest::prelude::*;
 use std::vec::Vec;
 
+/// A one-row map of the given cell bytes (plus the sentinel).
+pub fn row_map(cells: &[u8]) -> OccupancyMap<Vec<u8>> {
+    let mut v = cells.to_vec();
+    v.push(Cell::Unknown as u8);
+    OccupancyMap::from_storage(cells.len() as u32, 1, v).unwrap()
+}
+
 /// One random site and frame.
 #[derive(Debug, Clone)]
 pub struct Case {

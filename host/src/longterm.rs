@@ -1332,6 +1332,16 @@ pub fn demo_outputs(site: &Site, seed: u64, frames: u32, out: &Path) -> Result<(
 mod tests {
     use super::*;
 
+    /// The lighting targets: the ramp leaves at most 1% falsely occupied, a light switch is
+    /// recovered within the re-learn time with at most 1% falsely occupied meanwhile.
+    fn assert_lighting(fig: &Figures) {
+        assert!(fig.ramp_false_pct <= 1.0);
+        assert!(fig
+            .switch_recovery_frames
+            .is_some_and(|r| r <= fig.relearn_frames));
+        assert!(fig.switch_false_pct_during <= 1.0);
+    }
+
     /// The evaluation of `freespace longterm` with `width`-pixel cameras over `frames` frames
     /// (50 mm cells, no cost measurement), printed.
     fn figures(width: u32, frames: u32) -> Figures {
@@ -1370,11 +1380,7 @@ mod tests {
         );
         assert_eq!(fig.static_cells_elsewhere, 0);
         assert!(fig.static_round_trip);
-        assert!(fig.ramp_false_pct <= 1.0);
-        assert!(fig
-            .switch_recovery_frames
-            .is_some_and(|r| r <= fig.relearn_frames));
-        assert!(fig.switch_false_pct_during <= 1.0);
+        assert_lighting(&fig);
     }
 
     /// The lighting targets where the ramp matters: with 320x240 cameras fixed backgrounds
@@ -1386,11 +1392,7 @@ mod tests {
             fig.ramp_false_pct_fixed > 1.0,
             "the ramp matters without adaptation"
         );
-        assert!(fig.ramp_false_pct <= 1.0);
-        assert!(fig
-            .switch_recovery_frames
-            .is_some_and(|r| r <= fig.relearn_frames));
-        assert!(fig.switch_false_pct_during <= 1.0);
+        assert_lighting(&fig);
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //! maps into one, free winning, which equals the sequential map. The map-level workers write
 //! disjoint rows of one map and need no merge.
 
-use super::{FrameError, FrameSet, FREE};
+use super::{Entry, FrameError, FrameSet, FREE, U16, U32};
 use crate::luts::{IndexWidth, Lut};
 use crate::map::OccupancyMap;
 use core::ops::Range;
@@ -51,37 +51,6 @@ impl FreeStore for Plain<'_> {
         #[allow(unsafe_code)]
         unsafe {
             *self.cells.get_unchecked_mut(index as usize) = FREE;
-        }
-    }
-}
-
-/// Reads entry `k` of a little-endian index table chunk, or `or` past its end.
-trait Entry {
-    const BYTES: usize;
-    fn read(bytes: &[u8], k: usize, or: u32) -> u32;
-}
-
-struct U16;
-struct U32;
-
-impl Entry for U16 {
-    const BYTES: usize = 2;
-    #[inline(always)]
-    fn read(b: &[u8], k: usize, or: u32) -> u32 {
-        match b.get(2 * k..2 * k + 2) {
-            Some(&[x, y]) => u16::from_le_bytes([x, y]) as u32,
-            _ => or,
-        }
-    }
-}
-
-impl Entry for U32 {
-    const BYTES: usize = 4;
-    #[inline(always)]
-    fn read(b: &[u8], k: usize, or: u32) -> u32 {
-        match b.get(4 * k..4 * k + 4) {
-            Some(&[x, y, z, w]) => u32::from_le_bytes([x, y, z, w]),
-            _ => or,
         }
     }
 }

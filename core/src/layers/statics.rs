@@ -308,11 +308,7 @@ mod tests {
     extern crate std;
     use std::vec;
 
-    fn map(cells: &[u8]) -> OccupancyMap<std::vec::Vec<u8>> {
-        let mut v = cells.to_vec();
-        v.push(2);
-        OccupancyMap::from_storage(cells.len() as u32, 1, v).unwrap()
-    }
+    use crate::testcase::row_map as map;
 
     #[test]
     fn becomes_static_and_is_released() {
