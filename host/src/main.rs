@@ -45,6 +45,12 @@ enum Command {
     /// The long-term map (issue 7): tracking, heights, static layer, background adaptation on
     /// rendered sequences; prints every accuracy figure and writes layers, tracks and a ROS map.
     Longterm(freespace_host::longterm::LongtermArgs),
+    /// Capture from the site's V4L2 cameras (or replay a recording), map every frame group,
+    /// write the maps and serve a live page on loopback; Ctrl-C stops.
+    Live(freespace_host::live::LiveArgs),
+    /// Check a site: per camera, the background with the floor mask, the projected map grid
+    /// and the cell coverage overlaid; plus the coverage map (cameras per cell).
+    Preview(freespace_host::preview::PreviewArgs),
     /// Print the firmware's flash and static RAM from its ELF, the LUT and background bytes
     /// per camera, and the inner loop's instructions per pixel from the disassembly.
     Budget(freespace_host::budget::BudgetArgs),
@@ -162,6 +168,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::CheckFrames(a) => freespace_host::firmware_data::run_check(&a),
         Command::Budget(a) => freespace_host::budget::run(&a),
         Command::Longterm(a) => freespace_host::longterm::run(&a),
+        Command::Live(a) => cmd_live(&a),
+        Command::Preview(a) => {
+            freespace_host::preview::run(&a, &mut |l| println!("{l}")).map(|_| ())
+        }
         Command::Calibrate(a) => freespace_host::calibrate::cli::run_calibrate(a),
         Command::ImportCalib(a) => freespace_host::calibrate::cli::run_import(a),
         Command::Lutgen { site, out, k } => cmd_lutgen(&site, out, k),
@@ -243,7 +253,7 @@ fn cmd_lutgen(site_path: &Path, out: Option<PathBuf>, k: Option<u16>) -> Result<
     let secs = t.elapsed().as_secs_f64();
     std::fs::write(&out, &enc.bytes).with_context(|| format!("{}: cannot write", out.display()))?;
     let lut = Lut::parse(&enc.bytes).context("generated LUT does not parse")?;
-    let cov = coverage_image(&lut);
+    let cov = picture::coverage_image(&lut);
     let cov_path = out.with_extension("coverage.png");
     cov.save(&cov_path)
         .with_context(|| format!("{}: cannot write", cov_path.display()))?;
@@ -255,25 +265,6 @@ fn cmd_lutgen(site_path: &Path, out: Option<PathBuf>, k: Option<u16>) -> Result<
         cov_path.display()
     );
     Ok(())
-}
-
-/// Cameras per cell as a picture: unseen cells in the unknown colour, then darker blues for
-/// more cameras.
-fn coverage_image(lut: &Lut<'_>) -> image::RgbImage {
-    let (cols, rows) = (lut.cols(), lut.rows());
-    let cov = lut.coverage();
-    let max = cov.iter().copied().max().unwrap_or(1).max(1) as f64;
-    let scale = 4;
-    image::RgbImage::from_fn(cols * scale, rows * scale, |x, y| {
-        let (c, r) = (x / scale, rows - 1 - y / scale);
-        let n = cov.get((r * cols + c) as usize).copied().unwrap_or(0);
-        if n == 0 {
-            picture::UNKNOWN
-        } else {
-            let t = n as f64 / max;
-            image::Rgb([(230.0 - 200.0 * t) as u8, (240.0 - 150.0 * t) as u8, 255])
-        }
-    })
 }
 
 fn cmd_map(
@@ -360,6 +351,31 @@ fn cmd_map(
         out.display(),
         files.frames.len() as f64 / kernel.max(1e-9)
     );
+    Ok(())
+}
+
+fn cmd_live(args: &freespace_host::live::LiveArgs) -> Result<()> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let opts = args.options()?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("cannot install the Ctrl-C handler")?;
+    let s = freespace_host::live::run(&opts, stop, &mut |_| {}, &mut |l| println!("{l}"))?;
+    println!(
+        "{} map frames ({} with every camera), {:.1} maps/s; maps in {}",
+        s.frames,
+        s.complete,
+        s.maps_per_second,
+        opts.out.join("maps").display()
+    );
+    for (c, m) in s.missed.iter().enumerate().filter(|(_, &m)| m > 0) {
+        println!("camera {c} missed {m} groups");
+    }
+    for (c, why) in &s.lost {
+        println!("camera {c} was lost: {why}");
+    }
     Ok(())
 }
 

@@ -105,3 +105,22 @@ pub fn write_gif(path: &Path, frames: &[RgbImage], delay_ms: u32) -> Result<(), 
     }
     Ok(())
 }
+
+/// Cameras per cell as a picture: unseen cells in the unknown colour, then darker blues for
+/// more cameras; 4 pixels per cell, world y up.
+pub fn coverage_image(lut: &freespace_luts::Lut<'_>) -> RgbImage {
+    let (cols, rows) = (lut.cols(), lut.rows());
+    let cov = lut.coverage();
+    let max = cov.iter().copied().max().unwrap_or(1).max(1) as f64;
+    let scale = 4;
+    RgbImage::from_fn(cols * scale, rows * scale, |x, y| {
+        let (c, r) = (x / scale, rows - 1 - y / scale);
+        let n = cov.get((r * cols + c) as usize).copied().unwrap_or(0);
+        if n == 0 {
+            UNKNOWN
+        } else {
+            let t = n as f64 / max;
+            Rgb([(230.0 - 200.0 * t) as u8, (240.0 - 150.0 * t) as u8, 255])
+        }
+    })
+}

@@ -26,6 +26,7 @@
 //! width = 768
 //! height = 576
 //! mask_image = "cam1_mask.png"  # optional alternative to `mask`: non-zero pixels are floor
+//! device = "/dev/video1"        # optional: the V4L2 device `freespace live` captures from
 //! ```
 //!
 //! Keys:
@@ -40,6 +41,8 @@
 //!   * `width`, `height`: the image size in pixels, `> 0`.
 //!   * `threshold`: the background-difference threshold, `0..=255`, default
 //!     [`DEFAULT_THRESHOLD`] (the paper finds 15 to 35 useful).
+//!   * `device`, optional: the V4L2 capture device of this camera for `freespace live`
+//!     (`--device NAME=PATH` overrides it).
 //!   * `mask` *or* `mask_image` (not both), optional: which pixels can see the floor (see
 //!     [`FloorMask`]). Without either, every pixel counts. `mask` is a list of polygons, each a
 //!     list of at least 3 `[x, y]` points in image pixels. `mask_image` is a PNG or PNM (PGM)
@@ -93,6 +96,8 @@ pub struct SiteCamera {
     pub threshold: u8,
     /// Which pixels may see the floor.
     pub mask: FloorMask,
+    /// The V4L2 capture device, when the site names one.
+    pub device: Option<PathBuf>,
 }
 
 /// Which pixels of a camera's image may see the floor. Pixel `(x, y)` is tested at its centre,
@@ -275,6 +280,7 @@ struct RawCamera {
     // Points as lists so that `[x, y, z]` is reported rather than silently truncated.
     mask: Option<Vec<Vec<Vec<f64>>>>,
     mask_image: Option<PathBuf>,
+    device: Option<PathBuf>,
 }
 
 impl Site {
@@ -424,6 +430,7 @@ impl Site {
                 height: cam.height,
                 threshold,
                 mask,
+                device: cam.device,
             });
         }
 

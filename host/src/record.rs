@@ -1,0 +1,473 @@
+//! Recording and replay of camera frame groups (issue 6, item 3).
+//!
+//! A recording is a folder:
+//!
+//! ```text
+//! record.toml                 cameras (name, width, height) and the nominal frame rate
+//! index.csv                   group,camera,timestamp_us,file   one line per recorded frame
+//! frames/g000000_cam0.pgm     8-bit luminance, one binary PGM per camera frame
+//! ```
+//!
+//! [`Recorder`] writes each frame to a temporary name and renames it into place before its
+//! index line is appended and flushed, so a crash or Ctrl-C never leaves an index line
+//! pointing at a half-written file, and nothing already recorded is lost. A recorder never
+//! writes into a folder that already holds a recording.
+//!
+//! [`Replay`] reads the groups back in order. A frame whose file is missing, truncated or of
+//! the wrong size, or an index line that cannot be parsed, is named in a warning and skipped:
+//! that camera misses the group, exactly as a camera that dropped a frame live, and the replay
+//! goes on. [`Pacer`] replays at the recorded speed; without it groups come as fast as the
+//! caller takes them. Either way the kernel sees the same groups as in the live run.
+
+use crate::grouping::Group;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::fs::{self, File};
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// One camera of a recording.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RecordedCamera {
+    /// The site camera's name.
+    pub name: String,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+}
+
+/// The `record.toml` of a recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordInfo {
+    /// Format version, 1.
+    pub version: u32,
+    /// Nominal frames per second of the cameras.
+    pub fps: f64,
+    /// The cameras, in site order.
+    pub camera: Vec<RecordedCamera>,
+}
+
+const INDEX: &str = "index.csv";
+const INFO: &str = "record.toml";
+const HEADER: &str = "group,camera,timestamp_us,file";
+
+/// Writes frame groups into a recording folder.
+pub struct Recorder {
+    dir: PathBuf,
+    info: RecordInfo,
+    index: BufWriter<File>,
+    groups: u64,
+}
+
+impl Recorder {
+    /// Creates the recording folder `dir` (it may exist but must not hold a recording).
+    pub fn create(dir: &Path, fps: f64, cameras: Vec<RecordedCamera>) -> Result<Recorder> {
+        if dir.join(INDEX).exists() {
+            bail!(
+                "{}: already holds a recording; choose another folder (nothing was overwritten)",
+                dir.display()
+            );
+        }
+        fs::create_dir_all(dir.join("frames"))
+            .with_context(|| format!("{}: cannot create folder", dir.display()))?;
+        let info = RecordInfo {
+            version: 1,
+            fps,
+            camera: cameras,
+        };
+        let text = toml::to_string(&info).context("record.toml")?;
+        fs::write(dir.join(INFO), text)
+            .with_context(|| format!("{}: cannot write", dir.join(INFO).display()))?;
+        let f = File::create(dir.join(INDEX))
+            .with_context(|| format!("{}: cannot write", dir.join(INDEX).display()))?;
+        let mut index = BufWriter::new(f);
+        writeln!(index, "{HEADER}")?;
+        index.flush()?;
+        Ok(Recorder {
+            dir: dir.to_path_buf(),
+            info,
+            index,
+            groups: 0,
+        })
+    }
+
+    /// Appends one group (frames in luminance, each its camera's size). Returns the group's
+    /// number.
+    pub fn write(&mut self, group: &Group<Vec<u8>>) -> Result<u64> {
+        let g = self.groups;
+        for (c, frame) in group.frames.iter().enumerate() {
+            let (Some((ts, pixels)), Some(cam)) = (frame, self.info.camera.get(c)) else {
+                continue;
+            };
+            if pixels.len() != cam.width as usize * cam.height as usize {
+                bail!(
+                    "camera `{}`: frame of {} bytes, expected {}x{}",
+                    cam.name,
+                    pixels.len(),
+                    cam.width,
+                    cam.height
+                );
+            }
+            let name = format!("frames/g{g:06}_{}.pgm", cam.name);
+            let path = self.dir.join(&name);
+            let tmp = self.dir.join(format!("{name}.part"));
+            write_pgm(&tmp, cam.width, cam.height, pixels)
+                .with_context(|| format!("{}: cannot write", tmp.display()))?;
+            fs::rename(&tmp, &path).with_context(|| format!("{}: cannot write", path.display()))?;
+            writeln!(self.index, "{g},{c},{ts},{name}")?;
+        }
+        self.index
+            .flush()
+            .with_context(|| format!("{}: cannot write", self.dir.join(INDEX).display()))?;
+        self.groups += 1;
+        Ok(g)
+    }
+
+    /// Groups written so far.
+    pub fn groups(&self) -> u64 {
+        self.groups
+    }
+}
+
+fn write_pgm(path: &Path, w: u32, h: u32, pixels: &[u8]) -> std::io::Result<()> {
+    let mut f = BufWriter::new(File::create(path)?);
+    write!(f, "P5\n{w} {h}\n255\n")?;
+    f.write_all(pixels)?;
+    f.flush()
+}
+
+/// Reads a binary PGM of exactly `w x h` 8-bit pixels.
+fn read_pgm(path: &Path, w: u32, h: u32) -> std::result::Result<Vec<u8>, String> {
+    let bytes = fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    let mut fields = Vec::new();
+    let mut i = 0;
+    while fields.len() < 4 {
+        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if i < bytes.len() && bytes[i] == b'#' {
+            while i < bytes.len() && bytes[i] != b'\n' {
+                i += 1;
+            }
+            continue;
+        }
+        let start = i;
+        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
+            i += 1;
+        }
+        if start == i {
+            return Err("truncated header".into());
+        }
+        fields.push(String::from_utf8_lossy(&bytes[start..i]).into_owned());
+    }
+    i += 1; // the one whitespace byte after maxval
+    if fields[0] != "P5" || fields[3] != "255" {
+        return Err("not an 8-bit binary PGM".into());
+    }
+    if fields[1] != w.to_string() || fields[2] != h.to_string() {
+        return Err(format!(
+            "is {}x{}, the recording says {w}x{h}",
+            fields[1], fields[2]
+        ));
+    }
+    let need = w as usize * h as usize;
+    let data = bytes.get(i..).unwrap_or(&[]);
+    if data.len() < need {
+        return Err(format!("truncated: {} of {need} pixel bytes", data.len()));
+    }
+    Ok(data[..need].to_vec())
+}
+
+/// One index line.
+#[derive(Debug, Clone)]
+struct Entry {
+    group: u64,
+    camera: usize,
+    timestamp_us: u64,
+    file: String,
+}
+
+/// Reads a recording's groups in order (see the module documentation).
+pub struct Replay {
+    dir: PathBuf,
+    info: RecordInfo,
+    entries: Vec<Entry>,
+    next: usize,
+    warnings: Vec<String>,
+}
+
+impl Replay {
+    /// Opens the recording in `dir`. Unparsable index lines become warnings.
+    pub fn open(dir: &Path) -> Result<Replay> {
+        let info_path = dir.join(INFO);
+        let text = fs::read_to_string(&info_path).with_context(|| {
+            format!(
+                "{}: cannot read (is {} a folder written by `freespace live --record`?)",
+                info_path.display(),
+                dir.display()
+            )
+        })?;
+        let info: RecordInfo = toml::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("{}: {}", info_path.display(), e.message()))?;
+        if info.version != 1 {
+            bail!(
+                "{}: recording version {}, this build reads version 1",
+                info_path.display(),
+                info.version
+            );
+        }
+        let index_path = dir.join(INDEX);
+        let f = File::open(&index_path)
+            .with_context(|| format!("{}: cannot read", index_path.display()))?;
+        let mut entries = Vec::new();
+        let mut warnings = Vec::new();
+        for (n, line) in BufReader::new(f).lines().enumerate() {
+            let line = line.with_context(|| format!("{}: cannot read", index_path.display()))?;
+            if n == 0 && line.trim() == HEADER || line.trim().is_empty() {
+                continue;
+            }
+            match parse_entry(&line, info.camera.len()) {
+                Some(e) => entries.push(e),
+                None => warnings.push(format!(
+                    "{}:{}: cannot parse \"{line}\", skipped",
+                    index_path.display(),
+                    n + 1
+                )),
+            }
+        }
+        entries.sort_by_key(|e| (e.group, e.camera));
+        Ok(Replay {
+            dir: dir.to_path_buf(),
+            info,
+            entries,
+            next: 0,
+            warnings,
+        })
+    }
+
+    /// The recording's `record.toml`.
+    pub fn info(&self) -> &RecordInfo {
+        &self.info
+    }
+
+    /// Groups in the index.
+    pub fn group_count(&self) -> usize {
+        let mut n = 0;
+        let mut last = None;
+        for e in &self.entries {
+            if last != Some(e.group) {
+                n += 1;
+                last = Some(e.group);
+            }
+        }
+        n
+    }
+
+    /// Warnings since the last call (bad index lines, missing or truncated frames).
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
+    }
+
+    /// Starts again from the first group.
+    pub fn rewind(&mut self) {
+        self.next = 0;
+    }
+
+    /// The next group, `None` at the end. A camera whose frame cannot be read misses the
+    /// group (with a warning).
+    pub fn next_group(&mut self) -> Option<Group<Vec<u8>>> {
+        let first = self.entries.get(self.next)?;
+        let g = first.group;
+        let mut frames: Vec<Option<(u64, Vec<u8>)>> = vec![None; self.info.camera.len()];
+        while let Some(e) = self.entries.get(self.next).filter(|e| e.group == g) {
+            self.next += 1;
+            let cam = &self.info.camera[e.camera];
+            let path = self.dir.join(&e.file);
+            match read_pgm(&path, cam.width, cam.height) {
+                Ok(px) => frames[e.camera] = Some((e.timestamp_us, px)),
+                Err(why) => self.warnings.push(format!(
+                    "{}: {why}; camera `{}` misses group {g}",
+                    path.display(),
+                    cam.name
+                )),
+            }
+        }
+        let timestamp_us = self
+            .entries
+            .iter()
+            .filter(|e| e.group == g)
+            .map(|e| e.timestamp_us)
+            .min()
+            .unwrap_or(0);
+        Some(Group {
+            timestamp_us,
+            frames,
+        })
+    }
+}
+
+fn parse_entry(line: &str, cameras: usize) -> Option<Entry> {
+    let mut it = line.split(',');
+    let group = it.next()?.trim().parse().ok()?;
+    let camera: usize = it.next()?.trim().parse().ok()?;
+    let timestamp_us = it.next()?.trim().parse().ok()?;
+    let file = it.next()?.trim().to_string();
+    if it.next().is_some() || camera >= cameras || file.is_empty() || file.contains("..") {
+        return None;
+    }
+    Some(Entry {
+        group,
+        camera,
+        timestamp_us,
+        file,
+    })
+}
+
+/// Paces groups at their recorded speed: [`Pacer::wait`] sleeps until a group's time, relative
+/// to the first group, has come on the wall clock.
+#[derive(Debug, Default)]
+pub struct Pacer {
+    start: Option<(Instant, u64)>,
+}
+
+impl Pacer {
+    /// Sleeps until the group stamped `timestamp_us` is due.
+    pub fn wait(&mut self, timestamp_us: u64) {
+        let (t0, ts0) = *self.start.get_or_insert((Instant::now(), timestamp_us));
+        let due = t0 + Duration::from_micros(timestamp_us.saturating_sub(ts0));
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+    }
+
+    /// Forgets the start (after a rewind).
+    pub fn reset(&mut self) {
+        self.start = None;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cams() -> Vec<RecordedCamera> {
+        vec![
+            RecordedCamera {
+                name: "a".into(),
+                width: 4,
+                height: 3,
+            },
+            RecordedCamera {
+                name: "b".into(),
+                width: 2,
+                height: 2,
+            },
+        ]
+    }
+
+    /// A group at `t` (camera b 5 us later); its time is its earliest frame's, as the
+    /// grouper makes it.
+    fn group(t: u64, a: Option<u8>, b: Option<u8>) -> Group<Vec<u8>> {
+        Group {
+            timestamp_us: if a.is_some() { t } else { t + 5 },
+            frames: vec![a.map(|v| (t, vec![v; 12])), b.map(|v| (t + 5, vec![v; 4]))],
+        }
+    }
+
+    #[test]
+    fn record_then_replay_gives_the_same_groups() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recorder::create(dir.path(), 10.0, cams()).unwrap();
+        let groups = vec![
+            group(1_000, Some(1), Some(2)),
+            group(101_000, Some(3), None),
+            group(201_000, None, Some(4)),
+        ];
+        for g in &groups {
+            r.write(g).unwrap();
+        }
+        assert_eq!(r.groups(), 3);
+        drop(r);
+        let mut p = Replay::open(dir.path()).unwrap();
+        assert_eq!(p.group_count(), 3);
+        assert_eq!(p.info().fps, 10.0);
+        let back: Vec<_> = std::iter::from_fn(|| p.next_group()).collect();
+        assert_eq!(back, groups);
+        assert!(p.take_warnings().is_empty());
+        p.rewind();
+        assert_eq!(p.next_group().as_ref(), groups.first());
+    }
+
+    #[test]
+    fn refuses_to_overwrite_a_recording() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recorder::create(dir.path(), 10.0, cams()).unwrap();
+        r.write(&group(0, Some(1), Some(1))).unwrap();
+        drop(r);
+        let e = Recorder::create(dir.path(), 10.0, cams()).err().unwrap();
+        assert!(e.to_string().contains("already holds a recording"), "{e}");
+        assert_eq!(Replay::open(dir.path()).unwrap().group_count(), 1);
+    }
+
+    #[test]
+    fn missing_and_truncated_frames_are_named_and_skipped() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recorder::create(dir.path(), 10.0, cams()).unwrap();
+        for t in 0..3 {
+            r.write(&group(t * 100_000, Some(t as u8), Some(9)))
+                .unwrap();
+        }
+        drop(r);
+        fs::remove_file(dir.path().join("frames/g000000_b.pgm")).unwrap();
+        let trunc = dir.path().join("frames/g000001_a.pgm");
+        let bytes = fs::read(&trunc).unwrap();
+        fs::write(&trunc, &bytes[..bytes.len() - 3]).unwrap();
+        let mut idx = fs::read_to_string(dir.path().join(INDEX)).unwrap();
+        idx.push_str("7,not-a-camera,5,x.pgm\n");
+        fs::write(dir.path().join(INDEX), idx).unwrap();
+
+        let mut p = Replay::open(dir.path()).unwrap();
+        let w = p.take_warnings();
+        assert_eq!(w.len(), 1);
+        assert!(
+            w[0].contains("index.csv:8") && w[0].contains("cannot parse"),
+            "{w:?}"
+        );
+        let g0 = p.next_group().unwrap();
+        assert!(g0.frames[0].is_some() && g0.frames[1].is_none());
+        let w = p.take_warnings();
+        assert!(
+            w[0].contains("g000000_b.pgm") && w[0].contains("cannot read"),
+            "{w:?}"
+        );
+        let g1 = p.next_group().unwrap();
+        assert!(g1.frames[0].is_none() && g1.frames[1].is_some());
+        let w = p.take_warnings();
+        assert!(
+            w[0].contains("g000001_a.pgm") && w[0].contains("truncated"),
+            "{w:?}"
+        );
+        let g2 = p.next_group().unwrap();
+        assert!(g2.is_complete());
+        assert!(p.next_group().is_none());
+    }
+
+    #[test]
+    fn a_folder_without_recording_is_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = Replay::open(dir.path()).err().unwrap();
+        assert!(format!("{e:#}").contains("record.toml"), "{e:#}");
+    }
+
+    #[test]
+    fn pacer_follows_recorded_time() {
+        let mut p = Pacer::default();
+        let t = Instant::now();
+        p.wait(1_000_000);
+        p.wait(1_050_000);
+        assert!(t.elapsed() >= Duration::from_millis(50));
+    }
+}
