@@ -275,49 +275,28 @@ impl Camera {
     pub fn fps(&self) -> f64 {
         self.fps
     }
+}
 
-    /// The device, for driver controls.
-    pub fn device(&self) -> &Device {
-        &self.dev
-    }
-
-    /// Sets the integer or menu control named `name` (as the driver names it, any case) to
-    /// `value`. Returns false when the device has no such control.
-    pub fn set_control(&self, name: &str, value: i64) -> Result<bool, CaptureError> {
-        let controls = self
-            .dev
-            .query_controls()
-            .map_err(|e| CaptureError::io(&self.path, "list controls", e))?;
-        let Some(c) = controls.iter().find(|c| c.name.eq_ignore_ascii_case(name)) else {
-            return Ok(false);
-        };
-        let value = match c.typ {
-            v4l::control::Type::Boolean => v4l::control::Value::Boolean(value != 0),
-            _ => v4l::control::Value::Integer(value),
-        };
-        self.dev
-            .set_control(v4l::control::Control { id: c.id, value })
-            .map_err(|e| CaptureError::io(&self.path, "set control", e))?;
-        Ok(true)
-    }
-
-    /// Presses the button control named `name`. Returns false when there is none.
-    pub fn press(&self, name: &str) -> Result<bool, CaptureError> {
-        let controls = self
-            .dev
-            .query_controls()
-            .map_err(|e| CaptureError::io(&self.path, "list controls", e))?;
-        let Some(c) = controls.iter().find(|c| c.name.eq_ignore_ascii_case(name)) else {
-            return Ok(false);
-        };
-        self.dev
-            .set_control(v4l::control::Control {
-                id: c.id,
-                value: v4l::control::Value::None,
-            })
-            .map_err(|e| CaptureError::io(&self.path, "press control", e))?;
-        Ok(true)
-    }
+/// Sets the control named `name` (as the driver names it, any case) on the device at `path`,
+/// opened separately so that it works while the camera streams: `Some(v)` for integer, menu
+/// and boolean controls, `None` to press a button control. Returns false when the device has
+/// no such control.
+pub fn set_control(path: &Path, name: &str, value: Option<i64>) -> Result<bool, CaptureError> {
+    let dev = Device::with_path(path).map_err(|e| CaptureError::io(path, "open", e))?;
+    let controls = dev
+        .query_controls()
+        .map_err(|e| CaptureError::io(path, "list controls", e))?;
+    let Some(c) = controls.iter().find(|c| c.name.eq_ignore_ascii_case(name)) else {
+        return Ok(false);
+    };
+    let value = match (value, c.typ) {
+        (None, _) => v4l::control::Value::None,
+        (Some(v), v4l::control::Type::Boolean) => v4l::control::Value::Boolean(v != 0),
+        (Some(v), _) => v4l::control::Value::Integer(v),
+    };
+    dev.set_control(v4l::control::Control { id: c.id, value })
+        .map_err(|e| CaptureError::io(path, "set control", e))?;
+    Ok(true)
 }
 
 /// The discrete sizes a device offers in `fourcc` (stepwise ranges as `WxH..WxH`).

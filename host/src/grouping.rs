@@ -1,22 +1,26 @@
 //! Frame grouping: frames of unsynchronised cameras, matched by timestamp into map frames.
 //!
-//! The paper's cameras shared a sync signal; ordinary cameras do not. A [`Grouper`] takes the
-//! frames of every camera as they arrive (each camera in its own timestamp order, cameras in
-//! any order) and emits [`Group`]s: the earliest pending frame sets the group's time, every
-//! camera contributes its earliest frame within `tolerance` of it, and a camera with none is
-//! reported missing. A missing camera gives no free evidence for that map frame, as in the
-//! streaming kernel: the cells only it sees are unknown, never stale free.
+//! The paper's cameras shared a sync signal; ordinary cameras do not, and each runs at its own
+//! phase. A [`Grouper`] takes the frames of every camera as they arrive (each camera in its own
+//! timestamp order, cameras in any order) and emits [`Group`]s: the earliest pending frame
+//! opens a window `[t0, t0 + 2 * tolerance)` (every frame in it is within `tolerance` of the
+//! window's centre), every camera contributes its earliest frame in the window, and a camera
+//! with none is reported missing. With the default tolerance of half a frame period the window
+//! is one period long, so a running camera has exactly one frame in it whatever its phase. A
+//! missing camera gives no free evidence for that map frame, as in the streaming kernel: the
+//! cells only it sees are unknown, never stale free.
 //!
 //! A group is decided when every camera either has a frame in the window, has already
 //! delivered a later frame (it skipped this one), or has been silent while another camera got
 //! more than `latency` ahead (it is stalled or unplugged), so a dead camera never stops the map.
 //!
-//! What it does to fast-moving objects: the frames of a group are up to `tolerance` apart (half
-//! a frame period by default, 20 ms at 25 Hz), so an object moving at `v` is seen by different
-//! cameras up to `v * tolerance` apart (a person walking at 1.5 m/s: 3 cm; a robot at 3 m/s:
-//! 6 cm). The freespace rule marks a cell free when any camera sees floor there, so the object's
-//! footprint in the map is the intersection of its positions in the cameras' views: it shrinks
-//! by up to that distance along its direction of motion, rather than smearing.
+//! What it does to fast-moving objects: the frames of a group are up to `2 * tolerance` apart
+//! (one frame period by default, 40 ms at 25 Hz), so an object moving at `v` is seen by
+//! different cameras up to `v * 2 * tolerance` apart (a person walking at 1.5 m/s: 6 cm; a
+//! robot at 3 m/s: 12 cm). The freespace rule marks a cell free when any camera sees floor
+//! there, so the object's footprint in the map is the intersection of its positions in the
+//! cameras' views: it shrinks by up to that distance along its direction of motion, rather
+//! than smearing. Cameras with an external trigger, or a higher frame rate, shrink the effect.
 
 use std::collections::VecDeque;
 
@@ -68,8 +72,9 @@ pub struct Grouper<T> {
 }
 
 impl<T> Grouper<T> {
-    /// A grouper matching frames within `tolerance_us` of each other, and giving up on a
-    /// silent camera once another is `latency_us` past a group's time.
+    /// A grouper matching frames within `tolerance_us` of a group's centre (a window of
+    /// `2 * tolerance_us`), and giving up on a silent camera once another is `latency_us`
+    /// past a group's time.
     pub fn new(cameras: usize, tolerance_us: u64, latency_us: u64) -> Self {
         Grouper {
             tolerance_us,
@@ -115,11 +120,11 @@ impl<T> Grouper<T> {
             .filter_map(|q| q.front().map(|f| f.0))
             .min()
         {
-            let end = t0 + self.tolerance_us;
+            let end = t0 + 2 * self.tolerance_us;
             let decided = all
                 || (0..self.pending.len()).all(|c| {
-                    self.pending[c].front().is_some_and(|f| f.0 <= end)
-                        || self.last[c].is_some_and(|l| l > end)
+                    self.pending[c].front().is_some_and(|f| f.0 < end)
+                        || self.last[c].is_some_and(|l| l >= end)
                         || self.newest > t0 + self.latency_us
                 });
             if !decided {
@@ -129,7 +134,7 @@ impl<T> Grouper<T> {
                 .pending
                 .iter_mut()
                 .map(|q| match q.front() {
-                    Some(f) if f.0 <= end => q.pop_front(),
+                    Some(f) if f.0 < end => q.pop_front(),
                     _ => None,
                 })
                 .collect();
@@ -198,6 +203,28 @@ mod tests {
         let rest = g.flush();
         assert_eq!(rest.len(), 1);
         assert_eq!(rest[0].missing(), vec![2]);
+    }
+
+    #[test]
+    fn cameras_at_any_phase_make_complete_groups() {
+        // Four free-running cameras at 25 Hz whose phases spread over the whole period.
+        let mut g = Grouper::for_frame_rate(4, 25.0);
+        let mut frames = Vec::new();
+        for k in 0..6u64 {
+            for (c, off) in [(0usize, 0u64), (1, 13_000), (2, 27_000), (3, 39_000)] {
+                frames.push((c, k * 40_000 + off));
+            }
+        }
+        let groups = feed(&mut g, &frames);
+        assert_eq!(groups.len(), 6);
+        for (k, grp) in groups.iter().enumerate() {
+            assert!(grp.is_complete(), "group {k}: {:?}", grp.missing());
+            let ts: Vec<u64> = grp.frames.iter().map(|f| f.unwrap().0).collect();
+            assert!(
+                ts.iter().all(|&t| t / 40_000 == k as u64),
+                "group {k}: {ts:?}"
+            );
+        }
     }
 
     #[test]

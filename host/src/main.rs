@@ -48,6 +48,21 @@ enum Command {
     /// Capture from the site's V4L2 cameras (or replay a recording), map every frame group,
     /// write the maps and serve a live page on loopback; Ctrl-C stops.
     Live(freespace_host::live::LiveArgs),
+    /// Render the demo scene into a recording (with backgrounds) for `freespace live --replay`
+    /// on a machine without cameras.
+    RecordDemo {
+        /// The recording folder to create.
+        dir: PathBuf,
+        /// Site file [default: the bundled luts/demo/site.toml].
+        #[arg(long)]
+        site: Option<PathBuf>,
+        /// Number of frames.
+        #[arg(long, default_value_t = 100)]
+        frames: u32,
+        /// Frame rate of the timestamps.
+        #[arg(long, default_value_t = 10.0)]
+        fps: f64,
+    },
     /// Check a site: per camera, the background with the floor mask, the projected map grid
     /// and the cell coverage overlaid; plus the coverage map (cameras per cell).
     Preview(freespace_host::preview::PreviewArgs),
@@ -169,6 +184,24 @@ fn run(cli: Cli) -> Result<()> {
         Command::Budget(a) => freespace_host::budget::run(&a),
         Command::Longterm(a) => freespace_host::longterm::run(&a),
         Command::Live(a) => cmd_live(&a),
+        Command::RecordDemo {
+            dir,
+            site,
+            frames,
+            fps,
+        } => {
+            let site = Site::load(&site.unwrap_or_else(demo::default_site))?;
+            freespace_host::record::render_demo(&site, &dir, frames, fps)?;
+            println!(
+                "{frames} frames of {} cameras recorded into {}; replay with\n  freespace live {} --replay {} --backgrounds {}",
+                site.cameras.len(),
+                dir.display(),
+                site.path.display(),
+                dir.display(),
+                dir.display()
+            );
+            Ok(())
+        }
         Command::Preview(a) => {
             freespace_host::preview::run(&a, &mut |l| println!("{l}")).map(|_| ())
         }

@@ -349,6 +349,53 @@ impl Pacer {
     }
 }
 
+/// Renders `frames` frames of the demo scene ([`crate::synth::Scene::demo`]) as seen by the
+/// cameras of `site` into a new recording in `dir`, stamped at `fps`, and writes each camera's
+/// empty-room background beside it as `<camera>_background.png`. This gives `freespace live
+/// --replay` something to show on a machine without cameras.
+pub fn render_demo(site: &crate::site::Site, dir: &Path, frames: u32, fps: f64) -> Result<()> {
+    use crate::synth::{CameraView, Scene};
+    use rayon::prelude::*;
+    let scene = Scene::demo();
+    let views: Vec<CameraView> = site
+        .cameras
+        .par_iter()
+        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
+        .collect();
+    let mut rec = Recorder::create(
+        dir,
+        fps,
+        site.cameras
+            .iter()
+            .map(|c| RecordedCamera {
+                name: c.name.clone(),
+                width: c.width,
+                height: c.height,
+            })
+            .collect(),
+    )?;
+    for (cam, v) in site.cameras.iter().zip(&views) {
+        let p = dir.join(format!("{}_background.png", cam.name));
+        image::GrayImage::from_raw(cam.width, cam.height, v.background())
+            .context("background size")?
+            .save(&p)
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+    }
+    let period = (1e6 / fps.max(1e-3)) as u64;
+    for f in 0..frames {
+        let t = f as u64 * period;
+        let frames: Vec<Option<(u64, Vec<u8>)>> = views
+            .par_iter()
+            .map(|v| Some((t, v.render(&scene, f).pixels)))
+            .collect();
+        rec.write(&Group {
+            timestamp_us: t,
+            frames,
+        })?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
