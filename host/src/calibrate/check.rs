@@ -188,6 +188,71 @@ pub fn willson_coplanar(dir: &Path) -> Result<CoplanarFigures, CalibrateError> {
     })
 }
 
+/// The RMS image residual (pixels) along the `f / Tz` valley of a coplanar calibration: for
+/// each `f` in `fs` every other parameter is refit with `f` held ([`tsai::refit`]). A flat
+/// profile whose bottom is away from the truth says the data, not the solver, place `f`.
+pub fn f_profile(
+    points: &[Correspondence],
+    cal: &tsai::Calibration,
+    fs: &[f64],
+) -> Vec<(f64, f64)> {
+    fs.iter()
+        .map(|&f| {
+            let how = tsai::Refit {
+                fixed_f: Some(f),
+                refine_sx: false,
+            };
+            let (p, _) = tsai::refit(points, &cal.params, cal.method, how);
+            let rms = TsaiCamera::new(p).map_or(f64::INFINITY, |c| report::rms(&c, points));
+            (f, rms)
+        })
+        .collect()
+}
+
+/// How the coplanar estimate of `f` scatters over realisations of the noise of Willson's
+/// coplanar set ([`synthetic::willson_cc_like`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    /// Realisations calibrated.
+    pub runs: usize,
+    /// Realisations the calibration refused or failed.
+    pub failed: usize,
+    /// Mean of `f / f_true - 1`.
+    pub mean_rel: f64,
+    /// Standard deviation of `f / f_true - 1`.
+    pub std_rel: f64,
+    /// Realisations with `|f / f_true - 1|` within [`tolerance::F_TZ_REL`].
+    pub within: usize,
+}
+
+/// Calibrates `runs` realisations of Willson's coplanar set (seeds `seed..seed + runs`) and
+/// returns the scatter of `f`: the accuracy any estimator of this kind can promise on such data.
+pub fn willson_cc_spread(runs: usize, seed: u64) -> Spread {
+    let truth = synthetic::willson_cc_truth();
+    let rel: Vec<f64> = (0..runs as u64)
+        .filter_map(|k| {
+            let pts = synthetic::willson_cc_like(seed + k);
+            tsai::calibrate(&pts, &willson_cc_setup(), Method::Coplanar)
+                .ok()
+                .map(|c| c.params.f / truth.f - 1.0)
+        })
+        .collect();
+    let n = rel.len().max(1) as f64;
+    let mean_rel = rel.iter().sum::<f64>() / n;
+    let std_rel =
+        (rel.iter().map(|r| (r - mean_rel).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    Spread {
+        runs,
+        failed: runs - rel.len(),
+        mean_rel,
+        std_rel,
+        within: rel
+            .iter()
+            .filter(|r| r.abs() <= tolerance::F_TZ_REL)
+            .count(),
+    }
+}
+
 /// One synthetic non-coplanar set, its calibration and the comparison with its truth.
 pub type NoncoplanarFigure = (SyntheticSet, tsai::Calibration, TruthComparison);
 
@@ -303,6 +368,9 @@ pub fn simonwan_square_fit(
     Ok((dx, dy, cal, e))
 }
 
+/// Realisations of Willson's coplanar noise that `freespace calibrate check` calibrates.
+pub const SPREAD_RUNS: usize = 200;
+
 /// Median time (ms) of `runs` calibrations of a 300-point set of each method.
 pub fn timing(runs: usize) -> Result<(f64, f64), CalibrateError> {
     let truth = synthetic::willson_cc_truth();
@@ -346,15 +414,59 @@ pub fn run(shared: Option<&Path>) -> Result<String, CalibrateError> {
                 pass(fig.comparison.parameters_pass() && fig.comparison.rms <= fig.comparison.true_rms)
             );
             let c = &fig.comparison;
-            if let Some(se) = c.f_se_rel.filter(|_| c.f_rel > tolerance::F_TZ_REL) {
+            let cal = &fig.calibration;
+            let _ = writeln!(
+                s,
+                "  refinement: converged {}, {} residual evaluations",
+                if cal.converged { "yes" } else { "NO" },
+                cal.evaluations
+            );
+            let pts = points::read_willson(&dir.join("cc_cd_regenerated.dat"))?;
+            let truth = synthetic::willson_cc_truth();
+            let mut fs: Vec<f64> = [0.94, 0.97, 1.0, 1.03, 1.06]
+                .iter()
+                .map(|k| k * truth.f)
+                .chain([cal.params.f])
+                .collect();
+            fs.sort_by(f64::total_cmp);
+            let profile: Vec<String> = f_profile(&pts, cal, &fs)
+                .iter()
+                .map(|(f, rms)| {
+                    let tag = if *f == truth.f {
+                        " (truth)"
+                    } else if *f == cal.params.f {
+                        " (estimate)"
+                    } else {
+                        ""
+                    };
+                    format!("f {f:.1}{tag}: {rms:.5}")
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                "  RMS px along the f/Tz valley (f held, the rest refit):\n    {}",
+                profile.join(", ")
+            );
+            let spread = willson_cc_spread(SPREAD_RUNS, 1);
+            let _ = writeln!(
+                s,
+                "  f over {} realisations of csyn.c's noise (0.04 mm target, 0.02 px image), same truth: \
+                 mean {:+.2}%, std {:.2}%, within 0.5%: {} ({} refused)",
+                spread.runs,
+                100.0 * spread.mean_rel,
+                100.0 * spread.std_rel,
+                spread.within,
+                spread.failed
+            );
+            if c.f_rel > tolerance::F_TZ_REL {
                 let _ = writeln!(
                     s,
-                    "  f and Tz: the data determine them to {:.1}% only (standard error; a 0.2 m target \
-                     at 6.6 m is nearly\n  orthographic), so 0.5% is out of reach of any least-squares \
-                     fit; their errors are {:.1} standard errors,\n  f/Tz is right to {:.3}%, and the \
-                     other tolerances and the RMS hold: {}",
-                    100.0 * se,
-                    c.f_rel / se,
+                    "  f and Tz: the data determine them to {:.1}% (standard error) or {:.1}% (scatter over realisations)\n  \
+                     only: a 0.2 m target at 6.6 m is nearly orthographic. The truth's f costs more RMS than the \
+                     estimate's,\n  so 0.5% is out of reach of a least-squares fit on this set; f/Tz is right to {:.3}%, \
+                     and the other\n  tolerances and the RMS hold: {}",
+                    100.0 * c.f_se_rel.unwrap_or(f64::NAN),
+                    100.0 * spread.std_rel,
                     100.0 * c.ratio_rel,
                     pass(
                         c.tx_mm <= tolerance::TXY_MM
@@ -618,6 +730,56 @@ mod tests {
         let se = c.f_se_rel.expect("standard errors");
         assert!(c.f_rel <= 2.0 * se && c.tz_rel <= 2.0 * se, "{}", c.line());
         assert!(c.ratio_rel <= 0.001, "{}", c.line());
+    }
+
+    /// Why `f` and `Tz` miss 0.5% on Willson's set: the refinement converged, every start
+    /// reaches the same minimum, the truth's `f` costs more on this data than the estimate's,
+    /// and over realisations of the same noise `f` scatters by about 5%.
+    #[test]
+    fn willson_coplanar_f_is_placed_by_the_data() {
+        let Some(dir) = shared::data_dir("tsai-willson-cc-regenerated") else {
+            return;
+        };
+        let fig = willson_coplanar(&dir).unwrap();
+        let cal = &fig.calibration;
+        assert!(cal.converged, "{cal:?}");
+        let pts = points::read_willson(&dir.join("cc_cd_regenerated.dat")).unwrap();
+        let truth = synthetic::willson_cc_truth();
+        let f = cal.params.f;
+
+        // The same minimum from the truth, and from other initial principal points
+        // (Photometrics' nominal centre and csyn.c's true one).
+        let (from_truth, ok) = tsai::refit(&pts, &truth, Method::Coplanar, tsai::Refit::default());
+        assert!(
+            ok && (from_truth.f / f - 1.0).abs() < 1e-4,
+            "{from_truth:?}"
+        );
+        for (cx, cy) in [(258.0, 204.0), (262.0, 212.0)] {
+            let setup = Setup {
+                cx,
+                cy,
+                ..willson_cc_setup()
+            };
+            let c = tsai::calibrate(&pts, &setup, Method::Coplanar).unwrap();
+            assert!((c.params.f / f - 1.0).abs() < 1e-4, "{:?}", c.params);
+        }
+
+        // Along the valley the estimate is the bottom; the truth's f is higher.
+        let fs = [0.97 * f, f, 1.03 * f, truth.f];
+        let prof = f_profile(&pts, cal, &fs);
+        eprintln!("{prof:?}");
+        let at = |k: usize| prof[k].1;
+        assert!(at(1) <= at(0) && at(1) <= at(2), "{prof:?}");
+        assert!(at(3) > at(1), "{prof:?}");
+
+        // Over realisations of the noise, f scatters far more than 0.5%; this set's error is
+        // an ordinary draw.
+        let spread = willson_cc_spread(60, 1);
+        eprintln!("{spread:?}");
+        assert_eq!(spread.failed, 0);
+        assert!(spread.std_rel > 4.0 * tolerance::F_TZ_REL, "{spread:?}");
+        assert!(spread.mean_rel.abs() < 0.5 * spread.std_rel, "{spread:?}");
+        assert!(fig.comparison.f_rel < 2.0 * spread.std_rel, "{spread:?}");
     }
 
     #[test]

@@ -100,6 +100,39 @@ pub fn project_grid(
         .collect()
 }
 
+/// Standard deviation of the target's dimensions in Willson's `csyn.c`, mm.
+pub const CSYN_TARGET_SIGMA_MM: f64 = 0.04;
+/// Standard deviation of the image measurements in Willson's `csyn.c`, pixels.
+pub const CSYN_SENSOR_SIGMA_PX: f64 = 0.02;
+
+/// A coplanar set made as Willson's `csyn.c` makes his: the 10 x 10 grid of 20 mm pitch from
+/// (10, 10) on `zw = 0`, each point projected by [`willson_cc_truth`] from a position perturbed
+/// by [`CSYN_TARGET_SIGMA_MM`] in `xw yw zw` (target dimensions), then the image coordinates
+/// perturbed by [`CSYN_SENSOR_SIGMA_PX`]; the world coordinates stay nominal. Another seed gives
+/// another realisation of the same noise (this generator is not Willson's `gasdev`).
+pub fn willson_cc_like(seed: u64) -> Vec<Correspondence> {
+    let cam = TsaiCamera::new(willson_cc_truth()).expect("a valid truth camera");
+    let mut g = Gauss::new(seed);
+    plane_grid(10, 10, 20.0, 10.0, 0.0)
+        .into_iter()
+        .filter_map(|w| {
+            let moved = [
+                w[0] + CSYN_TARGET_SIGMA_MM * g.sample(),
+                w[1] + CSYN_TARGET_SIGMA_MM * g.sample(),
+                w[2] + CSYN_TARGET_SIGMA_MM * g.sample(),
+            ];
+            let q = cam.project(Point3::from(moved))?;
+            Some(Correspondence {
+                world: w,
+                image: [
+                    q.x + CSYN_SENSOR_SIGMA_PX * g.sample(),
+                    q.y + CSYN_SENSOR_SIGMA_PX * g.sample(),
+                ],
+            })
+        })
+        .collect()
+}
+
 /// A synthetic calibration set: truth, setup (sensor constants, initial principal point at
 /// the image centre) and noisy correspondences.
 #[derive(Debug, Clone)]

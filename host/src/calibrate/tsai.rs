@@ -203,6 +203,42 @@ pub fn calibrate(
     })
 }
 
+/// What [`refit`] holds and frees besides the parameters of the full optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Refit {
+    /// Hold `f` at this value (with `Tz` started at `Tz f / f_start`, along the valley where
+    /// `f / Tz` is constant): one point of the cost profile along `f`.
+    pub fixed_f: Option<f64>,
+    /// Refine `sx` too, also for coplanar data, which Willson's coplanar method never does
+    /// (section 3.1 of his FAQ): a diagnostic of what one more degree of freedom buys.
+    pub refine_sx: bool,
+}
+
+/// Levenberg-Marquardt over the parameters of the full optimisation (stage 3 of the module
+/// documentation) from `start`, with the changes of `how`. Returns the refined parameters and
+/// whether the solver reported convergence. Used to probe a calibration: the cost along `f`
+/// (Tsai 1987, section III-D: `f` and `Tz` separate only through perspective) and the effect
+/// of freeing `sx`.
+pub fn refit(
+    points: &[Correspondence],
+    start: &TsaiParams,
+    method: Method,
+    how: Refit,
+) -> (TsaiParams, bool) {
+    let mut start = *start;
+    let mut free = vec![RX, RY, RZ, TX, TY, TZ, F, KAPPA1, CX, CY];
+    if let Some(f) = how.fixed_f {
+        start.tz *= f / start.f;
+        start.f = f;
+        free.retain(|&i| i != F);
+    }
+    if method == Method::NonCoplanar || how.refine_sx {
+        free.push(SX);
+    }
+    let out = refine(points, &start, &to_vector(&start), &free);
+    (from_vector(&out.x, &start), out.converged)
+}
+
 fn check_setup(setup: &Setup, name: &'static str) -> Result<(), CalibrateError> {
     let s = &setup.sensor;
     for (key, v) in [
