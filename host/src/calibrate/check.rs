@@ -273,99 +273,57 @@ pub fn noncoplanar() -> Result<Vec<NoncoplanarFigure>, CalibrateError> {
         .collect()
 }
 
-/// The real coplanar set: calibration and its errors.
-pub fn simonwan(dir: &Path) -> Result<(tsai::Calibration, report::Errors), CalibrateError> {
-    let pts = points::read_split(
+/// The correspondences of the real coplanar set in `dir` (its world and image files, paired
+/// line by line).
+pub fn simonwan_points(dir: &Path) -> Result<Vec<Correspondence>, CalibrateError> {
+    points::read_split(
         &dir.join("world_points_M.txt"),
         &dir.join("image_points_DSCFL3.txt"),
-    )?;
-    let cal = tsai::calibrate(&pts, &simonwan_setup(), Method::Coplanar)?;
-    let cam = Camera::Tsai(
-        TsaiCamera::new(cal.params).map_err(|e| CalibrateError::Failed {
-            method: "Tsai coplanar",
-            reason: e.to_string(),
-        })?,
-    );
-    Ok((cal, report::errors(&cam, &pts)))
+    )
 }
 
-/// The real set with the target modelled as squares: its world file puts corners at a uniform
-/// pitch `p`, but the image spacing alternates (about 61 and 68 px along a row), as corners of
-/// squares narrower than the gaps between them do. Corner `i` of a row is at `i p + [i odd] dx`
-/// (likewise `dy` for columns). Returns `(dx, dy)` minimising the calibrated RMS (golden-section
-/// search per axis, alternated), the calibration and its errors.
-pub fn simonwan_square_fit(
+/// The real coplanar set calibrated with `options` and its errors (measured on the world
+/// points as the calibration models them, [`tsai::Calibration::modelled`]).
+pub fn simonwan(
     dir: &Path,
-) -> Result<(f64, f64, tsai::Calibration, report::Errors), CalibrateError> {
-    let pts = points::read_split(
-        &dir.join("world_points_M.txt"),
-        &dir.join("image_points_DSCFL3.txt"),
-    )?;
-    let pitch = |axis: usize| {
-        pts.iter()
-            .map(|p| p.world[axis])
-            .filter(|v| *v > 1e-9)
-            .fold(f64::INFINITY, f64::min)
-    };
-    let (px, py) = (pitch(0), pitch(1));
-    let shifted = |dx: f64, dy: f64| -> Vec<Correspondence> {
-        pts.iter()
-            .map(|p| {
-                let (i, j) = (
-                    (p.world[0] / px).round() as i64,
-                    (p.world[1] / py).round() as i64,
-                );
-                let mut q = *p;
-                q.world[0] += if i % 2 == 1 { dx } else { 0.0 };
-                q.world[1] += if j % 2 == 1 { dy } else { 0.0 };
-                q
-            })
-            .collect()
-    };
-    let setup = simonwan_setup();
-    let rms_at = |dx: f64, dy: f64| -> f64 {
-        let q = shifted(dx, dy);
-        tsai::calibrate(&q, &setup, Method::Coplanar)
-            .ok()
-            .and_then(|c| TsaiCamera::new(c.params).ok())
-            .map_or(f64::INFINITY, |c| report::rms(&c, &q))
-    };
-    let golden = |f: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64| -> f64 {
-        let g = (5f64.sqrt() - 1.0) / 2.0;
-        let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-        let (mut fc, mut fd) = (f(c), f(d));
-        for _ in 0..30 {
-            if fc < fd {
-                b = d;
-                d = c;
-                fd = fc;
-                c = b - g * (b - a);
-                fc = f(c);
-            } else {
-                a = c;
-                c = d;
-                fc = fd;
-                d = a + g * (b - a);
-                fd = f(d);
-            }
-        }
-        0.5 * (a + b)
-    };
-    let (mut dx, mut dy) = (0.0, 0.0);
-    for _ in 0..2 {
-        dx = golden(&|v| rms_at(v, dy), -0.4 * px, 0.4 * px);
-        dy = golden(&|v| rms_at(dx, v), -0.4 * py, 0.4 * py);
-    }
-    let q = shifted(dx, dy);
-    let cal = tsai::calibrate(&q, &setup, Method::Coplanar)?;
+    options: &tsai::Options,
+) -> Result<(tsai::Calibration, report::Errors), CalibrateError> {
+    let pts = simonwan_points(dir)?;
+    let cal = tsai::calibrate_with(&pts, &simonwan_setup(), Method::Coplanar, options)?;
     let cam = Camera::Tsai(
         TsaiCamera::new(cal.params).map_err(|e| CalibrateError::Failed {
             method: "Tsai coplanar",
             reason: e.to_string(),
         })?,
     );
-    let e = report::errors(&cam, &q);
-    Ok((dx, dy, cal, e))
+    let e = report::errors(&cam, &cal.modelled(&pts));
+    Ok((cal, e))
+}
+
+/// Mean residuals (pixels, model minus image) of a calibration on a grid target by the parity
+/// of the corner: `[x of even columns, x of odd columns, y of even rows, y of odd rows]`. A
+/// target modelled right has them all near zero; corners off a uniform pitch show as two
+/// means of opposite sign.
+pub fn parity_means(cal: &tsai::Calibration, points: &[Correspondence]) -> [f64; 4] {
+    let modelled = cal.modelled(points);
+    let Ok(parity) = tsai::grid_parity(points) else {
+        return [f64::NAN; 4];
+    };
+    let Ok(cam) = TsaiCamera::new(cal.params) else {
+        return [f64::NAN; 4];
+    };
+    let res = report::residuals(&Camera::Tsai(cam), &modelled);
+    let mut sum = [0.0; 4];
+    let mut n = [0usize; 4];
+    for (r, [ox, oy]) in res.iter().zip(&parity) {
+        let Some(r) = r else { continue };
+        let (kx, ky) = (usize::from(*ox), 2 + usize::from(*oy));
+        sum[kx] += r[0];
+        n[kx] += 1;
+        sum[ky] += r[1];
+        n[ky] += 1;
+    }
+    std::array::from_fn(|k| sum[k] / n[k].max(1) as f64)
 }
 
 /// Realisations of Willson's coplanar noise that `freespace calibrate check` calibrates.
@@ -505,33 +463,81 @@ pub fn run(shared: Option<&Path>) -> Result<String, CalibrateError> {
         .filter(|d| d.is_dir())
     {
         Some(dir) => {
-            let (cal, e) = simonwan(&dir)?;
-            s += &report::tsai_text(&cal.params);
-            s += &report::errors_text(&e);
+            let pts = simonwan_points(&dir)?;
+            let (cal0, e0) = simonwan(&dir, &tsai::Options::default())?;
+            let m0 = parity_means(&cal0, &pts);
             let _ = writeln!(
                 s,
-                "  RMS {:.4} px, max {:.4} px (quantisation alone about 0.41 px RMS; under 1 px: {})",
+                "  world file as published (corners on one uniform pitch of 14.985 mm): RMS {:.4} px, max {:.4} px\n  \
+                 mean residual x: even columns {:+.3} px, odd {:+.3} px; y: even rows {:+.3} px, odd {:+.3} px",
+                e0.distorted.rms, e0.distorted.max, m0[0], m0[1], m0[2], m0[3]
+            );
+            let _ = writeln!(
+                s,
+                "  The residuals alternate from corner to corner: the image spacing alternates too (61, 68, 60, 65 px\n  \
+                 along the first row), as the two edges of separate squares narrower than their gaps do. The target\n  \
+                 as a grid of squares (Tsai's kind), the odd corners' offsets estimated with the camera:"
+            );
+            let (cal, e) = simonwan(
+                &dir,
+                &tsai::Options {
+                    square_target: true,
+                },
+            )?;
+            s += &report::tsai_text(&cal.params);
+            if let Some(o) = cal.square_offsets {
+                let se = o.std_errors.unwrap_or([f64::NAN; 2]);
+                let _ = writeln!(
+                    s,
+                    "  odd corners moved by dx = {:.3} mm (+-{:.3}), dy = {:.3} mm (+-{:.3}): squares {:.3} x {:.3} mm at a \
+                     {:.3} x {:.3} mm pitch",
+                    o.dx,
+                    se[0],
+                    o.dy,
+                    se[1],
+                    o.pitch[0] + o.dx,
+                    o.pitch[1] + o.dy,
+                    2.0 * o.pitch[0],
+                    2.0 * o.pitch[1]
+                );
+            }
+            s += &report::errors_text(&e);
+            let m = parity_means(&cal, &pts);
+            let _ = writeln!(
+                s,
+                "  mean residual x: even columns {:+.3} px, odd {:+.3} px; y: even rows {:+.3} px, odd {:+.3} px",
+                m[0], m[1], m[2], m[3]
+            );
+            let _ = writeln!(
+                s,
+                "  RMS {:.4} px, max {:.4} px (quantisation alone about 0.41 px RMS; under 1 px: {}), converged {}",
                 e.distorted.rms,
                 e.distorted.max,
-                pass(e.distorted.rms < 1.0)
+                pass(e.distorted.rms < 1.0),
+                if cal.converged { "yes" } else { "NO" }
             );
-            let (dx, dy, cal2, e2) = simonwan_square_fit(&dir)?;
+            let modelled = cal.modelled(&pts);
+            let (p_sx, _) = tsai::refit(
+                &modelled,
+                &cal.params,
+                Method::Coplanar,
+                tsai::Refit {
+                    fixed_f: None,
+                    refine_sx: true,
+                },
+            );
+            let rms_sx =
+                TsaiCamera::new(p_sx).map_or(f64::INFINITY, |c| report::rms(&c, &modelled));
             let _ = writeln!(
                 s,
-                "  The residuals alternate from corner to corner (see the residual plot): the world file's\n  \
-                 uniform 14.985 mm pitch does not fit the image, whose spacing alternates (61, 68, 60, 65 px\n  \
-                 along the first row), as for corners of squares narrower than their gaps. With every odd\n  \
-                 corner moved by dx = {dx:.3} mm, dy = {dy:.3} mm (square {:.3} x {:.3} mm at a {:.3} mm pitch):",
-                14.985185 + dx,
-                14.984211 + dy,
-                2.0 * 14.985185
-            );
-            s += &report::tsai_text(&cal2.params);
-            s += &report::errors_text(&e2);
-            let _ = writeln!(
-                s,
-                "  RMS {:.4} px, max {:.4} px with the target modelled as squares",
-                e2.distorted.rms, e2.distorted.max
+                "  what is left is the model's: with sx refined too (Willson's coplanar method holds it) the RMS is\n  \
+                 {rms_sx:.4} px, but with sx = {:.4}, f = {:.3} mm, Cx = {:.1}, Cy = {:.1} px: one view of a plane does not\n  \
+                 pin the intrinsics, and square pixels with the distortion centred on the principal point fit to {:.2} px",
+                p_sx.sx,
+                p_sx.f,
+                p_sx.cx,
+                p_sx.cy,
+                e.distorted.rms
             );
         }
         None => s += "  skipped: data set not found\n",
@@ -797,29 +803,113 @@ mod tests {
         }
     }
 
+    /// The real set: with the world file's uniform pitch the residuals alternate by the
+    /// parity of the corner (the cause of the 2.3 px); with the target modelled as separate
+    /// squares the RMS falls under 1 px and the alternation is gone.
     #[test]
     fn real_coplanar_set_residuals() {
         let Some(dir) = shared::data_dir("tsai-real-coplanar-simonwan") else {
             return;
         };
-        let (cal, e) = simonwan(&dir).unwrap();
+        let pts = simonwan_points(&dir).unwrap();
+        assert_eq!(pts.len(), 468);
+        let (cal0, e0) = simonwan(&dir, &tsai::Options::default()).unwrap();
+        let m0 = parity_means(&cal0, &pts);
+        eprintln!("as published: {}{m0:?}", report::errors_text(&e0));
+        assert!(e0.distorted.rms > 2.0, "{e0:?}");
+        assert!(m0[1] - m0[0] > 2.5 && m0[3] - m0[2] > 2.5, "{m0:?}");
+
+        let square = tsai::Options {
+            square_target: true,
+        };
+        let (cal, e) = simonwan(&dir, &square).unwrap();
+        let m = parity_means(&cal, &pts);
         eprintln!(
-            "{}{}",
+            "{}{}{:?}\n{m:?}",
             report::tsai_text(&cal.params),
-            report::errors_text(&e)
+            report::errors_text(&e),
+            cal.square_offsets
         );
+        assert!(cal.converged);
         assert_eq!(e.distorted.n, 468);
-        // With the world file as published the residuals are systematic (about 2.3 px RMS):
-        // the target's corners are not at a uniform pitch. Modelled as squares, the fit
-        // reaches the quantisation level.
-        assert!(e.distorted.rms < 2.5, "{e:?}");
-        let (dx, dy, _, e2) = simonwan_square_fit(&dir).unwrap();
-        eprintln!("dx {dx} dy {dy}\n{}", report::errors_text(&e2));
-        assert!(e2.distorted.rms < 1.0, "{e2:?}");
+        assert!(e.distorted.rms < 1.0, "{e:?}");
         assert!(
-            e2.distorted.rms > 0.2,
-            "quantised data cannot fit better: {e2:?}"
+            e.distorted.rms > 0.35,
+            "1 px quantised data cannot fit better: {e:?}"
         );
+        assert!(m.iter().all(|v| v.abs() < 0.05), "{m:?}");
+        let o = cal.square_offsets.unwrap();
+        let se = o.std_errors.unwrap();
+        // Squares about 14.2 mm wide at a 29.97 mm pitch, to a few hundredths of a mm.
+        assert!(
+            (o.dx + 0.82).abs() < 0.05 && (o.dy + 0.80).abs() < 0.05,
+            "{o:?}"
+        );
+        assert!(se[0] < 0.05 && se[1] < 0.05, "{o:?}");
+    }
+
+    /// A square target on synthetic data: known odd-corner offsets are recovered and the
+    /// camera with them; points off a uniform grid and non-coplanar data are refused.
+    #[test]
+    fn square_target_recovers_known_offsets() {
+        let truth = synthetic::willson_cc_truth();
+        let grid = synthetic::plane_grid(10, 10, 10.0, 10.0, 0.0);
+        let (dx, dy) = (-1.5, 0.7);
+        let moved: Vec<[f64; 3]> = grid
+            .iter()
+            .map(|w| {
+                let (i, j) = (
+                    ((w[0] - 10.0) / 10.0).round() as i64,
+                    ((w[1] - 10.0) / 10.0).round() as i64,
+                );
+                [
+                    w[0] + if i % 2 == 1 { dx } else { 0.0 },
+                    w[1] + if j % 2 == 1 { dy } else { 0.0 },
+                    0.0,
+                ]
+            })
+            .collect();
+        let mut pts = synthetic::project_grid(&truth, &moved, 0.0, 1);
+        for (p, w) in pts.iter_mut().zip(&grid) {
+            p.world = *w;
+        }
+        let square = tsai::Options {
+            square_target: true,
+        };
+        let cal =
+            tsai::calibrate_with(&pts, &willson_cc_setup(), Method::Coplanar, &square).unwrap();
+        let o = cal.square_offsets.unwrap();
+        assert!(
+            (o.dx - dx).abs() < 1e-4 && (o.dy - dy).abs() < 1e-4,
+            "{o:?}"
+        );
+        assert_eq!(o.pitch, [10.0, 10.0]);
+        assert!(
+            (cal.params.f / truth.f - 1.0).abs() < 1e-4,
+            "{:?}",
+            cal.params
+        );
+        let cam = TsaiCamera::new(cal.params).unwrap();
+        assert!(report::rms(&cam, &cal.modelled(&pts)) < 1e-4);
+        // Without the square model the same data fit far worse.
+        let plain = tsai::calibrate(&pts, &willson_cc_setup(), Method::Coplanar).unwrap();
+        let cam = TsaiCamera::new(plain.params).unwrap();
+        assert!(report::rms(&cam, &pts) > 0.1);
+
+        let mut off = pts.clone();
+        off[3].world[0] += 3.3;
+        let e = tsai::calibrate_with(&off, &willson_cc_setup(), Method::Coplanar, &square)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("uniform grid; point") && e.contains("has xw"),
+            "{e}"
+        );
+        let ncc = synthetic::noncoplanar_sets(0.0, 1).remove(0);
+        let e = tsai::calibrate_with(&ncc.points, &ncc.setup, Method::NonCoplanar, &square)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("square target is a coplanar target"), "{e}");
     }
 
     #[test]

@@ -86,6 +86,11 @@ pub struct PointsArgs {
     /// Horizontal scale factor (sx): fixed for the coplanar method.
     #[arg(long, default_value_t = 1.0)]
     pub sx: f64,
+    /// The coplanar target is a grid of separate squares (Tsai's kind) that the world file puts
+    /// on one uniform pitch: estimate the offset of every other corner along xw and yw with the
+    /// camera.
+    #[arg(long)]
+    pub square_target: bool,
     /// Image size WIDTHxHEIGHT (Tsai XML and the residual plot) [default: from the points].
     #[arg(long, value_parser = parse_size)]
     pub image_size: Option<(u32, u32)>,
@@ -227,8 +232,12 @@ fn run_points(a: &PointsArgs) -> Result<()> {
         cy: a.cy,
         sx: a.sx,
     };
-    let cal = tsai::calibrate(&pts, &setup, method)
+    let options = tsai::Options {
+        square_target: a.square_target,
+    };
+    let cal = tsai::calibrate_with(&pts, &setup, method, &options)
         .with_context(|| format!("{}: calibration failed", source.display()))?;
+    let pts = cal.modelled(&pts);
     let cam = Camera::Tsai(TsaiCamera::new(cal.params)?);
     println!(
         "{} calibration of {} points from {}",
@@ -243,6 +252,13 @@ fn run_points(a: &PointsArgs) -> Result<()> {
             "  standard errors: f {:.4} mm, kappa1 {:.3e}, Cx {:.3} px, Cy {:.3} px, Tx {:.3} mm, Ty {:.3} mm, Tz {:.3} mm, Rx {:.4} deg, Ry {:.4} deg, Rz {:.4} deg, sx {:.2e}",
             se.f, se.kappa1, se.cx, se.cy, se.tx, se.ty, se.tz,
             se.rx.to_degrees(), se.ry.to_degrees(), se.rz.to_degrees(), se.sx
+        );
+    }
+    if let Some(o) = cal.square_offsets {
+        let se = o.std_errors.unwrap_or([f64::NAN; 2]);
+        println!(
+            "  square target: odd corners moved by dx = {:.4} mm (+-{:.4}), dy = {:.4} mm (+-{:.4}); squares {:.4} x {:.4} mm at a {:.4} x {:.4} mm pitch",
+            o.dx, se[0], o.dy, se[1], o.pitch[0] + o.dx, o.pitch[1] + o.dy, 2.0 * o.pitch[0], 2.0 * o.pitch[1]
         );
     }
     if !cal.converged {
@@ -455,6 +471,7 @@ mod tests {
             cx: 288.0,
             cy: 192.0,
             sx: 1.0,
+            square_target: false,
             image_size: Some((576, 384)),
             out: None,
             name: None,

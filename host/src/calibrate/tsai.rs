@@ -21,6 +21,12 @@
 //! the undistorted sensor plane, the refinement minimises the distorted image-plane residual
 //! in pixels (the forward model), which is the maximum-likelihood estimate for pixel noise.
 //!
+//! A target of separate squares (Tsai's own kind, section IV of the paper) can be declared
+//! ([`Options::square_target`]): its corners come in pairs, the two edges of each square, so
+//! when the world file puts them on one uniform pitch every other corner along each axis is
+//! off by the difference between the square and half the pitch. The full optimisation then
+//! also estimates that offset, one along `xw` and one along `yw`.
+//!
 //! Degenerate inputs are refused with a [`CalibrateError`]: too few points, collinear points,
 //! a coplanar set given to the non-coplanar method (and non-planar points, or a plane other
 //! than `zw = 0`, given to the coplanar method), and a target plane nearly parallel to the
@@ -95,6 +101,58 @@ pub struct Calibration {
     /// (`s² (JᵀJ)⁻¹`): how well the data determine each one. Fields not refined (`sx` of the
     /// coplanar method, the sensor constants) are zero; `None` when the Jacobian is singular.
     pub std_errors: Option<TsaiParams>,
+    /// With [`Options::square_target`]: the estimated offsets of the odd corners.
+    pub square_offsets: Option<SquareOffsets>,
+}
+
+/// How far the odd corners of a square target are from the uniform pitch of the world file,
+/// as estimated by the full optimisation ([`Options::square_target`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SquareOffsets {
+    /// Offset along `xw` of every corner in an odd column of the grid, mm.
+    pub dx: f64,
+    /// Offset along `yw` of every corner in an odd row of the grid, mm.
+    pub dy: f64,
+    /// Standard errors of `dx` and `dy`, mm (`None` when the Jacobian is singular).
+    pub std_errors: Option<[f64; 2]>,
+    /// Uniform pitch of the world file along `xw` and `yw`, mm.
+    pub pitch: [f64; 2],
+}
+
+impl Calibration {
+    /// The correspondences with the world points as the calibration models them: unchanged,
+    /// or with the odd corners of a square target moved by [`Calibration::square_offsets`].
+    /// Residuals and errors of the calibration are measured on these.
+    pub fn modelled(&self, points: &[Correspondence]) -> Vec<Correspondence> {
+        let Some(o) = self.square_offsets else {
+            return points.to_vec();
+        };
+        let parity = grid_parity(points).unwrap_or_default();
+        points
+            .iter()
+            .zip(
+                parity
+                    .iter()
+                    .copied()
+                    .chain(std::iter::repeat([false, false])),
+            )
+            .map(|(p, [ox, oy])| {
+                let mut q = *p;
+                q.world[0] += if ox { o.dx } else { 0.0 };
+                q.world[1] += if oy { o.dy } else { 0.0 };
+                q
+            })
+            .collect()
+    }
+}
+
+/// Choices of a calibration beyond the method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Options {
+    /// The coplanar target is a grid of separate squares whose corners the world file puts on
+    /// one uniform pitch: estimate the offset of the odd corners along `xw` and `yw` (see the
+    /// module documentation). The world points must lie on a uniform grid.
+    pub square_target: bool,
 }
 
 /// Smallest angle between the target plane and the image plane that the coplanar method
@@ -106,6 +164,16 @@ pub fn calibrate(
     points: &[Correspondence],
     setup: &Setup,
     method: Method,
+) -> Result<Calibration, CalibrateError> {
+    calibrate_with(points, setup, method, &Options::default())
+}
+
+/// Calibrates with Tsai's method and the choices of `options` (see the module documentation).
+pub fn calibrate_with(
+    points: &[Correspondence],
+    setup: &Setup,
+    method: Method,
+    options: &Options,
 ) -> Result<Calibration, CalibrateError> {
     let name = method.name();
     let degenerate = |reason: String| CalibrateError::Degenerate {
@@ -121,6 +189,16 @@ pub fn calibrate(
     }
     check_setup(setup, name)?;
     check_geometry(points, method)?;
+    let parity = if options.square_target {
+        if method != Method::Coplanar {
+            return Err(degenerate(
+                "a square target is a coplanar target: use the coplanar method".into(),
+            ));
+        }
+        Some(grid_parity(points).map_err(degenerate)?)
+    } else {
+        None
+    };
 
     let initial = match method {
         Method::Coplanar => linear_coplanar(points, setup).map_err(degenerate)?,
@@ -143,7 +221,7 @@ pub fn calibrate(
     // Step (v), nonlinear part: f, Tz, kappa1 with the rest held.
     let mut evaluations = 0;
     let base = to_vector(&initial);
-    let stage2 = refine(points, &initial, &base, &[F, TZ, KAPPA1]);
+    let stage2 = refine(points, None, &initial, &base, &[F, TZ, KAPPA1]);
     evaluations += stage2.evaluations;
     let two_stage = from_vector(&stage2.x, &initial);
 
@@ -152,16 +230,22 @@ pub fn calibrate(
     if method == Method::NonCoplanar {
         free.push(SX);
     }
-    let full = refine(points, &two_stage, &stage2.x, &free);
+    if parity.is_some() {
+        free.extend([OX, OY]);
+    }
+    let parity = parity.as_deref();
+    let full = refine(points, parity, &two_stage, &stage2.x, &free);
     evaluations += full.evaluations;
+    let mut offset_se = None;
     let std_errors = {
-        let (problem, min_step) = problem(points, &two_stage, &full.x, &free);
+        let (problem, min_step) = problem(points, parity, &two_stage, &full.x, &free);
         let x: Vec<f64> = free.iter().map(|&i| full.x[i]).collect();
         lm::standard_errors(&problem, &x, &min_step).map(|se| {
             let mut v = vec![0.0; NPARAM];
             for (k, &i) in free.iter().enumerate() {
                 v[i] = se[k];
             }
+            offset_se = Some([v[OX], v[OY]]);
             let mut p = from_vector(&v, &two_stage);
             p.sensor = Sensor {
                 ncx: 0.0,
@@ -178,6 +262,12 @@ pub fn calibrate(
     // Keep the angles in their principal range.
     let (rx, ry, rz) = rpy_from_rotation(&rotation_from_rpy(params.rx, params.ry, params.rz));
     (params.rx, params.ry, params.rz) = (rx, ry, rz);
+    let square_offsets = parity.map(|_| SquareOffsets {
+        dx: full.x[OX],
+        dy: full.x[OY],
+        std_errors: offset_se,
+        pitch: [grid_pitch(points, 0), grid_pitch(points, 1)],
+    });
     let camera = TsaiCamera::new(params).map_err(|e| CalibrateError::Failed {
         method: name,
         reason: e.to_string(),
@@ -200,6 +290,7 @@ pub fn calibrate(
         evaluations,
         converged: full.converged,
         std_errors,
+        square_offsets,
     })
 }
 
@@ -235,7 +326,7 @@ pub fn refit(
     if method == Method::NonCoplanar || how.refine_sx {
         free.push(SX);
     }
-    let out = refine(points, &start, &to_vector(&start), &free);
+    let out = refine(points, None, &start, &to_vector(&start), &free);
     (from_vector(&out.x, &start), out.converged)
 }
 
@@ -609,12 +700,60 @@ const KAPPA1: usize = 7;
 const CX: usize = 8;
 const CY: usize = 9;
 const SX: usize = 10;
-const NPARAM: usize = 11;
+/// Square target: offsets of the odd corners along `xw` and `yw`.
+const OX: usize = 11;
+const OY: usize = 12;
+const NPARAM: usize = 13;
 
 fn to_vector(p: &TsaiParams) -> Vec<f64> {
     vec![
-        p.rx, p.ry, p.rz, p.tx, p.ty, p.tz, p.f, p.kappa1, p.cx, p.cy, p.sx,
+        p.rx, p.ry, p.rz, p.tx, p.ty, p.tz, p.f, p.kappa1, p.cx, p.cy, p.sx, 0.0, 0.0,
     ]
+}
+
+/// The pitch of the world points along `axis`: the smallest gap between distinct coordinates.
+fn grid_pitch(points: &[Correspondence], axis: usize) -> f64 {
+    let mut v: Vec<f64> = points.iter().map(|p| p.world[axis]).collect();
+    v.sort_by(f64::total_cmp);
+    let span = v.last().copied().unwrap_or(0.0) - v.first().copied().unwrap_or(0.0);
+    v.windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 1e-6 * span)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// For each point of a uniform grid, whether its column (along `xw`) and its row (along `yw`)
+/// are odd, counted from the smallest coordinate; `Err` when the points are not on a uniform
+/// grid.
+pub fn grid_parity(points: &[Correspondence]) -> Result<Vec<[bool; 2]>, String> {
+    let mut index = vec![[false, false]; points.len()];
+    for axis in 0..2 {
+        let pitch = grid_pitch(points, axis);
+        if !pitch.is_finite() {
+            return Err(format!(
+                "a square target needs a grid of points, but every {} is the same",
+                ["xw", "yw"][axis]
+            ));
+        }
+        let min = points
+            .iter()
+            .map(|p| p.world[axis])
+            .fold(f64::INFINITY, f64::min);
+        for (k, p) in points.iter().enumerate() {
+            let u = (p.world[axis] - min) / pitch;
+            if (u - u.round()).abs() > 1e-3 {
+                return Err(format!(
+                    "a square target needs the world points on a uniform grid; point {} has {} = \
+                     {} off the pitch {pitch} from {min}",
+                    k + 1,
+                    ["xw", "yw"][axis],
+                    p.world[axis]
+                ));
+            }
+            index[k][axis] = (u.round() as i64) % 2 == 1;
+        }
+    }
+    Ok(index)
 }
 
 fn from_vector(v: &[f64], template: &TsaiParams) -> TsaiParams {
@@ -640,6 +779,8 @@ const PENALTY_PX: f64 = 1e3;
 /// Image-plane residuals of the points for the parameters `base` with `free` replaced.
 struct ImageResiduals<'a> {
     points: &'a [Correspondence],
+    /// Square target: whether each point's column and row are odd (see [`Options`]).
+    parity: Option<&'a [[bool; 2]]>,
     base: &'a [f64],
     free: &'a [usize],
     template: &'a TsaiParams,
@@ -665,7 +806,13 @@ impl Residuals for ImageResiduals<'_> {
             return;
         };
         for (i, pt) in self.points.iter().enumerate() {
-            match cam.project(Point3::from(pt.world)) {
+            let mut w = pt.world;
+            if let Some(parity) = self.parity {
+                let [ox, oy] = parity[i];
+                w[0] += if ox { v[OX] } else { 0.0 };
+                w[1] += if oy { v[OY] } else { 0.0 };
+            }
+            match cam.project(Point3::from(w)) {
                 Some(q) => {
                     out[2 * i] = q.x - pt.image[0];
                     out[2 * i + 1] = q.y - pt.image[1];
@@ -682,12 +829,14 @@ impl Residuals for ImageResiduals<'_> {
 /// The image-plane problem over `free` and its finite-difference floors.
 fn problem<'a>(
     points: &'a [Correspondence],
+    parity: Option<&'a [[bool; 2]]>,
     template: &'a TsaiParams,
     base: &'a [f64],
     free: &'a [usize],
 ) -> (ImageResiduals<'a>, Vec<f64>) {
     let problem = ImageResiduals {
         points,
+        parity,
         base,
         free,
         template,
@@ -705,6 +854,7 @@ fn problem<'a>(
     let floor = |i: usize| match i {
         RX | RY | RZ => 1e-9,
         TX | TY | TZ => 1e-9 * tscale,
+        OX | OY => 1e-7,
         F => 1e-9 * template.f.abs().max(1e-6),
         KAPPA1 => 1e-9 / (rd_max * rd_max),
         CX | CY => 1e-7,
@@ -717,11 +867,12 @@ fn problem<'a>(
 /// Levenberg-Marquardt over the parameters `free` of `base`, image-plane residuals.
 fn refine(
     points: &[Correspondence],
+    parity: Option<&[[bool; 2]]>,
     template: &TsaiParams,
     base: &[f64],
     free: &[usize],
 ) -> lm::Outcome {
-    let (problem, min_step) = problem(points, template, base, free);
+    let (problem, min_step) = problem(points, parity, template, base, free);
     let x0: Vec<f64> = free.iter().map(|&i| base[i]).collect();
     let mut out = lm::minimize(&problem, &x0, &min_step);
     let mut full = base.to_vec();
