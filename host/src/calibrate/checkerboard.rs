@@ -471,6 +471,66 @@ pub fn load_gray(path: &Path) -> Result<(u32, u32, Vec<u8>), CalibrateError> {
     Ok((img.width(), img.height(), img.into_raw()))
 }
 
+/// Rendered board images for tests.
+#[cfg(test)]
+pub(crate) mod test_images {
+    use nalgebra::{Matrix3, Rotation3, Vector3};
+
+    /// A `w x h` image of a board of `cols x rows` inner corners, 10 mm squares, seen by a
+    /// distortion-free pinhole (f = 400 px, centre of the image) from the pose `rvec` (rad)
+    /// with the board's centre 200 mm in front; anti-aliased by 4 x 4 supersampling.
+    pub fn board_view(w: u32, h: u32, cols: usize, rows: usize, rvec: [f64; 3]) -> Vec<u8> {
+        let k = Matrix3::new(
+            400.0,
+            0.0,
+            f64::from(w) / 2.0,
+            0.0,
+            400.0,
+            f64::from(h) / 2.0,
+            0.0,
+            0.0,
+            1.0,
+        );
+        let r = Rotation3::new(Vector3::from(rvec)).into_inner();
+        let centre = Vector3::new(5.0 * (cols as f64 - 1.0), 5.0 * (rows as f64 - 1.0), 0.0);
+        let t = Vector3::new(0.0, 0.0, 200.0) - r * centre;
+        let homography = k * Matrix3::from_columns(&[r.column(0).into(), r.column(1).into(), t]);
+        let inv = homography
+            .try_inverse()
+            .expect("a board in front of the camera");
+        let mut px = vec![0u8; (w * h) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = 0.0;
+                for sy in 0..4 {
+                    for sx in 0..4 {
+                        let q = inv
+                            * Vector3::new(
+                                f64::from(x) + (f64::from(sx) + 0.5) / 4.0 - 0.5,
+                                f64::from(y) + (f64::from(sy) + 0.5) / 4.0 - 0.5,
+                                1.0,
+                            );
+                        let (u, v) = (q.x / q.z / 10.0, q.y / q.z / 10.0);
+                        let inside = u >= -1.0 && v >= -1.0 && u < cols as f64 && v < rows as f64;
+                        let dark = inside && (u.floor() as i64 + v.floor() as i64) % 2 == 0;
+                        acc += if dark { 30.0 } else { 220.0 };
+                    }
+                }
+                px[(y * w + x) as usize] = (acc / 16.0) as u8;
+            }
+        }
+        px
+    }
+
+    /// Writes 8-bit grayscale pixels as a PNG file.
+    pub fn write_png(path: &std::path::Path, w: u32, h: u32, px: Vec<u8>) {
+        image::GrayImage::from_raw(w, h, px)
+            .expect("w x h pixels")
+            .save(path)
+            .expect("a writable PNG");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -522,6 +582,40 @@ mod tests {
         assert!((dist2(c[0], c[1]).sqrt() - s).abs() < 0.1);
         let blank = vec![128u8; (w * h) as usize];
         assert!(detect(&blank, w, h, &pattern).is_none());
+    }
+
+    /// An image without the board is named, skipped, and the other views are kept.
+    #[test]
+    fn image_without_the_board_is_skipped() {
+        let d = tempfile::tempdir().unwrap();
+        let (w, h) = (320, 240);
+        let mut images = Vec::new();
+        for (k, r) in [[0.3, 0.0, 0.0], [0.0, 0.35, 0.1], [-0.3, 0.2, 0.0]]
+            .into_iter()
+            .enumerate()
+        {
+            let p = d.path().join(format!("board{k}.png"));
+            test_images::write_png(&p, w, h, test_images::board_view(w, h, 7, 5, r));
+            images.push(p);
+        }
+        let blank = d.path().join("blank.png");
+        test_images::write_png(&blank, w, h, vec![128; (w * h) as usize]);
+        images.insert(1, blank);
+        let pattern = Pattern {
+            cols: 7,
+            rows: 5,
+            square: 10.0,
+        };
+        let mut warnings = Vec::new();
+        let views = detect_all(&images, &pattern, &mut |m| warnings.push(m)).unwrap();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].ends_with("blank.png: no complete 7x5 checkerboard found; image skipped"),
+            "{warnings:?}"
+        );
+        let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(names, ["board0.png", "board1.png", "board2.png"]);
+        assert!(views.iter().all(|v| v.corners.len() == 35));
     }
 
     #[test]

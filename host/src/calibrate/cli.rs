@@ -482,8 +482,84 @@ mod tests {
         assert_eq!(toml.params, xml.params);
         assert_eq!(xml.image_size, Some((576, 384)));
         assert!(d.path().join("cc.residuals.png").is_file());
+        // A bad line stops the command with the file and the line.
+        let bad = d.path().join("bad.dat");
+        std::fs::write(&bad, "10 10 0 519.1 94.5\n10 30 0 nan 97.4\n").unwrap();
+        let e = run_points(&PointsArgs {
+            file: Some(bad.clone()),
+            ..args
+        })
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            format!(
+                "{}:2: field 4: \"nan\" is not a finite number",
+                bad.display()
+            )
+        );
         assert_eq!(parse_size("640x480"), Ok((640, 480)));
         assert!(parse_size("640").is_err());
+    }
+
+    /// A checkerboard run goes on past an image without the board when enough views remain,
+    /// and stops with a clear error when too few do.
+    #[test]
+    fn checkerboard_command_skips_images_without_the_board() {
+        use crate::calibrate::checkerboard::test_images::{board_view, write_png};
+        let d = tempfile::tempdir().unwrap();
+        let (w, h) = (320, 240);
+        let blank = d.path().join("blank.png");
+        write_png(&blank, w, h, vec![128; (w * h) as usize]);
+        let mut boards = Vec::new();
+        for (k, r) in [
+            [0.35, 0.0, 0.0],
+            [0.0, 0.4, 0.1],
+            [-0.3, 0.25, -0.1],
+            [0.2, -0.35, 0.2],
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let p = d.path().join(format!("board{k}.png"));
+            write_png(&p, w, h, board_view(w, h, 7, 5, r));
+            boards.push(p);
+        }
+        let args = |images: Vec<PathBuf>| CheckerboardArgs {
+            images,
+            cols: 7,
+            rows: 5,
+            square: 10.0,
+            fix_aspect_ratio: false,
+            fix_k3: true,
+            tsai_pixel_mm: None,
+            view: 0,
+            out: d.path().join("cb"),
+        };
+        let e = run_checkerboard(&args(vec![boards[0].clone(), blank.clone()]))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "checkerboard: 1 of 2 images show the 7x5 board, at least 3 are needed"
+        );
+        let mut images = boards.clone();
+        images.insert(2, blank);
+        run_checkerboard(&args(images)).unwrap();
+        let cam = calib::load_camera(&d.path().join("cb.toml")).unwrap();
+        let CameraParams::Brown(k) = cam.params else {
+            panic!("a Brown camera: {cam:?}")
+        };
+        // Near the rendering camera (f = 400 px, centre (160, 120), no distortion): four small
+        // views of 35 corners determine it to about a percent.
+        assert!(
+            (k.fx / 400.0 - 1.0).abs() < 0.02 && (k.fy / 400.0 - 1.0).abs() < 0.02,
+            "{k:?}"
+        );
+        assert!(
+            (k.cx - 160.0).abs() < 4.0 && (k.cy - 120.0).abs() < 4.0,
+            "{k:?}"
+        );
     }
 
     /// An OpenCV-style camera, saved as native TOML, referenced by a site: LUTs build from it.

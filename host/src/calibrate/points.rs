@@ -162,6 +162,19 @@ mod tests {
         assert_eq!(p[0].world, [0.0, 0.0, 0.0]);
         assert_eq!(p[1].world, [1.0, 0.0, 5.0]);
         assert_eq!(p[1].image, [30.0, 40.0]);
+        std::fs::write(&i, "10 20\n# note\n30 NaN\n").unwrap();
+        let e = read_split(&w, &i).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!("{}:3: field 2: \"NaN\" is not a finite number", i.display())
+        );
+        std::fs::write(&w, "0 0\n1 zero 5\n").unwrap();
+        let e = read_split(&w, &i).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!("{}:2: field 2: \"zero\" is not a number", w.display())
+        );
+        std::fs::write(&w, "0 0\n1 0 5\n").unwrap();
         std::fs::write(&i, "10 20\n").unwrap();
         let e = read_split(&w, &i).unwrap_err().to_string();
         assert!(

@@ -940,6 +940,20 @@ mod tests {
         );
 
         let ncc = synthetic::noncoplanar_sets(0.0, 1).remove(0);
+        let e = msg(calibrate(&ncc.points[..6], &ncc.setup, Method::NonCoplanar));
+        assert_eq!(e, "Tsai non-coplanar: needs at least 7 points, found 6");
+        // Points along one line in space: collinear for the non-coplanar method too.
+        let line: Vec<Correspondence> = (0..20)
+            .map(|k| {
+                let t = f64::from(k);
+                Correspondence {
+                    world: [10.0 * t, 5.0 * t, 3.0 * t],
+                    image: [100.0 + 7.0 * t, 50.0 + 4.0 * t],
+                }
+            })
+            .collect();
+        let e = msg(calibrate(&line, &ncc.setup, Method::NonCoplanar));
+        assert!(e.contains("collinear"), "{e}");
         let e = msg(calibrate(&ncc.points, &ncc.setup, Method::Coplanar));
         assert!(
             e.contains("not coplanar: use the non-coplanar method"),
