@@ -200,7 +200,7 @@ pub fn f_profile(
         .map(|&f| {
             let how = tsai::Refit {
                 fixed_f: Some(f),
-                refine_sx: false,
+                ..tsai::Refit::default()
             };
             let (p, _) = tsai::refit(points, &cal.params, cal.method, how);
             let rms = TsaiCamera::new(p).map_or(f64::INFINITY, |c| report::rms(&c, points));
@@ -405,6 +405,21 @@ pub fn run(shared: Option<&Path>) -> Result<String, CalibrateError> {
                 "  RMS px along the f/Tz valley (f held, the rest refit):\n    {}",
                 profile.join(", ")
             );
+            let (pw, _) = tsai::refit(
+                &pts,
+                &cal.params,
+                Method::Coplanar,
+                tsai::Refit {
+                    sensor_plane_error: true,
+                    ..tsai::Refit::default()
+                },
+            );
+            let cw = TruthComparison::new(&pw, None, &truth, &pts);
+            let _ = writeln!(
+                s,
+                "  with Willson's error measure (undistorted sensor plane, cc_full_optimization) instead:\n    {}",
+                cw.line()
+            );
             let spread = willson_cc_spread(SPREAD_RUNS, 1);
             let _ = writeln!(
                 s,
@@ -522,8 +537,8 @@ pub fn run(shared: Option<&Path>) -> Result<String, CalibrateError> {
                 &cal.params,
                 Method::Coplanar,
                 tsai::Refit {
-                    fixed_f: None,
                     refine_sx: true,
+                    ..tsai::Refit::default()
                 },
             );
             let rms_sx =
@@ -777,6 +792,21 @@ mod tests {
         let at = |k: usize| prof[k].1;
         assert!(at(1) <= at(0) && at(1) <= at(2), "{prof:?}");
         assert!(at(3) > at(1), "{prof:?}");
+
+        // Willson's own error measure misses 0.5% on this set as well.
+        let (pw, ok) = tsai::refit(
+            &pts,
+            &cal.params,
+            Method::Coplanar,
+            tsai::Refit {
+                sensor_plane_error: true,
+                ..tsai::Refit::default()
+            },
+        );
+        assert!(
+            ok && (pw.f / truth.f - 1.0).abs() > 2.0 * tolerance::F_TZ_REL,
+            "{pw:?}"
+        );
 
         // Over realisations of the noise, f scatters far more than 0.5%; this set's error is
         // an ordinary draw.

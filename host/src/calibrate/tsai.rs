@@ -20,6 +20,7 @@
 //! Tx Ty Tz f kappa1 Cx Cy` and, non-coplanar, `sx`. Unlike Willson, whose error is measured on
 //! the undistorted sensor plane, the refinement minimises the distorted image-plane residual
 //! in pixels (the forward model), which is the maximum-likelihood estimate for pixel noise.
+//! [`refit`] can minimise Willson's measure instead, to compare the two.
 //!
 //! A target of separate squares (Tsai's own kind, section IV of the paper) can be declared
 //! ([`Options::square_target`]): its corners come in pairs, the two edges of each square, so
@@ -303,6 +304,10 @@ pub struct Refit {
     /// Refine `sx` too, also for coplanar data, which Willson's coplanar method never does
     /// (section 3.1 of his FAQ): a diagnostic of what one more degree of freedom buys.
     pub refine_sx: bool,
+    /// Minimise Willson's error measure instead of the image-plane residual: the distance on
+    /// the undistorted sensor plane between the projection `f (xc, yc) / zc` and the measured
+    /// point undistorted (`Xd (1 + kappa1 Rd²)`), as his `cc_full_optimization_error`.
+    pub sensor_plane_error: bool,
 }
 
 /// Levenberg-Marquardt over the parameters of the full optimisation (stage 3 of the module
@@ -326,8 +331,16 @@ pub fn refit(
     if method == Method::NonCoplanar || how.refine_sx {
         free.push(SX);
     }
-    let out = refine(points, None, &start, &to_vector(&start), &free);
-    (from_vector(&out.x, &start), out.converged)
+    let base = to_vector(&start);
+    let (mut problem, min_step) = problem(points, None, &start, &base, &free);
+    problem.sensor_plane = how.sensor_plane_error;
+    let x0: Vec<f64> = free.iter().map(|&i| base[i]).collect();
+    let out = lm::minimize(&problem, &x0, &min_step);
+    let mut v = base.clone();
+    for (k, &i) in free.iter().enumerate() {
+        v[i] = out.x[k];
+    }
+    (from_vector(&v, &start), out.converged)
 }
 
 fn check_setup(setup: &Setup, name: &'static str) -> Result<(), CalibrateError> {
@@ -781,6 +794,8 @@ struct ImageResiduals<'a> {
     points: &'a [Correspondence],
     /// Square target: whether each point's column and row are odd (see [`Options`]).
     parity: Option<&'a [[bool; 2]]>,
+    /// Willson's error measure (see [`Refit::sensor_plane_error`]), in pixels of the sensor.
+    sensor_plane: bool,
     base: &'a [f64],
     free: &'a [usize],
     template: &'a TsaiParams,
@@ -805,6 +820,20 @@ impl Residuals for ImageResiduals<'_> {
             out.fill(PENALTY_PX);
             return;
         };
+        if self.sensor_plane {
+            let r = rotation_from_rpy(p.rx, p.ry, p.rz);
+            let (dpx, dpy) = (p.sensor.dpx, p.sensor.dpy);
+            for (i, pt) in self.points.iter().enumerate() {
+                let c = r * Vector3::from(pt.world) + Vector3::new(p.tx, p.ty, p.tz);
+                let (xu1, yu1) = (p.f * c.x / c.z, p.f * c.y / c.z);
+                let xd = dpx * (pt.image[0] - p.cx) / p.sx;
+                let yd = dpy * (pt.image[1] - p.cy);
+                let k = 1.0 + p.kappa1 * (xd * xd + yd * yd);
+                out[2 * i] = (xu1 - xd * k) / dpx;
+                out[2 * i + 1] = (yu1 - yd * k) / dpy;
+            }
+            return;
+        }
         for (i, pt) in self.points.iter().enumerate() {
             let mut w = pt.world;
             if let Some(parity) = self.parity {
@@ -837,6 +866,7 @@ fn problem<'a>(
     let problem = ImageResiduals {
         points,
         parity,
+        sensor_plane: false,
         base,
         free,
         template,
@@ -915,6 +945,16 @@ mod tests {
             (p.cx - truth.cx).abs() < 1e-3 && (p.cy - truth.cy).abs() < 1e-3,
             "{p:?}"
         );
+        // Willson's sensor-plane error measure has the same exact solution.
+        let mut start = cal.params;
+        (start.f, start.cx, start.kappa1) = (1.02 * start.f, start.cx + 3.0, 0.9 * start.kappa1);
+        let how = Refit {
+            sensor_plane_error: true,
+            ..Refit::default()
+        };
+        let (q, ok) = refit(&pts, &start, Method::Coplanar, how);
+        assert!(ok && (q.f / truth.f - 1.0).abs() < 1e-6, "{q:?}");
+        assert!((q.kappa1 / truth.kappa1 - 1.0).abs() < 1e-5, "{q:?}");
     }
 
     #[test]
