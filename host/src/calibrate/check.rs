@@ -491,7 +491,7 @@ pub fn run(shared: Option<&Path>) -> Result<String, CalibrateError> {
                 s,
                 "  The residuals alternate from corner to corner: the image spacing alternates too (61, 68, 60, 65 px\n  \
                  along the first row), as the two edges of separate squares narrower than their gaps do. The target\n  \
-                 as a grid of squares (Tsai's kind), the odd corners' offsets estimated with the camera:"
+                 as a grid of separate squares, the odd corners' offsets estimated with the camera:"
             );
             let (cal, e) = simonwan(
                 &dir,

@@ -86,7 +86,7 @@ pub struct PointsArgs {
     /// Horizontal scale factor (sx): fixed for the coplanar method.
     #[arg(long, default_value_t = 1.0)]
     pub sx: f64,
-    /// The coplanar target is a grid of separate squares (Tsai's kind) that the world file puts
+    /// The coplanar target is a grid of separate squares (four corners each) that the world file puts
     /// on one uniform pitch: estimate the offset of every other corner along xw and yw with the
     /// camera.
     #[arg(long)]

@@ -22,10 +22,10 @@
 //! in pixels (the forward model), which is the maximum-likelihood estimate for pixel noise.
 //! [`refit`] can minimise Willson's measure instead, to compare the two.
 //!
-//! A target of separate squares (Tsai's own kind, section IV of the paper) can be declared
-//! ([`Options::square_target`]): its corners come in pairs, the two edges of each square, so
-//! when the world file puts them on one uniform pitch every other corner along each axis is
-//! off by the difference between the square and half the pitch. The full optimisation then
+//! A target of separate squares (dark squares on a light ground, four corners each) can be
+//! declared ([`Options::square_target`]): its corners come in pairs, the two edges of each
+//! square, so when the world file puts them on one uniform pitch every other corner along each
+//! axis is off by the difference between the square and half the pitch. The full optimisation then
 //! also estimates that offset, one along `xw` and one along `yw`.
 //!
 //! Degenerate inputs are refused with a [`CalibrateError`]: too few points, collinear points,
