@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The project's one test command: installs what it needs, then checks formatting, lints,
-# runs every test, and checks that the no_std crates build for the Cortex-M target.
+# runs every test, checks that the no_std crates build for the Cortex-M target, runs the
+# firmware in QEMU, and the capture test on the kernel's vivid V4L2 driver in a VM.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,29 +26,46 @@ if command -v rustup >/dev/null 2>&1; then
     done
 fi
 
+# Debian packages, installed only when missing: libclang-dev (bindgen for the v4l crate),
+# chromium (the live page test), qemu-system-arm (firmware), and for the vivid VM
+# qemu-system-x86, busybox-static, cpio, kmod.
+need=()
+ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1 || need+=(libclang-dev)
+command -v chromium >/dev/null 2>&1 || need+=(chromium)
+command -v qemu-system-arm >/dev/null 2>&1 || need+=(qemu-system-arm)
+command -v qemu-system-x86_64 >/dev/null 2>&1 || need+=(qemu-system-x86)
+[ -x /bin/busybox ] || need+=(busybox-static)
+command -v cpio >/dev/null 2>&1 || need+=(cpio)
+command -v depmod >/dev/null 2>&1 || need+=(kmod)
+if [ ${#need[@]} -gt 0 ]; then
+    step "installing ${need[*]}"
+    SUDO=""
+    if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
+fi
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
 step "cargo clippy (host workspace, all targets)"
 cargo clippy --workspace --all-targets -- -D warnings
 
-step "cargo test (workspace)"
-cargo test --workspace
+step "cargo clippy (host with V4L2 capture)"
+cargo clippy -p freespace-host --all-targets --features v4l -- -D warnings
+
+step "cargo test (workspace; the live page test in headless Chromium)"
+FREESPACE_REQUIRE_CHROMIUM=1 cargo test --workspace
+
+step "cargo test (live loop with V4L2 capture built in)"
+FREESPACE_REQUIRE_CHROMIUM=1 cargo test -p freespace-host --features v4l --test live
 
 step "no_std crates build for $TARGET"
 cargo build -p freespace-luts -p freespace-core --target "$TARGET"
 cargo clippy -p freespace-luts -p freespace-core --target "$TARGET" -- -D warnings
 
 # ---- firmware (issue 5): the Cortex-M4F binary in QEMU against the host ----
-# Needs qemu-system-arm (Debian package) and defmt-print (cargo install, about 1.5 minutes
-# to build once); both are installed only when missing.
-if ! command -v qemu-system-arm >/dev/null 2>&1; then
-    step "installing qemu-system-arm"
-    SUDO=""
-    if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
-    $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq qemu-system-arm >/dev/null
-fi
+# Needs defmt-print (cargo install, about 1.5 minutes to build once), installed when missing.
 if ! command -v defmt-print >/dev/null 2>&1; then
     step "installing defmt-print (decodes the firmware's defmt log)"
     cargo install --locked defmt-print
@@ -77,5 +95,9 @@ step "core unit tests on the target (defmt-test in QEMU)"
 step "firmware budget (flash, static RAM, bytes per camera, inner loop)"
 cargo run -q -p freespace-host -- budget \
     firmware/target/thumbv7em-none-eabihf/release/freespace-firmware --data firmware/data
+
+# ---- real cameras (issue 6): vivid, the kernel's virtual V4L2 driver, in a VM ----
+step "capture test on vivid (4 virtual cameras) in a QEMU VM"
+tests/vivid/run.sh
 
 step "all checks passed"
