@@ -374,6 +374,11 @@ impl Rig {
         self.events.recv_timeout(timeout).ok()
     }
 
+    /// The next event if one is waiting, without blocking.
+    pub fn try_next(&self) -> Option<RigEvent> {
+        self.events.try_recv().ok()
+    }
+
     /// One line per camera from [`Camera::describe`].
     pub fn described(&self) -> &[String] {
         &self.described

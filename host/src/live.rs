@@ -108,6 +108,8 @@ pub struct LiveSummary {
     pub maps_per_second: f64,
     /// Warnings (bad recording entries, background quality).
     pub warnings: Vec<String>,
+    /// Groups skipped because mapping fell behind the cameras (live capture only).
+    pub skipped: u64,
     /// Occupied cells in the last map.
     pub occupied: usize,
     /// Free cells in the last map.
@@ -138,6 +140,8 @@ struct Status {
     occupied: usize,
     unknown: usize,
     running: bool,
+    /// Groups skipped to keep the map current.
+    skipped: u64,
     cameras: Vec<CameraStatus>,
     #[serde(skip)]
     map_png: Arc<Vec<u8>>,
@@ -155,6 +159,9 @@ enum Next {
         reason: String,
     },
     Warning(String),
+    /// Decided groups dropped because mapping fell behind capture.
+    #[cfg_attr(not(feature = "v4l"), allow(dead_code))]
+    Skipped(u64),
     Idle,
     End,
 }
@@ -223,38 +230,60 @@ struct RigSource {
 }
 
 #[cfg(feature = "v4l")]
-impl Source for RigSource {
-    fn next(&mut self) -> Next {
+impl RigSource {
+    /// Hands one event to the grouper; a lost camera is returned.
+    fn take(&mut self, ev: crate::capture::RigEvent) -> Option<Next> {
         use crate::capture::RigEvent;
-        loop {
-            if let Some(g) = self.ready.pop_front() {
-                return Next::Group(g);
-            }
-            if !self.alive.iter().any(|&a| a) {
-                self.ready.extend(self.grouper.flush());
-                return match self.ready.pop_front() {
-                    Some(g) => Next::Group(g),
-                    None => Next::End,
-                };
-            }
-            match self.rig.next(Duration::from_millis(200)) {
-                Some(RigEvent::Frame(f)) => match self.grouper.push(f) {
-                    Ok(groups) => self.ready.extend(groups),
-                    Err(f) => {
-                        return Next::Warning(format!(
-                            "camera {}: frame at {} us arrived out of order, dropped",
-                            f.camera, f.timestamp_us
-                        ))
-                    }
-                },
-                Some(RigEvent::Lost { camera, reason }) => {
-                    if let Some(a) = self.alive.get_mut(camera) {
-                        *a = false;
-                    }
-                    return Next::Lost { camera, reason };
+        match ev {
+            RigEvent::Frame(f) => match self.grouper.push(f) {
+                Ok(groups) => {
+                    self.ready.extend(groups);
+                    None
                 }
-                None => return Next::Idle,
+                Err(f) => Some(Next::Warning(format!(
+                    "camera {}: frame at {} us arrived out of order, dropped",
+                    f.camera, f.timestamp_us
+                ))),
+            },
+            RigEvent::Lost { camera, reason } => {
+                if let Some(a) = self.alive.get_mut(camera) {
+                    *a = false;
+                }
+                Some(Next::Lost { camera, reason })
             }
+        }
+    }
+}
+
+#[cfg(feature = "v4l")]
+impl Source for RigSource {
+    /// The newest decided group. When mapping falls behind the cameras, older decided groups
+    /// are skipped (counted in [`Next::Skipped`]) so that the map stays current.
+    fn next(&mut self) -> Next {
+        // Everything that already arrived, without waiting.
+        while let Some(ev) = self.rig.try_next() {
+            if let Some(n) = self.take(ev) {
+                return n;
+            }
+        }
+        if self.ready.len() > 1 {
+            let n = self.ready.len() - 1;
+            self.ready.drain(..n);
+            return Next::Skipped(n as u64);
+        }
+        if let Some(g) = self.ready.pop_front() {
+            return Next::Group(g);
+        }
+        if !self.alive.iter().any(|&a| a) {
+            self.ready.extend(self.grouper.flush());
+            return match self.ready.pop_front() {
+                Some(g) => Next::Group(g),
+                None => Next::End,
+            };
+        }
+        match self.rig.next(Duration::from_millis(200)) {
+            Some(ev) => self.take(ev).unwrap_or(Next::Idle),
+            None => Next::Idle,
         }
     }
 
@@ -480,6 +509,7 @@ pub fn run(
         occupied: 0,
         unknown: cells,
         running: true,
+        skipped: 0,
         cameras: site
             .cameras
             .iter()
@@ -535,6 +565,11 @@ pub fn run(
             Next::Warning(w) => {
                 log(&format!("warning: {w}"));
                 summary.warnings.push(w);
+                continue;
+            }
+            Next::Skipped(n) => {
+                summary.skipped += n;
+                status.lock().unwrap_or_else(|e| e.into_inner()).skipped = summary.skipped;
                 continue;
             }
             Next::Idle => continue,
@@ -693,7 +728,7 @@ fn take_backgrounds(
                 log(&format!("warning: {w}"));
                 summary.warnings.push(w);
             }
-            Next::Idle => {}
+            Next::Skipped(_) | Next::Idle => {}
             Next::End => break,
         }
     }
@@ -822,7 +857,8 @@ figure {{ display: inline-block; margin: 4px; }} .view {{ width: 200px; }}
 <h1>freespace live: {site}</h1>
 <p id="status">frame <span id="frame">{frame}</span> &middot;
 <span id="rate">{rate:.1}</span> maps/s &middot; occupied <span id="occupied">{occupied}</span>,
-free <span id="free">{free}</span>, unknown <span id="unknown">{unknown}</span> cells</p>
+free <span id="free">{free}</span>, unknown <span id="unknown">{unknown}</span> cells &middot;
+<span id="skipped">{skipped}</span> groups skipped to keep up</p>
 <p id="source">{source}</p>
 <table id="cameras"><tr><th>camera</th><th>status</th><th>frames</th><th>missed</th><th></th></tr>
 {rows}</table>
@@ -849,6 +885,7 @@ async function poll() {{
     document.getElementById('occupied').textContent = s.occupied;
     document.getElementById('free').textContent = s.free;
     document.getElementById('unknown').textContent = s.unknown;
+    document.getElementById('skipped').textContent = s.skipped;
     s.cameras.forEach((c, i) => {{
       const r = document.getElementById('cam-' + i);
       if (!r) return;
@@ -872,6 +909,7 @@ setTimeout(poll, 250);
         occupied = st.occupied,
         free = st.free,
         unknown = st.unknown,
+        skipped = st.skipped,
         source = esc(&st.source),
     )
 }

@@ -403,6 +403,12 @@ fn cmd_live(args: &freespace_host::live::LiveArgs) -> Result<()> {
         s.maps_per_second,
         opts.out.join("maps").display()
     );
+    if s.skipped > 0 {
+        println!(
+            "{} groups skipped because mapping fell behind the cameras",
+            s.skipped
+        );
+    }
     for (c, m) in s.missed.iter().enumerate().filter(|(_, &m)| m > 0) {
         println!("camera {c} missed {m} groups");
     }

@@ -177,13 +177,13 @@ fn main() {
     set_all(&mut ck, &paths, "Vertical Movement", 3);
     let rig = Rig::start(cams);
     let mut grouper = Grouper::for_frame_rate(4, FPS as f64);
-    let (mut groups, lost) = collect(&rig, &mut grouper, 14, Duration::from_secs(30));
+    let (mut groups, lost) = collect(&rig, &mut grouper, 16, Duration::from_secs(30));
     ck.that(
         "capture",
-        groups.len() == 14 && lost.is_empty(),
+        groups.len() == 16 && lost.is_empty(),
         format!("{} groups, lost {lost:?}", groups.len()),
     );
-    if groups.len() < 14 {
+    if groups.len() < 16 {
         println!("VIVID-CHECK FAIL: no frames");
         return;
     }
@@ -339,8 +339,8 @@ fn main() {
                 "live loop",
                 s.frames == 15 && maps == 15 && s.complete >= 13,
                 format!(
-                    "{} map frames ({} complete), {maps} map files, {:.1} maps/s",
-                    s.frames, s.complete, s.maps_per_second
+                    "{} map frames ({} complete), {maps} map files, {:.1} maps/s, {} groups skipped",
+                    s.frames, s.complete, s.maps_per_second, s.skipped
                 ),
             );
             ck.that(
