@@ -221,3 +221,80 @@ fn background_from_frames_with_people_walking_through() {
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("no frames found"));
 }
+
+#[test]
+fn record_demo_then_live_replay_and_preview() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    let site = demo_site();
+    let o = freespace(&["record-demo", rec.to_str().unwrap(), "--frames", "3"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Recording into the same folder again is refused, and nothing is overwritten.
+    let again = freespace(&["record-demo", rec.to_str().unwrap(), "--frames", "1"]);
+    assert!(!again.status.success());
+    assert!(stderr_line(&again).contains("already holds a recording"));
+
+    let out = dir.path().join("live");
+    let o = freespace(&[
+        "live",
+        site.to_str().unwrap(),
+        "--replay",
+        rec.to_str().unwrap(),
+        "--backgrounds",
+        rec.to_str().unwrap(),
+        "--fast",
+        "--no-serve",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("3 map frames (3 with every camera)"),
+        "{stdout}"
+    );
+    for n in 0..3 {
+        assert!(out.join(format!("maps/map_{n:06}.png")).is_file());
+    }
+
+    let prev = dir.path().join("preview");
+    let o = freespace(&[
+        "preview",
+        site.to_str().unwrap(),
+        "--backgrounds",
+        rec.to_str().unwrap(),
+        "-o",
+        prev.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for name in ["cam0_preview.png", "cam3_preview.png", "coverage.png"] {
+        let img = image::open(prev.join(name)).unwrap().into_rgb8();
+        assert!(img.width() > 0, "{name}");
+    }
+    // The background shows through the overlay: not the mid grey used without one.
+    let p = image::open(prev.join("cam0_preview.png"))
+        .unwrap()
+        .into_rgb8();
+    assert!(p.pixels().any(|px| px[0] != px[1] || px[0] != 128));
+}
+
+#[test]
+fn live_without_devices_or_with_a_bad_device_flag_says_what_to_do() {
+    let site = demo_site();
+    let o = freespace(&["live", site.to_str().unwrap(), "--no-serve"]);
+    assert!(!o.status.success());
+    let e = stderr_line(&o);
+    assert!(
+        e.contains("no device for camera cam0") && e.contains("--device"),
+        "{e}"
+    );
+    let o = freespace(&[
+        "live",
+        site.to_str().unwrap(),
+        "--device",
+        "camX=/dev/video0",
+    ]);
+    assert!(!o.status.success());
+    let e = stderr_line(&o);
+    assert!(e.contains("no camera `camX`") && e.contains("cam0"), "{e}");
+}
