@@ -168,13 +168,52 @@ impl Default for PipelineOptions {
     }
 }
 
-/// Seconds spent in one frame, by part.
-#[derive(Debug, Clone, Copy, Default)]
+/// Seconds spent in one frame, by stage (issue 7, "Per-frame cost of all of this").
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct StepTime {
-    /// The kernel (fast variant).
+    /// Background adaptation of every camera (and the distrusted backgrounds).
+    pub background: f64,
+    /// The kernel (fast variant): the reference the layers' cost is measured against.
     pub kernel: f64,
-    /// Everything of issue 7: backgrounds, filter, static layer, obstacles, heights, tracking.
-    pub layers: f64,
+    /// The temporal filter (active layer).
+    pub filter: f64,
+    /// The static layer.
+    pub statics: f64,
+    /// Obstacle extraction.
+    pub obstacles: f64,
+    /// Heights from the planes.
+    pub heights: f64,
+    /// Tracking.
+    pub tracking: f64,
+}
+
+impl StepTime {
+    /// Names of the layer stages, in the order of [`StepTime::stages`].
+    pub const STAGES: [&'static str; 6] = [
+        "background",
+        "filter",
+        "static",
+        "obstacles",
+        "heights",
+        "tracking",
+    ];
+
+    /// The layer stages (everything but the kernel), in the order of [`StepTime::STAGES`].
+    pub fn stages(&self) -> [f64; 6] {
+        [
+            self.background,
+            self.filter,
+            self.statics,
+            self.obstacles,
+            self.heights,
+            self.tracking,
+        ]
+    }
+
+    /// Everything of issue 7: the sum of the layer stages.
+    pub fn layers(&self) -> f64 {
+        self.stages().iter().sum()
+    }
 }
 
 /// The long-term map of one site, over host storage (issue 7; [`freespace_core::layers`]).
@@ -285,9 +324,16 @@ impl<'a> Pipeline<'a> {
         self.backgrounds.iter().map(|b| b.image()).collect()
     }
 
-    /// Runs one frame of live images (one per camera) through every layer.
+    /// Runs one frame of live images (one per camera) through every layer; returns the time
+    /// of each stage.
     pub fn step(&mut self, live: &[&[u8]]) -> Result<StepTime> {
-        let t0 = Instant::now();
+        let mut time = StepTime::default();
+        let mut clock = Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = Instant::now();
+            *slot = (now - clock).as_secs_f64();
+            clock = now;
+        };
         let mut trusted = true;
         for (c, (bg, l)) in self.backgrounds.iter_mut().zip(live).enumerate() {
             if self.opts.adapt {
@@ -304,18 +350,21 @@ impl<'a> Pipeline<'a> {
             .zip(&self.distrusted)
             .map(|(b, d)| if b.trusted() { b.image() } else { d.as_slice() })
             .collect();
-        let t1 = Instant::now();
+        lap(&mut time.background);
         let frames = FrameSet::new(&self.lut, live, &bg_refs)?.with_thresholds(&self.tau)?;
         compute(&frames, Variant::Fast, &mut self.raw)?;
-        let t2 = Instant::now();
+        lap(&mut time.kernel);
         if trusted {
             self.filter.update(&self.raw, &mut self.active)?;
+            lap(&mut time.filter);
             self.statics.update(&self.active)?;
+            lap(&mut time.statics);
             let statics = &self.statics;
             self.obstacles
                 .extract(&self.raw, &self.grid, self.min_cells, |i| {
                     statics.is_static(i)
                 });
+            lap(&mut time.obstacles);
             if !self.planes.is_empty() {
                 let planes: Vec<Plane<'_>> = self
                     .planes
@@ -340,18 +389,18 @@ impl<'a> Pipeline<'a> {
                     self.obstacles.obstacles_mut()[k].height = h;
                 }
             }
+            lap(&mut time.heights);
             self.tracker.update(self.obstacles.obstacles());
+            lap(&mut time.tracking);
         } else {
             self.filter.update_free_only(&self.raw, &mut self.active)?;
+            lap(&mut time.filter);
             self.tracker.coast();
+            lap(&mut time.tracking);
         }
         self.trusted = trusted;
         self.frame += 1;
-        let t3 = Instant::now();
-        Ok(StepTime {
-            kernel: (t2 - t1).as_secs_f64(),
-            layers: (t1 - t0).as_secs_f64() + (t3 - t2).as_secs_f64(),
-        })
+        Ok(time)
     }
 
     /// Absorbs the static objects into the backgrounds (issue 7 item 6, only on request):
@@ -779,8 +828,8 @@ pub struct Figures {
     pub switch_false_pct_during: f64,
     /// Per-frame cost of the layers over the kernel's time, paper configuration, %.
     pub cost_pct: Option<f64>,
-    /// Kernel and layers milliseconds per frame behind `cost_pct`.
-    pub cost_ms: Option<(f64, f64)>,
+    /// Per-stage times behind `cost_pct`, seconds.
+    pub cost: Option<Cost>,
     /// Static layer survives save and load.
     pub static_round_trip: bool,
 }
@@ -867,15 +916,26 @@ impl Figures {
                 let _ = writeln!(s, "light switch: never recovered MISSED");
             }
         }
-        match (self.cost_pct, self.cost_ms) {
-            (Some(p), Some((k, l))) => {
+        match &self.cost {
+            Some(c) => {
+                let p = c.percent();
                 let _ = writeln!(
                     s,
-                    "per-frame cost, 4 x 640x480 -> 640x480: layers {l:.3} ms vs kernel {k:.3} ms = {p:.1}% (target <= 20%) {}",
+                    "per-frame cost, 4 x 640x480 -> 640x480: layers {:.3} ms vs kernel {:.3} ms = {p:.1}% (target <= 20%) {}",
+                    c.layers * 1e3,
+                    c.stages.kernel * 1e3,
                     ok(p <= 20.0)
                 );
+                for (name, t) in StepTime::STAGES.iter().zip(c.stages.stages()) {
+                    let _ = writeln!(
+                        s,
+                        "  {name}: {:.3} ms = {:.1}% of the kernel",
+                        t * 1e3,
+                        100.0 * t / c.stages.kernel
+                    );
+                }
             }
-            _ => {
+            None => {
                 let _ = writeln!(s, "per-frame cost: not measured (--no-cost)");
             }
         }
@@ -1205,17 +1265,34 @@ pub fn evaluate(opts: &EvalOptions) -> Result<Figures> {
     // 4. Cost on the paper's configuration, measured in this run.
     if opts.cost {
         say("cost on 4 x 640x480 -> 640x480 ...");
-        let (k, l) = cost(opts.seed)?;
-        fig.cost_ms = Some((k * 1e3, l * 1e3));
-        fig.cost_pct = Some(100.0 * l / k);
+        let c = cost(opts.seed)?;
+        fig.cost_pct = Some(c.percent());
+        fig.cost = Some(c);
     }
     Ok(fig)
 }
 
-/// Seconds per frame of the kernel and of the layers for the paper's configuration
-/// (4 cameras 640x480, 640x480 map), over 40 rendered frames of the demo scene with the
-/// placed object; the medians of the per-frame times.
-pub fn cost(seed: u64) -> Result<(f64, f64)> {
+/// The per-frame cost of the layers on the paper's configuration (issue 7, "Per-frame cost
+/// of all of this"): medians over frames, seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Cost {
+    /// Median time of each stage (the kernel's included).
+    pub stages: StepTime,
+    /// Median time of all layer stages together, per frame.
+    pub layers: f64,
+}
+
+impl Cost {
+    /// The layers' time over the kernel's, %.
+    pub fn percent(&self) -> f64 {
+        100.0 * self.layers / self.stages.kernel
+    }
+}
+
+/// The cost for the paper's configuration (4 cameras 640x480, 640x480 map), over 40 rendered
+/// frames of the demo scene with the placed object, run three times (the first pass warms up
+/// and is not counted): the median per stage and of the layers' total.
+pub fn cost(seed: u64) -> Result<Cost> {
     let dir = tempfile::tempdir()?;
     let rig = Rig::new(640, 640, seed, dir.path())?;
     let luts = plane_luts(&rig.site, true)?;
@@ -1237,14 +1314,23 @@ pub fn cost(seed: u64) -> Result<(f64, f64)> {
             }
         }
     }
-    let median = |mut v: Vec<f64>| {
+    let median = |f: &dyn Fn(&StepTime) -> f64| {
+        let mut v: Vec<f64> = times.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    Ok((
-        median(times.iter().map(|t| t.kernel).collect()),
-        median(times.iter().map(|t| t.layers).collect()),
-    ))
+    Ok(Cost {
+        stages: StepTime {
+            background: median(&|t| t.background),
+            kernel: median(&|t| t.kernel),
+            filter: median(&|t| t.filter),
+            statics: median(&|t| t.statics),
+            obstacles: median(&|t| t.obstacles),
+            heights: median(&|t| t.heights),
+            tracking: median(&|t| t.tracking),
+        },
+        layers: median(&|t| t.layers()),
+    })
 }
 
 /// Arguments of `freespace longterm`.
