@@ -3,9 +3,11 @@
 //! item 2; the footprints of the temporary cuboids `M_temp` of the second paper, section 3.1).
 //!
 //! Labelling works on runs: each row's maximal runs of occupied cells are found (eight bytes
-//! at a time over free space), runs touching a run of the row before are united (union-find
-//! with path halving), and the moments of each component are summed from its runs in closed
-//! form. The oriented box takes its axes from the second moments (principal axes) and its
+//! at a time over free space in a map, or by bit scanning in a cell mask,
+//! [`ObstacleSet::extract_mask`]), runs touching a run of the row before are united
+//! (union-find with path halving, the previous row's runs visited with a moving window, so
+//! the cost is linear in the runs), and the moments of each component are summed from its
+//! runs in closed form. The oriented box takes its axes from the second moments (principal axes) and its
 //! extent from the corners of the runs projected on them. Capacities are in the type: `R`
 //! runs, `N` obstacles; what does not fit is counted in [`ExtractReport`], never a panic.
 
@@ -113,8 +115,15 @@ fn s2(k: u64) -> u64 {
 pub struct ObstacleSet<const R: usize, const N: usize> {
     runs: Vec<Run, R>,
     parent: Vec<u16, R>,
+    /// Per run: cells of its component (at its root), then the component's slot.
+    aux: Vec<u32, R>,
     obstacles: Vec<Obstacle, N>,
     report: ExtractReport,
+    /// Runs of the previous row still able to touch a later run of the current row.
+    prev: core::ops::Range<usize>,
+    /// First run of the current row, and the row.
+    row_first: usize,
+    row: u32,
 }
 
 impl<const R: usize, const N: usize> Default for ObstacleSet<R, N> {
@@ -123,12 +132,15 @@ impl<const R: usize, const N: usize> Default for ObstacleSet<R, N> {
     }
 }
 
+const NO_SLOT: u32 = u32::MAX;
+
 impl<const R: usize, const N: usize> ObstacleSet<R, N> {
     /// An empty set (`const`, so it can live in a `static`). `R` must be below 65535.
     pub const fn new() -> Self {
         ObstacleSet {
             runs: Vec::new(),
             parent: Vec::new(),
+            aux: Vec::new(),
             obstacles: Vec::new(),
             report: ExtractReport {
                 occupied_cells: 0,
@@ -137,6 +149,9 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
                 runs_dropped: 0,
                 obstacles_dropped: 0,
             },
+            prev: 0..0,
+            row_first: 0,
+            row: 0,
         }
     }
 
@@ -174,8 +189,9 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
 
     /// Finds the obstacles of `map` on `grid`: components of occupied cells for which
     /// `exclude(cell)` is false, with at least `min_cells` cells. Obstacles are sorted by
-    /// size, largest first. When there are more than `N` components, those met last in row
-    /// order are dropped (and counted in the report).
+    /// size, largest first. Smaller components never take a slot; when more than `N`
+    /// components are large enough, those met last in row order are dropped (and counted in
+    /// the report).
     pub fn extract<S: AsRef<[u8]> + AsMut<[u8]>>(
         &mut self,
         map: &OccupancyMap<S>,
@@ -183,20 +199,16 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
         min_cells: u32,
         exclude: impl Fn(usize) -> bool,
     ) -> ExtractReport {
-        self.runs.clear();
-        self.parent.clear();
-        self.obstacles.clear();
-        let mut rep = ExtractReport::default();
+        self.begin();
         let cols = map.cols() as usize;
         let bytes = map.as_bytes();
         let occ = Cell::Occupied as u8;
-        let mut prev = 0..0usize; // runs of the previous row
         for (row, line) in bytes.chunks_exact(cols.max(1)).enumerate() {
-            let first = self.runs.len();
+            let base = row * cols;
             let mut c = 0;
             while c < cols {
                 // Skip eight cells at a time when none is occupied (bit 0 marks occupied).
-                if c % 8 == 0 && c + 8 <= cols {
+                if c % 8 == 0 {
                     if let Some(w) = line.get(c..c + 8) {
                         let v =
                             u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
@@ -206,7 +218,6 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
                         }
                     }
                 }
-                let base = row * cols;
                 if line.get(c) != Some(&occ) || exclude(base + c) {
                     c += 1;
                     continue;
@@ -215,93 +226,190 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
                 while c < cols && line.get(c) == Some(&occ) && !exclude(base + c) {
                     c += 1;
                 }
-                rep.occupied_cells += (c - start) as u32;
-                let run = Run {
-                    row: row as u32,
-                    start: start as u32,
-                    end: c as u32,
-                    obstacle: u16::MAX,
+                self.push_run(row as u32, start as u32, c as u32);
+            }
+        }
+        self.finish(grid, min_cells)
+    }
+
+    /// Like [`ObstacleSet::extract`], from a bit mask of the cells to consider (occupied and
+    /// not excluded): row after row, `cols.div_ceil(64)` words a row, cell `64 w + b` of a row
+    /// in bit `b` of its word `w`; bits past `cols` are ignored, rows past the grid's or a
+    /// short last row are not read. Runs are found by bit scanning, 64 cells a step.
+    pub fn extract_mask(
+        &mut self,
+        mask: &[u64],
+        cols: u32,
+        grid: &Grid,
+        min_cells: u32,
+    ) -> ExtractReport {
+        self.begin();
+        let wpr = (cols as usize).div_ceil(64).max(1);
+        for (row, words) in mask.chunks_exact(wpr).take(grid.rows as usize).enumerate() {
+            let row = row as u32;
+            let mut open: Option<u32> = None;
+            for (w, &word) in words.iter().enumerate() {
+                let base = 64 * w as u32;
+                let valid = cols.saturating_sub(base).min(64);
+                let mut m = if valid == 64 {
+                    word
+                } else {
+                    word & ((1u64 << valid) - 1)
                 };
-                let idx = self.runs.len() as u16;
-                if self.runs.len() >= R.min(u16::MAX as usize) || self.runs.push(run).is_err() {
-                    rep.runs_dropped += 1;
-                    continue;
-                }
-                let _ = self.parent.push(idx);
-                // Unite with 8-connected runs of the previous row.
-                for p in prev.clone() {
-                    let Some(&q) = self.runs.get(p) else { continue };
-                    if q.start <= run.end && run.start <= q.end {
-                        self.union(p as u16, idx);
+                if let Some(start) = open {
+                    let ones = (!m).trailing_zeros();
+                    if ones == 64 {
+                        continue;
                     }
+                    self.push_run(row, start, base + ones);
+                    open = None;
+                    m &= !((1u64 << ones) - 1);
                 }
-            }
-            prev = first..self.runs.len();
-        }
-        // Roots to moments.
-        let mut comps: Vec<(u16, Moments), N> = Vec::new();
-        // First pass: collect distinct roots, in order of first appearance.
-        for i in 0..self.runs.len() {
-            let root = self.find(i as u16);
-            let Some(run) = self.runs.get(i).copied() else {
-                continue;
-            };
-            let slot = match comps.iter().position(|(r, _)| *r == root) {
-                Some(s) => Some(s),
-                None => {
-                    if comps.push((root, Moments::default())).is_ok() {
-                        Some(comps.len() - 1)
-                    } else {
-                        None
+                while m != 0 {
+                    let s = m.trailing_zeros();
+                    let ones = (!(m >> s)).trailing_zeros();
+                    if s + ones >= 64 {
+                        open = Some(base + s);
+                        break;
                     }
+                    self.push_run(row, base + s, base + s + ones);
+                    m &= !(((1u64 << ones) - 1) << s);
                 }
+            }
+            if let Some(start) = open {
+                self.push_run(row, start, cols);
+            }
+        }
+        self.finish(grid, min_cells)
+    }
+
+    fn begin(&mut self) {
+        self.runs.clear();
+        self.parent.clear();
+        self.aux.clear();
+        self.obstacles.clear();
+        self.report = ExtractReport::default();
+        self.prev = 0..0;
+        self.row_first = 0;
+        self.row = 0;
+    }
+
+    /// Adds one run; runs come in row order, left to right within a row.
+    fn push_run(&mut self, row: u32, start: u32, end: u32) {
+        self.report.occupied_cells += end - start;
+        if row != self.row || self.runs.is_empty() {
+            let len = self.runs.len();
+            self.prev = if self.row_first < len && row == self.row + 1 {
+                self.row_first..len
+            } else {
+                len..len
             };
-            let Some(slot) = slot else {
-                continue;
+            self.row_first = len;
+            self.row = row;
+        }
+        let idx = self.runs.len();
+        let run = Run {
+            row,
+            start,
+            end,
+            obstacle: u16::MAX,
+        };
+        if idx >= R.min(u16::MAX as usize) || self.runs.push(run).is_err() {
+            self.report.runs_dropped += 1;
+            return;
+        }
+        let _ = self.parent.push(idx as u16);
+        let _ = self.aux.push(0);
+        // Unite with the 8-connected runs of the previous row. A previous run ending before
+        // this one starts cannot touch any later run of this row either.
+        while let Some(q) = self.runs.get(self.prev.start) {
+            if self.prev.start < self.prev.end && q.end < start {
+                self.prev.start += 1;
+            } else {
+                break;
+            }
+        }
+        for p in self.prev.clone() {
+            let Some(&q) = self.runs.get(p) else { break };
+            if q.start > end {
+                break;
+            }
+            self.union(p as u16, idx as u16);
+        }
+    }
+
+    /// Components to obstacles: sizes, slots for the large enough, moments, records.
+    fn finish(&mut self, grid: &Grid, min_cells: u32) -> ExtractReport {
+        let mut rep = self.report;
+        let n = self.runs.len();
+        // Every run straight to its root: a parent comes before its run, so in index order
+        // the parent already points at the root. Then sizes at the roots (a root is the
+        // first run of its component in row order).
+        let parent = self.parent.as_mut_slice();
+        for i in 0..parent.len() {
+            let p = parent.get(i).copied().unwrap_or(0) as usize;
+            let root = parent.get(p).copied().unwrap_or(0);
+            if let Some(x) = parent.get_mut(i) {
+                *x = root;
+            }
+        }
+        let aux = self.aux.as_mut_slice();
+        for (r, &root) in self.runs.iter().zip(parent.iter()) {
+            if let Some(a) = aux.get_mut(root as usize) {
+                *a += r.end - r.start;
+            }
+        }
+        // Slots, in row order of the components' first runs; every run takes its root's.
+        let mut comps: Vec<Moments, N> = Vec::new();
+        for i in 0..n {
+            let root = self.parent.get(i).copied().unwrap_or(0) as usize;
+            let slot = if root == i {
+                rep.components += 1;
+                let size = self.aux.get(i).copied().unwrap_or(0);
+                if size < min_cells {
+                    rep.too_small += 1;
+                    NO_SLOT
+                } else if comps.push(Moments::default()).is_ok() {
+                    (comps.len() - 1) as u32
+                } else {
+                    rep.obstacles_dropped += 1;
+                    NO_SLOT
+                }
+            } else {
+                self.aux.get(root).copied().unwrap_or(NO_SLOT)
             };
-            if let Some((_, m)) = comps.get_mut(slot) {
-                add_run(m, &run);
+            if let Some(a) = self.aux.get_mut(i) {
+                *a = slot;
             }
-            if let Some(r) = self.runs.get_mut(i) {
-                r.obstacle = slot as u16;
-            }
-        }
-        // Count components properly (roots), including those that overflowed.
-        let mut roots = 0u32;
-        for i in 0..self.parent.len() {
-            if self.parent.get(i).copied() == Some(i as u16) {
-                roots += 1;
+            if let (Some(m), Some(r)) = (comps.get_mut(slot as usize), self.runs.get(i)) {
+                add_run(m, r);
             }
         }
-        rep.components = roots;
-        rep.obstacles_dropped = roots.saturating_sub(comps.len() as u32);
-        // Build obstacles, drop small ones.
-        let mut keep: Vec<(u16, Obstacle), N> = Vec::new();
-        for (slot, (_, m)) in comps.iter().enumerate() {
-            if m.n < min_cells as u64 {
-                rep.too_small += 1;
-                continue;
-            }
-            let _ = keep.push((slot as u16, obstacle_of(m, grid)));
+        // Largest first (stable insertion sort of slot numbers, N is small).
+        let mut order: Vec<u16, N> = Vec::new();
+        for s in 0..comps.len() {
+            let _ = order.push(s as u16);
         }
-        // Largest first (insertion sort, N is small).
-        let ks = keep.as_mut_slice();
-        for i in 1..ks.len() {
+        let cells = |s: u16| comps.get(s as usize).map_or(0, |m| m.n);
+        let os = order.as_mut_slice();
+        for i in 1..os.len() {
             let mut j = i;
-            while j > 0 && ks[j - 1].1.cells < ks[j].1.cells {
-                ks.swap(j - 1, j);
+            while j > 0 && cells(os[j - 1]) < cells(os[j]) {
+                os.swap(j - 1, j);
                 j -= 1;
             }
         }
-        // Relabel runs: slot -> obstacle index (or none).
-        for r in self.runs.iter_mut() {
-            r.obstacle = keep
-                .iter()
-                .position(|(s, _)| *s == r.obstacle)
-                .map_or(u16::MAX, |p| p as u16);
+        let mut rank = [u16::MAX; N];
+        for (k, &s) in order.iter().enumerate() {
+            if let Some(r) = rank.get_mut(s as usize) {
+                *r = k as u16;
+            }
+            if let Some(m) = comps.get(s as usize) {
+                let _ = self.obstacles.push(obstacle_of(m, grid));
+            }
         }
-        for (_, o) in keep.iter() {
-            let _ = self.obstacles.push(*o);
+        for (r, &slot) in self.runs.iter_mut().zip(self.aux.iter()) {
+            r.obstacle = rank.get(slot as usize).copied().unwrap_or(u16::MAX);
         }
         self.oriented_extents(grid);
         self.report = rep;
@@ -335,24 +443,30 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
 
     /// Projects every run's cell corners on each obstacle's principal axes.
     fn oriented_extents(&mut self, grid: &Grid) {
-        let mut ext: Vec<[f32; 4], N> = Vec::new();
-        for _ in 0..self.obstacles.len() {
-            let _ = ext.push([
-                f32::INFINITY,
-                f32::INFINITY,
-                f32::NEG_INFINITY,
-                f32::NEG_INFINITY,
-            ]);
+        // Per obstacle: extents on its axes so far, and the axes' sine and cosine.
+        let mut ext: Vec<([f32; 4], f32, f32), N> = Vec::new();
+        for o in self.obstacles.iter() {
+            let (s, c) = libm::sincosf(o.obb.angle);
+            let _ = ext.push((
+                [
+                    f32::INFINITY,
+                    f32::INFINITY,
+                    f32::NEG_INFINITY,
+                    f32::NEG_INFINITY,
+                ],
+                s,
+                c,
+            ));
         }
         let cs = grid.cell_size as f32;
         for r in self.runs.iter() {
-            let (Some(o), Some(e)) = (
+            let (Some(o), Some((e, s, c))) = (
                 self.obstacles.get(r.obstacle as usize),
                 ext.get_mut(r.obstacle as usize),
             ) else {
                 continue;
             };
-            let (s, c) = libm::sincosf(o.obb.angle);
+            let (s, c) = (*s, *c);
             let x0 = grid.origin_x as f32 + r.start as f32 * cs - o.centroid[0];
             let x1 = grid.origin_x as f32 + r.end as f32 * cs - o.centroid[0];
             let y0 = grid.origin_y as f32 + r.row as f32 * cs - o.centroid[1];
@@ -363,7 +477,7 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
                 *e = [e[0].min(u), e[1].min(v), e[2].max(u), e[3].max(v)];
             }
         }
-        for (o, e) in self.obstacles.iter_mut().zip(ext.iter()) {
+        for (o, (e, _, _)) in self.obstacles.iter_mut().zip(ext.iter()) {
             if !e[0].is_finite() {
                 continue;
             }
@@ -542,5 +656,105 @@ mod tests {
         let r = small.extract(&m, &grid(9, 2), 1, |_| false);
         assert_eq!(r.runs_dropped, 7);
         assert!(r.overflowed());
+    }
+
+    /// The mask of `map`'s occupied cells for which `exclude` is false.
+    fn mask_of(m: &OccupancyMap<StdVec<u8>>, exclude: impl Fn(usize) -> bool) -> StdVec<u64> {
+        let (cols, rows) = (m.cols() as usize, m.rows() as usize);
+        let wpr = cols.div_ceil(64);
+        let mut mask = std::vec![0u64; wpr * rows];
+        for (i, &b) in m.as_bytes().iter().enumerate() {
+            if b == 1 && !exclude(i) {
+                let (r, c) = (i / cols, i % cols);
+                mask[r * wpr + c / 64] |= 1 << (c % 64);
+            }
+        }
+        mask
+    }
+
+    #[test]
+    fn mask_extraction_equals_map_extraction() {
+        // Random maps of widths around the 64-cell word, runs across word boundaries, rows
+        // full of occupied cells; bits past the row's end are set and must be ignored.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for (cols, rows) in [(1u32, 5u32), (63, 7), (64, 9), (65, 4), (130, 11), (200, 3)] {
+            for density in [2u64, 5, 8, 10] {
+                let n = (cols * rows) as usize;
+                let mut v: StdVec<u8> = (0..n)
+                    .map(|_| {
+                        if rnd() % 10 < density {
+                            1
+                        } else {
+                            (rnd() % 2 * 2) as u8
+                        }
+                    })
+                    .collect();
+                v.push(2);
+                let m = OccupancyMap::from_storage(cols, rows, v).unwrap();
+                let exclude = |i: usize| i % 13 == 5;
+                let mut mask = mask_of(&m, exclude);
+                let wpr = (cols as usize).div_ceil(64);
+                for r in 0..rows as usize {
+                    if cols % 64 != 0 {
+                        mask[r * wpr + wpr - 1] |= !0u64 << (cols % 64);
+                    }
+                }
+                let g = grid(cols, rows);
+                let mut a = ObstacleSet::<4096, 16>::new();
+                let mut b = ObstacleSet::<4096, 16>::new();
+                let ra = a.extract(&m, &g, 3, exclude);
+                let rb = b.extract_mask(&mask, cols, &g, 3);
+                assert_eq!(ra, rb, "{cols}x{rows} density {density}");
+                assert_eq!(a.runs(), b.runs());
+                assert_eq!(a.obstacles(), b.obstacles());
+                // Every run's cells are occupied and not excluded; labels are consistent.
+                for r in a.runs() {
+                    for c in r.start..r.end {
+                        let i = (r.row * cols + c) as usize;
+                        assert!(m.as_bytes()[i] == 1 && !exclude(i));
+                    }
+                }
+                let total: u32 = a.obstacles().iter().map(|o| o.cells).sum();
+                let labelled: u32 = a
+                    .runs()
+                    .iter()
+                    .filter(|r| r.obstacle != u16::MAX)
+                    .map(|r| r.end - r.start)
+                    .sum();
+                assert_eq!(total, labelled);
+                assert!(a.obstacles().windows(2).all(|w| w[0].cells >= w[1].cells));
+            }
+        }
+    }
+
+    #[test]
+    fn small_components_take_no_slot() {
+        // Many single cells before one large component: the large one is kept.
+        let mut rows: StdVec<std::string::String> = (0..4)
+            .map(|r| {
+                if r % 2 == 0 {
+                    "#.".repeat(20)
+                } else {
+                    ".".repeat(40)
+                }
+            })
+            .collect();
+        rows.push(".".repeat(40));
+        rows.push("#".repeat(10) + &".".repeat(30));
+        let refs: StdVec<&str> = rows.iter().map(|s| s.as_str()).collect();
+        let m = map_from(&refs);
+        let mut set = ObstacleSet::<256, 2>::new();
+        let r = set.extract(&m, &grid(40, 6), 5, |_| false);
+        assert_eq!(set.obstacles().len(), 1);
+        assert_eq!(set.obstacles()[0].cells, 10);
+        assert_eq!(r.too_small, 40);
+        assert_eq!(r.components, 41);
+        assert_eq!(r.obstacles_dropped, 0);
     }
 }
