@@ -12,6 +12,8 @@
 //! - [`background`]: the per-camera background, blended in slowly where the pixel sees the
 //!   background (selective running average), re-learned after a sudden global change;
 //! - [`filter`]: per-cell log-odds over the kernel's maps, the active layer;
+//! - [`active`]: the filter, the static layer and the obstacle mask in one pass over the
+//!   cells, skipping words of 64 cells that cannot change;
 //! - [`statics`]: the static long-term layer (cells occupied longer than a configurable time),
 //!   saveable and loadable;
 //! - [`obstacles`]: connected components of occupied cells as obstacle records;
@@ -28,12 +30,15 @@
 //!    re-learning, [`filter::TemporalFilter::update_free_only`] instead (a camera that cannot
 //!    say "free" makes every cell it sees look occupied, so occupied evidence is withheld).
 //! 4. [`statics::StaticLayer::update`] with the active layer (skipped while re-learning).
-//! 5. [`obstacles::ObstacleSet::extract`] on the frame's map, leaving out static cells:
-//!    obstacles answer "what is there now", without the filter's lag.
+//!    [`active::ActiveUpdate::update`] does 3 and 4 in one pass, with the same result.
+//! 5. [`obstacles::ObstacleSet::extract`] on the frame's map, leaving out static cells
+//!    ([`obstacles::ObstacleSet::extract_mask`] on [`active::ActiveUpdate::obstacle_mask`]
+//!    is the same): obstacles answer "what is there now", without the filter's lag.
 //! 6. [`height::estimate`] per obstacle, with the plane LUTs.
 //! 7. [`tracking::Tracker::update`] with the obstacles ([`tracking::Tracker::coast`] while
 //!    re-learning).
 
+pub mod active;
 pub mod background;
 pub mod filter;
 pub mod height;

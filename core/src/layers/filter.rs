@@ -140,6 +140,41 @@ impl Default for FilterParams {
 pub struct TemporalFilter<S> {
     params: FilterParams,
     log_odds: S,
+    /// Bumped by every change of `log_odds` outside [`super::active::ActiveUpdate`], which
+    /// skips cells only while it is the last to have changed them.
+    generation: u32,
+}
+
+/// The log-odds of one cell after one frame saying `c` (a [`Cell`] byte; other values are
+/// unknown), with `hit` added for occupied (0: occupied counts as unknown).
+#[inline(always)]
+pub(crate) fn step_cell(l: i8, c: u8, p: &FilterParams, hit: i8) -> i8 {
+    let d = if c == Cell::Free as u8 {
+        p.miss
+    } else if c == Cell::Occupied as u8 {
+        hit
+    } else {
+        0
+    };
+    let base = if l == NEVER_SEEN { 0 } else { l };
+    let v = base.saturating_add(d).clamp(p.clamp_min, p.clamp_max);
+    if d == 0 {
+        l
+    } else {
+        v
+    }
+}
+
+/// The filtered state of a cell holding log-odds `v`, as a [`Cell`] byte.
+#[inline(always)]
+pub(crate) fn state_of(v: i8, threshold: i8) -> u8 {
+    if v == NEVER_SEEN {
+        Cell::Unknown as u8
+    } else if v > threshold {
+        Cell::Occupied as u8
+    } else {
+        Cell::Free as u8
+    }
 }
 
 impl<S: AsRef<[i8]> + AsMut<[i8]>> TemporalFilter<S> {
@@ -157,6 +192,7 @@ impl<S: AsRef<[i8]> + AsMut<[i8]>> TemporalFilter<S> {
         Ok(TemporalFilter {
             params,
             log_odds: storage,
+            generation: 0,
         })
     }
 
@@ -168,6 +204,15 @@ impl<S: AsRef<[i8]> + AsMut<[i8]>> TemporalFilter<S> {
     /// The log-odds per cell ([`NEVER_SEEN`] for cells never seen).
     pub fn log_odds(&self) -> &[i8] {
         self.log_odds.as_ref()
+    }
+
+    pub(crate) fn generation(&self) -> u32 {
+        self.generation
+    }
+
+    /// The log-odds for [`super::active::ActiveUpdate`], without bumping the generation.
+    pub(crate) fn log_odds_quiet(&mut self) -> &mut [i8] {
+        self.log_odds.as_mut()
     }
 
     /// Adds the frame `map` to every cell and writes the filtered states into `out` (both of
@@ -215,33 +260,15 @@ impl<S: AsRef<[i8]> + AsMut<[i8]>> TemporalFilter<S> {
                 return Err(FilterError::Size { expected: n, got });
             }
         }
+        self.generation = self.generation.wrapping_add(1);
         let p = self.params;
-        let (lo_min, lo_max, thr) = (p.clamp_min as i16, p.clamp_max as i16, p.threshold);
-        let (hit, miss) = (hit as i16, p.miss as i16);
         let cells = map.as_bytes();
         let lo = self.log_odds.as_mut();
         let dst = out.cells_mut();
         for ((l, &c), o) in lo.iter_mut().zip(cells).zip(dst.iter_mut()) {
-            let never = *l == NEVER_SEEN;
-            let seen = c <= Cell::Occupied as u8 && !(c == Cell::Occupied as u8 && hit == 0);
-            let base = if never { 0 } else { *l as i16 };
-            let d = if c == Cell::Free as u8 {
-                miss
-            } else if c == Cell::Occupied as u8 {
-                hit
-            } else {
-                0
-            };
-            let v = (base + d).clamp(lo_min, lo_max) as i8;
-            let v = if never && !seen { NEVER_SEEN } else { v };
+            let v = step_cell(*l, c, &p, hit);
             *l = v;
-            *o = if v == NEVER_SEEN {
-                Cell::Unknown as u8
-            } else if v > thr {
-                Cell::Occupied as u8
-            } else {
-                Cell::Free as u8
-            };
+            *o = state_of(v, p.threshold);
         }
         Ok(())
     }

@@ -25,9 +25,9 @@
 
 use crate::map::{Cell, OccupancyMap};
 
-const STATIC: u16 = 1 << 15;
-const PINNED: u16 = 1 << 14;
-const COUNT: u16 = PINNED - 1;
+pub(crate) const STATIC: u16 = 1 << 15;
+pub(crate) const PINNED: u16 = 1 << 14;
+pub(crate) const COUNT: u16 = PINNED - 1;
 
 /// The largest `static_frames` or `release_frames` a layer can count to.
 pub const MAX_FRAMES: u16 = COUNT;
@@ -103,6 +103,53 @@ pub struct StaticLayer<S> {
     static_frames: u16,
     release_frames: u16,
     cells: S,
+    /// Bumped by every change of `cells` outside [`super::active::ActiveUpdate`].
+    generation: u32,
+}
+
+/// One cell's word after one frame of the active layer saying `c` (a [`Cell`] byte), with
+/// `sf` static and `rf` release frames: the new word, and whether it became static or was
+/// released.
+#[inline(always)]
+pub(crate) fn step_static(s: u16, c: u8, sf: u16, rf: u16) -> (u16, bool, bool) {
+    let occupied = c == Cell::Occupied as u8;
+    let free = c == Cell::Free as u8;
+    let n = s & COUNT;
+    if s & STATIC == 0 {
+        let n = if occupied {
+            n + 1
+        } else if free {
+            0
+        } else {
+            n
+        };
+        if n >= sf {
+            (STATIC, true, false)
+        } else {
+            (n, false, false)
+        }
+    } else if s & PINNED == 0 {
+        let n = if free {
+            n + 1
+        } else if occupied {
+            0
+        } else {
+            n
+        };
+        if n >= rf {
+            (0, false, true)
+        } else {
+            (STATIC | n, false, false)
+        }
+    } else {
+        (s, false, false)
+    }
+}
+
+/// Whether a static-layer word is static.
+#[inline(always)]
+pub(crate) fn word_is_static(s: u16) -> bool {
+    s & STATIC != 0
 }
 
 impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
@@ -131,7 +178,22 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
             static_frames,
             release_frames,
             cells: storage,
+            generation: 0,
         })
+    }
+
+    pub(crate) fn generation(&self) -> u32 {
+        self.generation
+    }
+
+    /// Static and release frames.
+    pub(crate) fn frames(&self) -> (u16, u16) {
+        (self.static_frames, self.release_frames)
+    }
+
+    /// The words for [`super::active::ActiveUpdate`], without bumping the generation.
+    pub(crate) fn words_quiet(&mut self) -> &mut [u16] {
+        self.cells.as_mut()
     }
 
     /// Number of cells.
@@ -170,42 +232,15 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
                 got: active.cell_count(),
             });
         }
+        self.generation = self.generation.wrapping_add(1);
         let (sf, rf) = (self.static_frames, self.release_frames);
         let mut r = StaticReport::default();
         for (s, &c) in self.cells.as_mut().iter_mut().zip(active.as_bytes()) {
-            let occupied = c == Cell::Occupied as u8;
-            let free = c == Cell::Free as u8;
-            let n = *s & COUNT;
-            if *s & STATIC == 0 {
-                let n = if occupied {
-                    n + 1
-                } else if free {
-                    0
-                } else {
-                    n
-                };
-                *s = if n >= sf {
-                    r.became_static += 1;
-                    STATIC
-                } else {
-                    n
-                };
-            } else if *s & PINNED == 0 {
-                let n = if free {
-                    n + 1
-                } else if occupied {
-                    0
-                } else {
-                    n
-                };
-                *s = if n >= rf {
-                    r.released += 1;
-                    0
-                } else {
-                    STATIC | n
-                };
-            }
-            r.static_cells += (*s & STATIC != 0) as u32;
+            let (next, became, released) = step_static(*s, c, sf, rf);
+            *s = next;
+            r.became_static += became as u32;
+            r.released += released as u32;
+            r.static_cells += word_is_static(next) as u32;
         }
         Ok(r)
     }
@@ -213,6 +248,7 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
     /// Pins every static cell: its object was absorbed into the background (see
     /// [`super::background::AdaptiveBackground::absorb`]), so free evidence no longer releases it.
     pub fn pin_static(&mut self) {
+        self.generation = self.generation.wrapping_add(1);
         for s in self.cells.as_mut() {
             if *s & STATIC != 0 {
                 *s = STATIC | PINNED;
@@ -222,6 +258,7 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
 
     /// Releases every cell.
     pub fn clear(&mut self) {
+        self.generation = self.generation.wrapping_add(1);
         self.cells.as_mut().fill(0);
     }
 
@@ -288,6 +325,7 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
         if CRC.checksum(body).to_le_bytes() != crc {
             return Err(StaticError::CrcMismatch);
         }
+        self.generation = self.generation.wrapping_add(1);
         let bits = self.cell_count().div_ceil(8);
         let (stat, pin) = body[HEADER..].split_at(bits);
         for (i, c) in self.cells.as_mut().iter_mut().enumerate() {
