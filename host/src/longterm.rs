@@ -22,6 +22,7 @@ use crate::synth::{self, CameraView, Coverage, Obstacle as SynthObstacle, Scene}
 use anyhow::{bail, Context, Result};
 use freespace_core::camera::CameraModel;
 use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::layers::active::ActiveUpdate;
 use freespace_core::layers::background::{
     self, AdaptiveBackground, BackgroundEvent, BackgroundParams,
 };
@@ -45,7 +46,13 @@ pub const FPS: f64 = 10.0;
 /// Heights of the planes above the floor, mm (issue 7 item 3).
 pub const PLANES: [f32; 4] = [500.0, 1000.0, 1500.0, 2000.0];
 /// Run capacity of the obstacle extraction.
-pub const MAX_RUNS: usize = 8192;
+pub const MAX_RUNS: usize = 32768;
+/// Most cameras of a site.
+pub const MAX_CAMERAS: usize = 16;
+/// Most planes of a site.
+pub const MAX_PLANES: usize = 8;
+/// Obstacles, largest first, that get a height.
+pub const MAX_HEIGHTS: usize = 16;
 /// Obstacle capacity.
 pub const MAX_OBSTACLES: usize = 64;
 /// Track capacity.
@@ -175,10 +182,9 @@ pub struct StepTime {
     pub background: f64,
     /// The kernel (fast variant): the reference the layers' cost is measured against.
     pub kernel: f64,
-    /// The temporal filter (active layer).
-    pub filter: f64,
-    /// The static layer.
-    pub statics: f64,
+    /// The temporal filter and the static layer, one pass over the cells
+    /// ([`freespace_core::layers::active`]).
+    pub active: f64,
     /// Obstacle extraction.
     pub obstacles: f64,
     /// Heights from the planes.
@@ -189,21 +195,19 @@ pub struct StepTime {
 
 impl StepTime {
     /// Names of the layer stages, in the order of [`StepTime::stages`].
-    pub const STAGES: [&'static str; 6] = [
+    pub const STAGES: [&'static str; 5] = [
         "background",
-        "filter",
-        "static",
+        "filter + static",
         "obstacles",
         "heights",
         "tracking",
     ];
 
     /// The layer stages (everything but the kernel), in the order of [`StepTime::STAGES`].
-    pub fn stages(&self) -> [f64; 6] {
+    pub fn stages(&self) -> [f64; 5] {
         [
             self.background,
-            self.filter,
-            self.statics,
+            self.active,
             self.obstacles,
             self.heights,
             self.tracking,
@@ -231,6 +235,9 @@ pub struct Pipeline<'a> {
     /// The active layer (filtered).
     pub active: OccupancyMap<Vec<u8>>,
     filter: TemporalFilter<Vec<i8>>,
+    update: ActiveUpdate<Vec<u64>>,
+    /// Per obstacle of [`MAX_HEIGHTS`]: the footprint cells sampled for its height.
+    samples: Vec<Vec<usize>>,
     /// The static layer.
     pub statics: StaticLayer<Vec<u16>>,
     obstacles: Box<ObstacleSet<MAX_RUNS, MAX_OBSTACLES>>,
@@ -259,6 +266,13 @@ impl<'a> Pipeline<'a> {
             .iter()
             .map(|(z, bytes)| Ok((*z, Lut::parse(bytes).context("plane LUT")?)))
             .collect::<Result<Vec<_>>>()?;
+        if site.cameras.len() > MAX_CAMERAS || planes.len() > MAX_PLANES {
+            bail!(
+                "at most {MAX_CAMERAS} cameras and {MAX_PLANES} planes, {} and {} given",
+                site.cameras.len(),
+                planes.len()
+            );
+        }
         let grid = site.grid;
         let cells = grid.cell_count();
         let backgrounds = site
@@ -289,6 +303,14 @@ impl<'a> Pipeline<'a> {
             raw: OccupancyMap::new(grid.cols, grid.rows, vec![0; cells + 1])?,
             active: OccupancyMap::new(grid.cols, grid.rows, vec![0; cells + 1])?,
             filter: TemporalFilter::new(cells, opts.filter, vec![0; cells])?,
+            update: ActiveUpdate::new(
+                grid.cols,
+                grid.rows,
+                vec![0; ActiveUpdate::<Vec<u64>>::storage_len(grid.cols, grid.rows)],
+            )?,
+            samples: (0..MAX_HEIGHTS)
+                .map(|_| Vec::with_capacity(opts.height_samples))
+                .collect(),
             statics: StaticLayer::new(
                 grid.cols,
                 grid.rows,
@@ -344,57 +366,55 @@ impl<'a> Pipeline<'a> {
                 trusted = false;
             }
         }
-        let bg_refs: Vec<&[u8]> = self
-            .backgrounds
-            .iter()
+        let ncam = self.backgrounds.len();
+        let mut bg_refs: [&[u8]; MAX_CAMERAS] = [&[]; MAX_CAMERAS];
+        for ((r, b), d) in bg_refs
+            .iter_mut()
+            .zip(&self.backgrounds)
             .zip(&self.distrusted)
-            .map(|(b, d)| if b.trusted() { b.image() } else { d.as_slice() })
-            .collect();
+        {
+            *r = if b.trusted() { b.image() } else { d.as_slice() };
+        }
+        let bg_refs = &bg_refs[..ncam];
         lap(&mut time.background);
-        let frames = FrameSet::new(&self.lut, live, &bg_refs)?.with_thresholds(&self.tau)?;
+        let frames = FrameSet::new(&self.lut, live, bg_refs)?.with_thresholds(&self.tau)?;
         compute(&frames, Variant::Fast, &mut self.raw)?;
         lap(&mut time.kernel);
+        self.update.update(
+            &self.raw,
+            &mut self.filter,
+            &mut self.statics,
+            &mut self.active,
+            trusted,
+        )?;
+        lap(&mut time.active);
         if trusted {
-            self.filter.update(&self.raw, &mut self.active)?;
-            lap(&mut time.filter);
-            self.statics.update(&self.active)?;
-            lap(&mut time.statics);
-            let statics = &self.statics;
-            self.obstacles
-                .extract(&self.raw, &self.grid, self.min_cells, |i| {
-                    statics.is_static(i)
-                });
+            self.obstacles.extract_mask(
+                self.update.obstacle_mask(),
+                self.grid.cols,
+                &self.grid,
+                self.min_cells,
+            );
             lap(&mut time.obstacles);
             if !self.planes.is_empty() {
-                let planes: Vec<Plane<'_>> = self
-                    .planes
-                    .iter()
-                    .map(|(z, lut)| Plane { z: *z, lut })
-                    .collect();
-                let images = Images {
-                    live,
-                    background: &bg_refs,
-                    tau: &self.tau,
+                let footprints = Footprints {
+                    cols: self.grid.cols as usize,
+                    per: self.opts.height_samples.max(1),
+                    samples: &mut self.samples,
                 };
-                let cols = self.grid.cols;
-                let n = self.obstacles.obstacles().len().min(16);
-                for k in 0..n {
-                    let cells = self.obstacles.obstacles()[k].cells as usize;
-                    let stride = cells.div_ceil(self.opts.height_samples.max(1)).max(1);
-                    let h = height::estimate(
-                        &planes,
-                        &images,
-                        self.obstacles.cells_of(k, cols).step_by(stride),
-                    );
-                    self.obstacles.obstacles_mut()[k].height = h;
-                }
+                heights(
+                    &mut self.obstacles,
+                    footprints,
+                    &self.planes,
+                    &self.tau,
+                    live,
+                    bg_refs,
+                );
             }
             lap(&mut time.heights);
             self.tracker.update(self.obstacles.obstacles());
             lap(&mut time.tracking);
         } else {
-            self.filter.update_free_only(&self.raw, &mut self.active)?;
-            lap(&mut time.filter);
             self.tracker.coast();
             lap(&mut time.tracking);
         }
@@ -426,6 +446,69 @@ impl<'a> Pipeline<'a> {
     /// Confirmed tracks.
     pub fn confirmed(&self) -> impl Iterator<Item = &Track> {
         self.tracker.tracks().iter().filter(|t| t.id != 0)
+    }
+}
+
+/// Where the sampled footprint cells of the obstacles go, and how many.
+struct Footprints<'s> {
+    cols: usize,
+    per: usize,
+    samples: &'s mut [Vec<usize>],
+}
+
+/// Heights of the [`MAX_HEIGHTS`] largest obstacles from the planes: each samples at most
+/// `per` of its footprint cells, evenly along its runs, gathered in one pass over the runs.
+fn heights(
+    obstacles: &mut ObstacleSet<MAX_RUNS, MAX_OBSTACLES>,
+    f: Footprints<'_>,
+    plane_luts: &[(f32, Lut<'_>)],
+    tau: &[u8],
+    live: &[&[u8]],
+    background: &[&[u8]],
+) {
+    let Some((_, first)) = plane_luts.first() else {
+        return;
+    };
+    let n = obstacles.obstacles().len().min(MAX_HEIGHTS);
+    let mut stride = [1usize; MAX_HEIGHTS];
+    let mut seen = [0usize; MAX_HEIGHTS];
+    for (k, (s, o)) in stride.iter_mut().zip(obstacles.obstacles()).enumerate() {
+        *s = (o.cells as usize).div_ceil(f.per).max(1);
+        if let Some(v) = f.samples.get_mut(k) {
+            v.clear();
+        }
+    }
+    for r in obstacles.runs() {
+        let k = r.obstacle as usize;
+        let (Some(v), Some(&st), Some(c0)) = (f.samples.get_mut(k), stride.get(k), seen.get_mut(k))
+        else {
+            continue;
+        };
+        let len = (r.end - r.start) as usize;
+        // Cells numbered c0, c0 + 1, ... along the obstacle; keep multiples of the stride.
+        let skip = (st - *c0 % st) % st;
+        let base = r.row as usize * f.cols + r.start as usize;
+        let room = f.per.saturating_sub(v.len());
+        v.extend((skip..len).step_by(st).take(room).map(|j| base + j));
+        *c0 += len;
+    }
+    let mut planes = [Plane { z: 0.0, lut: first }; MAX_PLANES];
+    for (p, (z, lut)) in planes.iter_mut().zip(plane_luts) {
+        *p = Plane { z: *z, lut };
+    }
+    let planes = &planes[..plane_luts.len().min(MAX_PLANES)];
+    let images = Images {
+        live,
+        background,
+        tau,
+    };
+    for (o, v) in obstacles
+        .obstacles_mut()
+        .iter_mut()
+        .zip(f.samples.iter())
+        .take(n)
+    {
+        o.height = height::estimate(planes, &images, v.iter().copied());
     }
 }
 
@@ -1323,8 +1406,7 @@ pub fn cost(seed: u64) -> Result<Cost> {
         stages: StepTime {
             background: median(&|t| t.background),
             kernel: median(&|t| t.kernel),
-            filter: median(&|t| t.filter),
-            statics: median(&|t| t.statics),
+            active: median(&|t| t.active),
             obstacles: median(&|t| t.obstacles),
             heights: median(&|t| t.heights),
             tracking: median(&|t| t.tracking),
