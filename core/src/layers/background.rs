@@ -14,11 +14,16 @@
 //!   rows updated in a frame differ, the camera re-learns for `relearn_frames` frames and is
 //!   not trusted meanwhile ([`AdaptiveBackground::trusted`]; give the kernel
 //!   [`fill_distrusted`] as its background so it says "free" nowhere). Each re-learning frame
-//!   rescales the background by the median ratio `live / background` over all pixels (objects
-//!   are a minority, so they do not move the median), then blends the pixels that agree with
+//!   rescales the background by the median ratio `live / background` over every 16th pixel
+//!   (a global change moves all pixels alike; objects are a minority, so they do not move
+//!   the median), then blends the pixels that agree with
 //!   the rescaled background at rate 1/2.
 //! - **Absorbing objects** ([`AdaptiveBackground::absorb`]): only when the user asks, pixels
 //!   chosen by the caller (those viewing static cells) take the live value.
+
+/// The median brightness ratio of a re-learning frame is taken over every `RATIO_STEP`-th
+/// pixel: a global change moves all of them alike.
+const RATIO_STEP: usize = 16;
 
 /// Why a background cannot be built or updated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -209,10 +214,11 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
     }
 
     fn relearn_step(&mut self, live: &[u8], tau: u8) -> BackgroundEvent {
-        // Median of live / background in 1/64 steps, over pixels with a usable background.
+        // Median of live / background in 1/64 steps, over every RATIO_STEP-th pixel with a
+        // usable background.
         let mut hist = [0u32; 256];
         let mut total = 0u32;
-        for (&l, &b) in live.iter().zip(self.image.as_ref()) {
+        for (&l, &b) in live.iter().zip(self.image.as_ref()).step_by(RATIO_STEP) {
             if b >= 16 {
                 let q = ((l as u32) << 6) / b as u32;
                 if let Some(h) = hist.get_mut(q.min(255) as usize) {
@@ -268,17 +274,30 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
 }
 
 /// Blends the pixels of one stretch that agree with the background; returns how many differ.
+/// `b += (live - b) / 2^shift` in 8.8 fixed point, written `b - b / 2^shift + live * 2^(8 -
+/// shift)` so that every step stays in `u16` lanes (no overflow: `b <= 255 * 256`), and
+/// counted 64 pixels at a time in a byte: the loop is vectorised.
 #[inline]
 fn blend(acc: &mut [u16], img: &mut [u8], live: &[u8], tau: u8, shift: u8) -> usize {
-    let mut differ = 0;
-    for ((a, i), &l) in acc.iter_mut().zip(img.iter_mut()).zip(live) {
-        let same = l.abs_diff(*i) <= tau;
-        differ += !same as usize;
-        let cur = *a as i32;
-        let next = cur + ((((l as i32) << 8) - cur) >> shift);
-        let v = if same { next } else { cur };
-        *a = v as u16;
-        *i = ((v + 128) >> 8).min(255) as u8;
+    let shift = shift.min(8) as u32;
+    let up = 8 - shift;
+    let mut differ = 0usize;
+    for ((a64, i64), l64) in acc
+        .chunks_mut(64)
+        .zip(img.chunks_mut(64))
+        .zip(live.chunks(64))
+    {
+        let mut d = 0u8;
+        for ((a, i), &l) in a64.iter_mut().zip(i64.iter_mut()).zip(l64) {
+            let same = l.abs_diff(*i) <= tau;
+            d += !same as u8;
+            let cur = *a;
+            let next = cur - (cur >> shift) + ((l as u16) << up);
+            let v = if same { next } else { cur };
+            *a = v;
+            *i = (v.saturating_add(128) >> 8) as u8;
+        }
+        differ += d as usize;
     }
     differ
 }
