@@ -72,13 +72,25 @@ pub struct BackgroundParams {
     pub relearn_frames: u16,
 }
 
+impl BackgroundParams {
+    /// The time constant of the adaptation, frames: each pixel is blended every `period`
+    /// frames at rate `1 / 2^rate_shift`, so a drift is followed with a lag of about
+    /// `period * 2^rate_shift` frames. Fewer rows per frame (a longer period) at a faster rate
+    /// keeps the time constant while costing less per frame.
+    pub fn time_constant_frames(&self) -> u32 {
+        (self.period as u32) << self.rate_shift.min(8)
+    }
+}
+
 impl Default for BackgroundParams {
-    /// Rate 1/2 per update, every 8th row per frame (an effective time constant of about 16
-    /// frames), switch at 60% of pixels differing, 10 frames of re-learning.
+    /// Every 16th row per frame at rate 1 (a pixel that agrees with the background takes the
+    /// live value): a time constant of 16 frames, the same as every 8th row at rate 1/2 at
+    /// half the cost per frame; switch at 60% of pixels differing, 10 frames of
+    /// re-learning.
     fn default() -> Self {
         BackgroundParams {
-            rate_shift: 1,
-            period: 8,
+            rate_shift: 0,
+            period: 16,
             switch_percent: 60,
             relearn_frames: 10,
         }
@@ -379,6 +391,28 @@ mod tests {
         let mut out = vec![0u8; n];
         fill_distrusted(&live, &mut out);
         assert!(out.iter().zip(&live).all(|(&o, &l)| o.abs_diff(l) == 128));
+    }
+
+    #[test]
+    fn fewer_rows_at_a_faster_rate_keep_the_time_constant() {
+        let d = BackgroundParams::default();
+        let half = BackgroundParams {
+            period: 8,
+            rate_shift: 1,
+            ..d
+        };
+        assert_eq!(d.time_constant_frames(), 16);
+        assert_eq!(half.time_constant_frames(), d.time_constant_frames());
+        // Both follow the same step change within their time constant, objects aside.
+        for p in [d, half] {
+            let (w, h) = (8u32, 32u32);
+            let n = (w * h) as usize;
+            let mut b = bg(&vec![100; n], w, p);
+            for _ in 0..p.time_constant_frames() {
+                b.update(&vec![110; n], 25).unwrap();
+            }
+            assert!(b.image().iter().all(|&v| v >= 108), "{p:?}");
+        }
     }
 
     #[test]

@@ -11,7 +11,8 @@
 //!
 //! [`estimate`] judges only the footprint cells of one obstacle, through each plane's `L_M`
 //! (section 4.2, stopping at the first pixel that sees the floor), so its cost is that of the
-//! footprint, not of a whole map per plane. The height is the top of the highest plane of an
+//! footprint, not of a whole map per plane; a plane's judging stops as soon as the cells left
+//! cannot change its verdict. The height is the top of the highest plane of an
 //! unbroken stack, counted from the floor, on which at least half of the footprint's viewed
 //! cells are occupied, plus half a plane spacing (the box ends somewhere between that plane
 //! and the next).
@@ -138,14 +139,22 @@ pub fn estimate(
     cells: impl Iterator<Item = usize> + Clone,
 ) -> Option<f32> {
     cells.clone().next()?;
+    let total = cells.clone().count() as i64;
     let mut below = 0.0f32; // the highest occupied plane so far (the floor: 0)
     let mut next = planes.first().map_or(0.0, |p| p.z);
     for (i, p) in planes.iter().enumerate() {
-        let (mut seen, mut occ) = (0u32, 0u32);
+        let (mut seen, mut occ) = (0i64, 0i64);
+        let mut left = total;
         for c in cells.clone() {
+            left -= 1;
             if let Some(o) = plane_cell_occupied(p.lut, images, c) {
                 seen += 1;
-                occ += o as u32;
+                occ += o as i64;
+            }
+            // Stop once the cells left cannot change the verdict (2 occ >= seen, seen > 0):
+            // even all of them occupied, or all of them free.
+            if 2 * occ - seen + left < 0 || (seen > 0 && 2 * occ - seen - left >= 0) {
+                break;
             }
         }
         if seen == 0 || 2 * occ < seen {
