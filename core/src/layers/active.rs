@@ -3,19 +3,19 @@
 //! 20% of the kernel's time).
 //!
 //! The map is cut into words of 64 cells of a row (`cols.div_ceil(64)` words a row, the last
-//! one short). Per word the update keeps the bit masks of the last frame's free and occupied
-//! cells, whether the word is *quiet*, and the word of the obstacle mask (occupied in the
-//! frame and not static, what [`super::obstacles::ObstacleSet::extract_mask`] reads).
+//! one short), each of eight groups of eight cells. Per word the update keeps the bit masks
+//! of the last frame's free and occupied cells, which of its groups are *quiet*, and the word
+//! of the obstacle mask (occupied in the frame and not static, what
+//! [`super::obstacles::ObstacleSet::extract_mask`] reads).
 //!
 //! A cell's next state (log-odds, static word) depends only on its state and on what the
-//! frame says about it (free, occupied, unknown). After a word is updated, it is quiet when
-//! every cell is at a fixed point: one more frame saying the same leaves it unchanged (the
-//! update is simply applied twice and compared). A free cell at the free clamp, a furniture
+//! frame says about it (free, occupied, unknown). After a group is updated, it is quiet when
+//! every cell is at a fixed point: one more frame saying the same leaves it unchanged. A free cell at the free clamp, a furniture
 //! cell static at the occupied clamp and a cell no pixel views are fixed points; a person's
 //! cells counting towards static are not. Each frame the free and occupied masks of a word
-//! are taken from the map (eight cells at a time); a quiet word whose masks equal the last
+//! are taken from the map (eight cells at a time); a quiet group whose masks equal the last
 //! frame's is skipped, nothing in it can change, and its active cells and obstacle bits stay
-//! as they are. This is exact: the layers equal those of [`TemporalFilter::update`] followed
+//! as they are (a word with no group to update costs a few operations). This is exact: the layers equal those of [`TemporalFilter::update`] followed
 //! by [`StaticLayer::update`] (tested on random sequences).
 //!
 //! The filter and static layer are each remembered by a change counter: when either was
@@ -75,7 +75,7 @@ pub struct ActiveReport {
     pub statics: StaticReport,
     /// Words of 64 cells in the map.
     pub words: u32,
-    /// Of those, words skipped as quiet.
+    /// Of those, words skipped as quiet (every group).
     pub skipped: u32,
 }
 
@@ -118,6 +118,18 @@ fn masks8(w: &[u8]) -> (u64, u64) {
         }
         (f, o)
     }
+}
+
+/// Bit `g` set when byte `g` of `x` is not zero.
+#[inline(always)]
+fn any_per_byte(x: u64) -> u8 {
+    const L: u64 = 0x0101_0101_0101_0101;
+    const PACK: u64 = 0x0102_0408_1020_4080;
+    let mut t = x;
+    t |= t >> 4;
+    t |= t >> 2;
+    t |= t >> 1;
+    ((t & L).wrapping_mul(PACK) >> 56) as u8
 }
 
 /// Free and occupied masks of up to 64 cell bytes.
@@ -364,45 +376,71 @@ impl<W: AsRef<[u64]> + AsMut<[u64]>> ActiveUpdate<W> {
                     break;
                 };
                 idx += 1;
-                if valid && *q != 0 && *pf == free && *po == occ {
+                // Groups of eight cells to update: those whose cells the frame says
+                // differently from the last, and those not at a fixed point.
+                let groups = (seg.len().div_ceil(8) as u32).min(8);
+                let all = ((1u32 << groups) - 1) as u8;
+                let changed = any_per_byte((free ^ *pf) | (occ ^ *po));
+                let mut need = if valid {
+                    (changed | !(*q as u8)) & all
+                } else {
+                    all
+                };
+                *pf = free;
+                *po = occ;
+                if need == 0 {
                     report.skipped += 1;
                     continue;
                 }
-                *pf = free;
-                *po = occ;
-                let a = base + 64 * w;
-                let b = a + seg.len();
-                let (Some(l), Some(s), Some(o)) =
-                    (lo.get_mut(a..b), st.get_mut(a..b), out.get_mut(a..b))
-                else {
-                    break;
-                };
-                let mut tally = Tally::default();
-                let mut bits = [0u8; 64];
-                for ((((l, s), o), &c), bit) in l
-                    .iter_mut()
-                    .zip(s.iter_mut())
-                    .zip(o.iter_mut())
-                    .zip(seg)
-                    .zip(bits.iter_mut())
-                {
-                    let r = cell(*l, *s, c, &k);
-                    *l = r.log_odds;
-                    *o = r.active;
-                    *s = r.word;
-                    *bit = r.obstacle as u8;
-                    tally.unfixed |= !r.fixed as u8;
-                    tally.became += r.became as u8;
-                    tally.released += r.released as u8;
-                    tally.statics += r.is_static as u8;
+                let mut quiet_bits = if valid { *q as u8 } else { 0 };
+                let mut obst = *ob;
+                let word_start = base + 64 * w;
+                while need != 0 {
+                    let g = need.trailing_zeros() as usize;
+                    need &= need - 1;
+                    let a = word_start + 8 * g;
+                    let b = (a + 8).min(word_start + seg.len());
+                    let (Some(l), Some(s), Some(o), Some(c8)) = (
+                        lo.get_mut(a..b),
+                        st.get_mut(a..b),
+                        out.get_mut(a..b),
+                        seg.get(8 * g..8 * g + (b - a)),
+                    ) else {
+                        break;
+                    };
+                    let mut tally = Tally::default();
+                    let mut bits = [0u8; 8];
+                    for ((((l, s), o), &c), bit) in l
+                        .iter_mut()
+                        .zip(s.iter_mut())
+                        .zip(o.iter_mut())
+                        .zip(c8)
+                        .zip(bits.iter_mut())
+                    {
+                        let r = cell(*l, *s, c, &k);
+                        *l = r.log_odds;
+                        *o = r.active;
+                        *s = r.word;
+                        *bit = r.obstacle as u8;
+                        tally.unfixed |= !r.fixed as u8;
+                        tally.became += r.became as u8;
+                        tally.released += r.released as u8;
+                        tally.statics += r.is_static as u8;
+                    }
+                    report.statics.became_static += tally.became as u32;
+                    report.statics.released += tally.released as u32;
+                    static_cells += tally.statics as u32;
+                    let (_, ob8) = masks8(&bits);
+                    obst = (obst & !(0xFFu64 << (8 * g))) | (ob8 << (8 * g));
+                    let bit = 1u8 << g;
+                    quiet_bits = if tally.unfixed == 0 {
+                        quiet_bits | bit
+                    } else {
+                        quiet_bits & !bit
+                    };
                 }
-                report.statics.became_static += tally.became as u32;
-                report.statics.released += tally.released as u32;
-                static_cells += tally.statics as u32;
-                let (_, obst) = masks(&bits);
-                let fixed = tally.unfixed == 0;
                 *ob = obst;
-                *q = fixed as u64;
+                *q = quiet_bits as u64;
             }
         }
         self.static_cells = if valid {
@@ -436,6 +474,8 @@ mod tests {
         // Other byte values are unknown; a short segment has no bits past its end.
         let (f, o) = masks(&[0, 1, 7, 0xFF, 1, 0, 3, 2, 1, 0]);
         assert_eq!((f, o), (0b10_0010_0001, 0b01_0001_0010));
+        assert_eq!(any_per_byte(0x8000_0000_0100_0000), 0b1000_1000);
+        assert_eq!(any_per_byte(0), 0);
     }
 
     type Layers = (
