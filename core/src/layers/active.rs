@@ -135,6 +135,16 @@ fn any_per_byte(x: u64) -> u8 {
 /// Free and occupied masks of up to 64 cell bytes.
 #[inline]
 fn masks(seg: &[u8]) -> (u64, u64) {
+    #[cfg(target_arch = "x86_64")]
+    if let Ok(full) = <&[u8; 64]>::try_from(seg) {
+        return masks64_sse2(full);
+    }
+    masks_portable(seg)
+}
+
+/// [`masks`] eight bytes at a time in a `u64`, for any target and length.
+#[inline]
+fn masks_portable(seg: &[u8]) -> (u64, u64) {
     let (mut free, mut occ) = (0u64, 0u64);
     for (k, w) in seg.chunks(8).enumerate() {
         let (f, o) = masks8(w);
@@ -142,6 +152,39 @@ fn masks(seg: &[u8]) -> (u64, u64) {
         occ |= o << (8 * k);
     }
     // Bytes past a short segment were padded as unknown: no bits.
+    (free, occ)
+}
+
+/// [`masks`] of 64 bytes, 16 compared per instruction (SSE2, part of every x86-64 CPU).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn masks64_sse2(seg: &[u8; 64]) -> (u64, u64) {
+    use core::arch::x86_64::{
+        _mm_cmpeq_epi8, _mm_movemask_epi8, _mm_set1_epi8, _mm_set_epi64x, _mm_setzero_si128,
+    };
+    let (mut free, mut occ) = (0u64, 0u64);
+    for (k, w) in seg.chunks_exact(16).enumerate() {
+        let half = |o: usize| {
+            let mut b = [0u8; 8];
+            for (d, s) in b.iter_mut().zip(w.iter().skip(o)) {
+                *d = *s;
+            }
+            i64::from_le_bytes(b)
+        };
+        let (lo, hi) = (half(0), half(8));
+        // SAFETY: these intrinsics only need SSE2, which every x86-64 CPU has and the
+        // x86_64 targets enable; they read no memory (the bytes come in as values). Tested
+        // equal to the portable path in `masks_of_cell_bytes`.
+        #[allow(unsafe_code)]
+        let (f, o) = unsafe {
+            let v = _mm_set_epi64x(hi, lo);
+            let f = _mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_setzero_si128()));
+            let o = _mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8(Cell::Occupied as i8)));
+            (f as u16 as u64, o as u16 as u64)
+        };
+        free |= f << (16 * k);
+        occ |= o << (16 * k);
+    }
     (free, occ)
 }
 
@@ -476,6 +519,19 @@ mod tests {
         assert_eq!((f, o), (0b10_0010_0001, 0b01_0001_0010));
         assert_eq!(any_per_byte(0x8000_0000_0100_0000), 0b1000_1000);
         assert_eq!(any_per_byte(0), 0);
+        // Every byte value in every position: the vector and portable paths agree.
+        for v in 0..=255u8 {
+            let mut seg = [0u8; 64];
+            for (i, b) in seg.iter_mut().enumerate() {
+                *b = if i % 5 == 0 { v } else { (i % 4) as u8 };
+            }
+            let want = masks_portable(&seg);
+            for (i, &b) in seg.iter().enumerate() {
+                assert_eq!(want.0 >> i & 1 == 1, b == 0);
+                assert_eq!(want.1 >> i & 1 == 1, b == 1);
+            }
+            assert_eq!(masks(&seg), want, "{v}");
+        }
     }
 
     type Layers = (
