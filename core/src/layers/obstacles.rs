@@ -346,15 +346,13 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
         // the parent already points at the root. Then sizes at the roots (a root is the
         // first run of its component in row order).
         let parent = self.parent.as_mut_slice();
-        for i in 0..parent.len() {
+        let aux = self.aux.as_mut_slice();
+        for (i, r) in self.runs.iter().enumerate() {
             let p = parent.get(i).copied().unwrap_or(0) as usize;
             let root = parent.get(p).copied().unwrap_or(0);
             if let Some(x) = parent.get_mut(i) {
                 *x = root;
             }
-        }
-        let aux = self.aux.as_mut_slice();
-        for (r, &root) in self.runs.iter().zip(parent.iter()) {
             if let Some(a) = aux.get_mut(root as usize) {
                 *a += r.end - r.start;
             }
@@ -408,10 +406,7 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
                 let _ = self.obstacles.push(obstacle_of(m, grid));
             }
         }
-        for (r, &slot) in self.runs.iter_mut().zip(self.aux.iter()) {
-            r.obstacle = rank.get(slot as usize).copied().unwrap_or(u16::MAX);
-        }
-        self.oriented_extents(grid);
+        self.label_and_orient(&rank, grid);
         self.report = rep;
         rep
     }
@@ -441,8 +436,9 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
         }
     }
 
-    /// Projects every run's cell corners on each obstacle's principal axes.
-    fn oriented_extents(&mut self, grid: &Grid) {
+    /// Gives every run its obstacle (`rank` of its slot) and projects the cell corners of
+    /// the labelled runs on their obstacle's principal axes: one pass over the runs.
+    fn label_and_orient(&mut self, rank: &[u16; N], grid: &Grid) {
         // Per obstacle: extents on its axes so far, and the axes' sine and cosine.
         let mut ext: Vec<([f32; 4], f32, f32), N> = Vec::new();
         for o in self.obstacles.iter() {
@@ -459,7 +455,8 @@ impl<const R: usize, const N: usize> ObstacleSet<R, N> {
             ));
         }
         let cs = grid.cell_size as f32;
-        for r in self.runs.iter() {
+        for (r, &slot) in self.runs.iter_mut().zip(self.aux.iter()) {
+            r.obstacle = rank.get(slot as usize).copied().unwrap_or(u16::MAX);
             let (Some(o), Some((e, s, c))) = (
                 self.obstacles.get(r.obstacle as usize),
                 ext.get_mut(r.obstacle as usize),
