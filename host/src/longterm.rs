@@ -22,6 +22,7 @@ use crate::synth::{self, CameraView, Coverage, Obstacle as SynthObstacle, Scene}
 use anyhow::{bail, Context, Result};
 use freespace_core::camera::CameraModel;
 use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::layers::active::ActiveUpdate;
 use freespace_core::layers::background::{
     self, AdaptiveBackground, BackgroundEvent, BackgroundParams,
 };
@@ -45,7 +46,13 @@ pub const FPS: f64 = 10.0;
 /// Heights of the planes above the floor, mm (issue 7 item 3).
 pub const PLANES: [f32; 4] = [500.0, 1000.0, 1500.0, 2000.0];
 /// Run capacity of the obstacle extraction.
-pub const MAX_RUNS: usize = 8192;
+pub const MAX_RUNS: usize = 32768;
+/// Most cameras of a site.
+pub const MAX_CAMERAS: usize = 16;
+/// Most planes of a site.
+pub const MAX_PLANES: usize = 8;
+/// Obstacles, largest first, that get a height.
+pub const MAX_HEIGHTS: usize = 16;
 /// Obstacle capacity.
 pub const MAX_OBSTACLES: usize = 64;
 /// Track capacity.
@@ -168,13 +175,49 @@ impl Default for PipelineOptions {
     }
 }
 
-/// Seconds spent in one frame, by part.
-#[derive(Debug, Clone, Copy, Default)]
+/// Seconds spent in one frame, by stage (issue 7, "Per-frame cost of all of this").
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct StepTime {
-    /// The kernel (fast variant).
+    /// Background adaptation of every camera (and the distrusted backgrounds).
+    pub background: f64,
+    /// The kernel (fast variant): the reference the layers' cost is measured against.
     pub kernel: f64,
-    /// Everything of issue 7: backgrounds, filter, static layer, obstacles, heights, tracking.
-    pub layers: f64,
+    /// The temporal filter and the static layer, one pass over the cells
+    /// ([`freespace_core::layers::active`]).
+    pub active: f64,
+    /// Obstacle extraction.
+    pub obstacles: f64,
+    /// Heights from the planes.
+    pub heights: f64,
+    /// Tracking.
+    pub tracking: f64,
+}
+
+impl StepTime {
+    /// Names of the layer stages, in the order of [`StepTime::stages`].
+    pub const STAGES: [&'static str; 5] = [
+        "background",
+        "filter + static",
+        "obstacles",
+        "heights",
+        "tracking",
+    ];
+
+    /// The layer stages (everything but the kernel), in the order of [`StepTime::STAGES`].
+    pub fn stages(&self) -> [f64; 5] {
+        [
+            self.background,
+            self.active,
+            self.obstacles,
+            self.heights,
+            self.tracking,
+        ]
+    }
+
+    /// Everything of issue 7: the sum of the layer stages.
+    pub fn layers(&self) -> f64 {
+        self.stages().iter().sum()
+    }
 }
 
 /// The long-term map of one site, over host storage (issue 7; [`freespace_core::layers`]).
@@ -192,6 +235,9 @@ pub struct Pipeline<'a> {
     /// The active layer (filtered).
     pub active: OccupancyMap<Vec<u8>>,
     filter: TemporalFilter<Vec<i8>>,
+    update: ActiveUpdate<Vec<u64>>,
+    /// Per obstacle of [`MAX_HEIGHTS`]: the footprint cells sampled for its height.
+    samples: Vec<Vec<usize>>,
     /// The static layer.
     pub statics: StaticLayer<Vec<u16>>,
     obstacles: Box<ObstacleSet<MAX_RUNS, MAX_OBSTACLES>>,
@@ -220,6 +266,13 @@ impl<'a> Pipeline<'a> {
             .iter()
             .map(|(z, bytes)| Ok((*z, Lut::parse(bytes).context("plane LUT")?)))
             .collect::<Result<Vec<_>>>()?;
+        if site.cameras.len() > MAX_CAMERAS || planes.len() > MAX_PLANES {
+            bail!(
+                "at most {MAX_CAMERAS} cameras and {MAX_PLANES} planes, {} and {} given",
+                site.cameras.len(),
+                planes.len()
+            );
+        }
         let grid = site.grid;
         let cells = grid.cell_count();
         let backgrounds = site
@@ -250,6 +303,14 @@ impl<'a> Pipeline<'a> {
             raw: OccupancyMap::new(grid.cols, grid.rows, vec![0; cells + 1])?,
             active: OccupancyMap::new(grid.cols, grid.rows, vec![0; cells + 1])?,
             filter: TemporalFilter::new(cells, opts.filter, vec![0; cells])?,
+            update: ActiveUpdate::new(
+                grid.cols,
+                grid.rows,
+                vec![0; ActiveUpdate::<Vec<u64>>::storage_len(grid.cols, grid.rows)],
+            )?,
+            samples: (0..MAX_HEIGHTS)
+                .map(|_| Vec::with_capacity(opts.height_samples))
+                .collect(),
             statics: StaticLayer::new(
                 grid.cols,
                 grid.rows,
@@ -285,9 +346,16 @@ impl<'a> Pipeline<'a> {
         self.backgrounds.iter().map(|b| b.image()).collect()
     }
 
-    /// Runs one frame of live images (one per camera) through every layer.
+    /// Runs one frame of live images (one per camera) through every layer; returns the time
+    /// of each stage.
     pub fn step(&mut self, live: &[&[u8]]) -> Result<StepTime> {
-        let t0 = Instant::now();
+        let mut time = StepTime::default();
+        let mut clock = Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = Instant::now();
+            *slot = (now - clock).as_secs_f64();
+            clock = now;
+        };
         let mut trusted = true;
         for (c, (bg, l)) in self.backgrounds.iter_mut().zip(live).enumerate() {
             if self.opts.adapt {
@@ -298,60 +366,61 @@ impl<'a> Pipeline<'a> {
                 trusted = false;
             }
         }
-        let bg_refs: Vec<&[u8]> = self
-            .backgrounds
-            .iter()
+        let ncam = self.backgrounds.len();
+        let mut bg_refs: [&[u8]; MAX_CAMERAS] = [&[]; MAX_CAMERAS];
+        for ((r, b), d) in bg_refs
+            .iter_mut()
+            .zip(&self.backgrounds)
             .zip(&self.distrusted)
-            .map(|(b, d)| if b.trusted() { b.image() } else { d.as_slice() })
-            .collect();
-        let t1 = Instant::now();
-        let frames = FrameSet::new(&self.lut, live, &bg_refs)?.with_thresholds(&self.tau)?;
+        {
+            *r = if b.trusted() { b.image() } else { d.as_slice() };
+        }
+        let bg_refs = &bg_refs[..ncam];
+        lap(&mut time.background);
+        let frames = FrameSet::new(&self.lut, live, bg_refs)?.with_thresholds(&self.tau)?;
         compute(&frames, Variant::Fast, &mut self.raw)?;
-        let t2 = Instant::now();
+        lap(&mut time.kernel);
+        self.update.update(
+            &self.raw,
+            &mut self.filter,
+            &mut self.statics,
+            &mut self.active,
+            trusted,
+        )?;
+        lap(&mut time.active);
         if trusted {
-            self.filter.update(&self.raw, &mut self.active)?;
-            self.statics.update(&self.active)?;
-            let statics = &self.statics;
-            self.obstacles
-                .extract(&self.raw, &self.grid, self.min_cells, |i| {
-                    statics.is_static(i)
-                });
+            self.obstacles.extract_mask(
+                self.update.obstacle_mask(),
+                self.grid.cols,
+                &self.grid,
+                self.min_cells,
+            );
+            lap(&mut time.obstacles);
             if !self.planes.is_empty() {
-                let planes: Vec<Plane<'_>> = self
-                    .planes
-                    .iter()
-                    .map(|(z, lut)| Plane { z: *z, lut })
-                    .collect();
-                let images = Images {
-                    live,
-                    background: &bg_refs,
-                    tau: &self.tau,
+                let footprints = Footprints {
+                    cols: self.grid.cols as usize,
+                    per: self.opts.height_samples.max(1),
+                    samples: &mut self.samples,
                 };
-                let cols = self.grid.cols;
-                let n = self.obstacles.obstacles().len().min(16);
-                for k in 0..n {
-                    let cells = self.obstacles.obstacles()[k].cells as usize;
-                    let stride = cells.div_ceil(self.opts.height_samples.max(1)).max(1);
-                    let h = height::estimate(
-                        &planes,
-                        &images,
-                        self.obstacles.cells_of(k, cols).step_by(stride),
-                    );
-                    self.obstacles.obstacles_mut()[k].height = h;
-                }
+                heights(
+                    &mut self.obstacles,
+                    footprints,
+                    &self.planes,
+                    &self.tau,
+                    live,
+                    bg_refs,
+                );
             }
+            lap(&mut time.heights);
             self.tracker.update(self.obstacles.obstacles());
+            lap(&mut time.tracking);
         } else {
-            self.filter.update_free_only(&self.raw, &mut self.active)?;
             self.tracker.coast();
+            lap(&mut time.tracking);
         }
         self.trusted = trusted;
         self.frame += 1;
-        let t3 = Instant::now();
-        Ok(StepTime {
-            kernel: (t2 - t1).as_secs_f64(),
-            layers: (t1 - t0).as_secs_f64() + (t3 - t2).as_secs_f64(),
-        })
+        Ok(time)
     }
 
     /// Absorbs the static objects into the backgrounds (issue 7 item 6, only on request):
@@ -377,6 +446,69 @@ impl<'a> Pipeline<'a> {
     /// Confirmed tracks.
     pub fn confirmed(&self) -> impl Iterator<Item = &Track> {
         self.tracker.tracks().iter().filter(|t| t.id != 0)
+    }
+}
+
+/// Where the sampled footprint cells of the obstacles go, and how many.
+struct Footprints<'s> {
+    cols: usize,
+    per: usize,
+    samples: &'s mut [Vec<usize>],
+}
+
+/// Heights of the [`MAX_HEIGHTS`] largest obstacles from the planes: each samples at most
+/// `per` of its footprint cells, evenly along its runs, gathered in one pass over the runs.
+fn heights(
+    obstacles: &mut ObstacleSet<MAX_RUNS, MAX_OBSTACLES>,
+    f: Footprints<'_>,
+    plane_luts: &[(f32, Lut<'_>)],
+    tau: &[u8],
+    live: &[&[u8]],
+    background: &[&[u8]],
+) {
+    let Some((_, first)) = plane_luts.first() else {
+        return;
+    };
+    let n = obstacles.obstacles().len().min(MAX_HEIGHTS);
+    let mut stride = [1usize; MAX_HEIGHTS];
+    let mut seen = [0usize; MAX_HEIGHTS];
+    for (k, (s, o)) in stride.iter_mut().zip(obstacles.obstacles()).enumerate() {
+        *s = (o.cells as usize).div_ceil(f.per).max(1);
+        if let Some(v) = f.samples.get_mut(k) {
+            v.clear();
+        }
+    }
+    for r in obstacles.runs() {
+        let k = r.obstacle as usize;
+        let (Some(v), Some(&st), Some(c0)) = (f.samples.get_mut(k), stride.get(k), seen.get_mut(k))
+        else {
+            continue;
+        };
+        let len = (r.end - r.start) as usize;
+        // Cells numbered c0, c0 + 1, ... along the obstacle; keep multiples of the stride.
+        let skip = (st - *c0 % st) % st;
+        let base = r.row as usize * f.cols + r.start as usize;
+        let room = f.per.saturating_sub(v.len());
+        v.extend((skip..len).step_by(st).take(room).map(|j| base + j));
+        *c0 += len;
+    }
+    let mut planes = [Plane { z: 0.0, lut: first }; MAX_PLANES];
+    for (p, (z, lut)) in planes.iter_mut().zip(plane_luts) {
+        *p = Plane { z: *z, lut };
+    }
+    let planes = &planes[..plane_luts.len().min(MAX_PLANES)];
+    let images = Images {
+        live,
+        background,
+        tau,
+    };
+    for (o, v) in obstacles
+        .obstacles_mut()
+        .iter_mut()
+        .zip(f.samples.iter())
+        .take(n)
+    {
+        o.height = height::estimate(planes, &images, v.iter().copied());
     }
 }
 
@@ -779,8 +911,8 @@ pub struct Figures {
     pub switch_false_pct_during: f64,
     /// Per-frame cost of the layers over the kernel's time, paper configuration, %.
     pub cost_pct: Option<f64>,
-    /// Kernel and layers milliseconds per frame behind `cost_pct`.
-    pub cost_ms: Option<(f64, f64)>,
+    /// Per-stage times behind `cost_pct`, seconds.
+    pub cost: Option<Cost>,
     /// Static layer survives save and load.
     pub static_round_trip: bool,
 }
@@ -867,15 +999,26 @@ impl Figures {
                 let _ = writeln!(s, "light switch: never recovered MISSED");
             }
         }
-        match (self.cost_pct, self.cost_ms) {
-            (Some(p), Some((k, l))) => {
+        match &self.cost {
+            Some(c) => {
+                let p = c.percent();
                 let _ = writeln!(
                     s,
-                    "per-frame cost, 4 x 640x480 -> 640x480: layers {l:.3} ms vs kernel {k:.3} ms = {p:.1}% (target <= 20%) {}",
+                    "per-frame cost, 4 x 640x480 -> 640x480: layers {:.3} ms vs kernel {:.3} ms = {p:.1}% (target <= 20%) {}",
+                    c.layers * 1e3,
+                    c.stages.kernel * 1e3,
                     ok(p <= 20.0)
                 );
+                for (name, t) in StepTime::STAGES.iter().zip(c.stages.stages()) {
+                    let _ = writeln!(
+                        s,
+                        "  {name}: {:.3} ms = {:.1}% of the kernel",
+                        t * 1e3,
+                        100.0 * t / c.stages.kernel
+                    );
+                }
             }
-            _ => {
+            None => {
                 let _ = writeln!(s, "per-frame cost: not measured (--no-cost)");
             }
         }
@@ -1205,17 +1348,34 @@ pub fn evaluate(opts: &EvalOptions) -> Result<Figures> {
     // 4. Cost on the paper's configuration, measured in this run.
     if opts.cost {
         say("cost on 4 x 640x480 -> 640x480 ...");
-        let (k, l) = cost(opts.seed)?;
-        fig.cost_ms = Some((k * 1e3, l * 1e3));
-        fig.cost_pct = Some(100.0 * l / k);
+        let c = cost(opts.seed)?;
+        fig.cost_pct = Some(c.percent());
+        fig.cost = Some(c);
     }
     Ok(fig)
 }
 
-/// Seconds per frame of the kernel and of the layers for the paper's configuration
-/// (4 cameras 640x480, 640x480 map), over 40 rendered frames of the demo scene with the
-/// placed object; the medians of the per-frame times.
-pub fn cost(seed: u64) -> Result<(f64, f64)> {
+/// The per-frame cost of the layers on the paper's configuration (issue 7, "Per-frame cost
+/// of all of this"): medians over frames, seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Cost {
+    /// Median time of each stage (the kernel's included).
+    pub stages: StepTime,
+    /// Median time of all layer stages together, per frame.
+    pub layers: f64,
+}
+
+impl Cost {
+    /// The layers' time over the kernel's, %.
+    pub fn percent(&self) -> f64 {
+        100.0 * self.layers / self.stages.kernel
+    }
+}
+
+/// The cost for the paper's configuration (4 cameras 640x480, 640x480 map), over 40 rendered
+/// frames of the demo scene with the placed object, run three times (the first pass warms up
+/// and is not counted): the median per stage and of the layers' total.
+pub fn cost(seed: u64) -> Result<Cost> {
     let dir = tempfile::tempdir()?;
     let rig = Rig::new(640, 640, seed, dir.path())?;
     let luts = plane_luts(&rig.site, true)?;
@@ -1237,14 +1397,22 @@ pub fn cost(seed: u64) -> Result<(f64, f64)> {
             }
         }
     }
-    let median = |mut v: Vec<f64>| {
+    let median = |f: &dyn Fn(&StepTime) -> f64| {
+        let mut v: Vec<f64> = times.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    Ok((
-        median(times.iter().map(|t| t.kernel).collect()),
-        median(times.iter().map(|t| t.layers).collect()),
-    ))
+    Ok(Cost {
+        stages: StepTime {
+            background: median(&|t| t.background),
+            kernel: median(&|t| t.kernel),
+            active: median(&|t| t.active),
+            obstacles: median(&|t| t.obstacles),
+            heights: median(&|t| t.heights),
+            tracking: median(&|t| t.tracking),
+        },
+        layers: median(&|t| t.layers()),
+    })
 }
 
 /// Arguments of `freespace longterm`.

@@ -14,11 +14,16 @@
 //!   rows updated in a frame differ, the camera re-learns for `relearn_frames` frames and is
 //!   not trusted meanwhile ([`AdaptiveBackground::trusted`]; give the kernel
 //!   [`fill_distrusted`] as its background so it says "free" nowhere). Each re-learning frame
-//!   rescales the background by the median ratio `live / background` over all pixels (objects
-//!   are a minority, so they do not move the median), then blends the pixels that agree with
+//!   rescales the background by the median ratio `live / background` over every 16th pixel
+//!   (a global change moves all pixels alike; objects are a minority, so they do not move
+//!   the median), then blends the pixels that agree with
 //!   the rescaled background at rate 1/2.
 //! - **Absorbing objects** ([`AdaptiveBackground::absorb`]): only when the user asks, pixels
 //!   chosen by the caller (those viewing static cells) take the live value.
+
+/// The median brightness ratio of a re-learning frame is taken over every `RATIO_STEP`-th
+/// pixel: a global change moves all of them alike.
+const RATIO_STEP: usize = 16;
 
 /// Why a background cannot be built or updated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,13 +72,25 @@ pub struct BackgroundParams {
     pub relearn_frames: u16,
 }
 
+impl BackgroundParams {
+    /// The time constant of the adaptation, frames: each pixel is blended every `period`
+    /// frames at rate `1 / 2^rate_shift`, so a drift is followed with a lag of about
+    /// `period * 2^rate_shift` frames. Fewer rows per frame (a longer period) at a faster rate
+    /// keeps the time constant while costing less per frame.
+    pub fn time_constant_frames(&self) -> u32 {
+        (self.period as u32) << self.rate_shift.min(8)
+    }
+}
+
 impl Default for BackgroundParams {
-    /// Rate 1/2 per update, every 8th row per frame (an effective time constant of about 16
-    /// frames), switch at 60% of pixels differing, 10 frames of re-learning.
+    /// Every 16th row per frame at rate 1 (a pixel that agrees with the background takes the
+    /// live value): a time constant of 16 frames, the same as every 8th row at rate 1/2 at
+    /// half the cost per frame; switch at 60% of pixels differing, 10 frames of
+    /// re-learning.
     fn default() -> Self {
         BackgroundParams {
-            rate_shift: 1,
-            period: 8,
+            rate_shift: 0,
+            period: 16,
             switch_percent: 60,
             relearn_frames: 10,
         }
@@ -209,10 +226,11 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
     }
 
     fn relearn_step(&mut self, live: &[u8], tau: u8) -> BackgroundEvent {
-        // Median of live / background in 1/64 steps, over pixels with a usable background.
+        // Median of live / background in 1/64 steps, over every RATIO_STEP-th pixel with a
+        // usable background.
         let mut hist = [0u32; 256];
         let mut total = 0u32;
-        for (&l, &b) in live.iter().zip(self.image.as_ref()) {
+        for (&l, &b) in live.iter().zip(self.image.as_ref()).step_by(RATIO_STEP) {
             if b >= 16 {
                 let q = ((l as u32) << 6) / b as u32;
                 if let Some(h) = hist.get_mut(q.min(255) as usize) {
@@ -268,17 +286,30 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
 }
 
 /// Blends the pixels of one stretch that agree with the background; returns how many differ.
+/// `b += (live - b) / 2^shift` in 8.8 fixed point, written `b - b / 2^shift + live * 2^(8 -
+/// shift)` so that every step stays in `u16` lanes (no overflow: `b <= 255 * 256`), and
+/// counted 64 pixels at a time in a byte: the loop is vectorised.
 #[inline]
 fn blend(acc: &mut [u16], img: &mut [u8], live: &[u8], tau: u8, shift: u8) -> usize {
-    let mut differ = 0;
-    for ((a, i), &l) in acc.iter_mut().zip(img.iter_mut()).zip(live) {
-        let same = l.abs_diff(*i) <= tau;
-        differ += !same as usize;
-        let cur = *a as i32;
-        let next = cur + ((((l as i32) << 8) - cur) >> shift);
-        let v = if same { next } else { cur };
-        *a = v as u16;
-        *i = ((v + 128) >> 8).min(255) as u8;
+    let shift = shift.min(8) as u32;
+    let up = 8 - shift;
+    let mut differ = 0usize;
+    for ((a64, i64), l64) in acc
+        .chunks_mut(64)
+        .zip(img.chunks_mut(64))
+        .zip(live.chunks(64))
+    {
+        let mut d = 0u8;
+        for ((a, i), &l) in a64.iter_mut().zip(i64.iter_mut()).zip(l64) {
+            let same = l.abs_diff(*i) <= tau;
+            d += !same as u8;
+            let cur = *a;
+            let next = cur - (cur >> shift) + ((l as u16) << up);
+            let v = if same { next } else { cur };
+            *a = v;
+            *i = (v.saturating_add(128) >> 8) as u8;
+        }
+        differ += d as usize;
     }
     differ
 }
@@ -360,6 +391,28 @@ mod tests {
         let mut out = vec![0u8; n];
         fill_distrusted(&live, &mut out);
         assert!(out.iter().zip(&live).all(|(&o, &l)| o.abs_diff(l) == 128));
+    }
+
+    #[test]
+    fn fewer_rows_at_a_faster_rate_keep_the_time_constant() {
+        let d = BackgroundParams::default();
+        let half = BackgroundParams {
+            period: 8,
+            rate_shift: 1,
+            ..d
+        };
+        assert_eq!(d.time_constant_frames(), 16);
+        assert_eq!(half.time_constant_frames(), d.time_constant_frames());
+        // Both follow the same step change within their time constant, objects aside.
+        for p in [d, half] {
+            let (w, h) = (8u32, 32u32);
+            let n = (w * h) as usize;
+            let mut b = bg(&vec![100; n], w, p);
+            for _ in 0..p.time_constant_frames() {
+                b.update(&vec![110; n], 25).unwrap();
+            }
+            assert!(b.image().iter().all(|&v| v >= 108), "{p:?}");
+        }
     }
 
     #[test]
