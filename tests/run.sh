@@ -93,8 +93,9 @@ step "core unit tests on the target (defmt-test in QEMU)"
 (cd firmware && cargo test --release)
 
 step "firmware budget (flash, static RAM, bytes per camera, inner loop)"
+FW_TARGET="${CARGO_TARGET_DIR:-firmware/target}"
 cargo run -q -p freespace-host -- budget \
-    firmware/target/thumbv7em-none-eabihf/release/freespace-firmware --data firmware/data
+    "$FW_TARGET/thumbv7em-none-eabihf/release/freespace-firmware" --data firmware/data
 
 # ---- real cameras (issue 6): vivid, the kernel's virtual V4L2 driver, in a VM ----
 step "capture test on vivid (4 virtual cameras) in a QEMU VM"
