@@ -678,11 +678,7 @@ fn llc_bytes() -> usize {
 
 fn make_frames(cfg: &Config, site: &Site, scene: &Scene, distinct: u32) -> Frames {
     use rayon::prelude::*;
-    let views: Vec<CameraView> = site
-        .cameras
-        .par_iter()
-        .map(|c| CameraView::new(&c.camera, c.width, c.height, scene))
-        .collect();
+    let views = CameraView::for_site(site, scene);
     let background: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
     let mut rng = 0x9e37_79b9_7f4a_7c15u64;
     let mut next = move || {

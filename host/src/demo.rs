@@ -134,11 +134,7 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
 
     let mut scene = Scene::demo();
     scene.seed = opts.seed;
-    let views: Vec<CameraView> = site
-        .cameras
-        .par_iter()
-        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
-        .collect();
+    let views = CameraView::for_site(&site, &scene);
     let backgrounds: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
     let bg_refs: Vec<&[u8]> = backgrounds.iter().map(|b| b.as_slice()).collect();
 

@@ -138,11 +138,7 @@ pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<String> {
     write("small.lut", &enc.bytes)?;
 
     let scene = Scene::demo();
-    let views: Vec<CameraView> = site
-        .cameras
-        .par_iter()
-        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
-        .collect();
+    let views = CameraView::for_site(&site, &scene);
     let bg: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
     write("backgrounds.bin", &bg.concat())?;
 

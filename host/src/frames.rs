@@ -67,6 +67,15 @@ fn split_name<'a>(stem: &'a str, cameras: &[&str]) -> Option<(usize, &'a str)> {
     best
 }
 
+/// The background file of `camera` in `dir`, `<camera>_background.png` or `.pgm`, if there is
+/// one.
+pub fn background_file(dir: &Path, camera: &str) -> Option<PathBuf> {
+    ["png", "pgm"]
+        .iter()
+        .map(|e| dir.join(format!("{camera}_background.{e}")))
+        .find(|p| p.is_file())
+}
+
 /// Finds backgrounds and frames in `dir` for the named cameras (see the module doc); every
 /// camera must have a background.
 pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {

@@ -382,11 +382,7 @@ fn names(c: &[(String, u32, u32)]) -> String {
 fn load_backgrounds(site: &Site, dir: &Path) -> Result<Option<Vec<Vec<u8>>>> {
     let mut out = Vec::new();
     for cam in &site.cameras {
-        let found = ["png", "pgm"]
-            .iter()
-            .map(|e| dir.join(format!("{}_background.{e}", cam.name)))
-            .find(|p| p.exists());
-        let Some(p) = found else {
+        let Some(p) = crate::frames::background_file(dir, &cam.name) else {
             return Ok(None);
         };
         out.push(crate::frames::load_gray(&p, cam.width, cam.height)?.pixels);
@@ -487,14 +483,7 @@ pub fn run(
         Some(dir) => Some(Recorder::create(
             dir,
             source.fps(),
-            site.cameras
-                .iter()
-                .map(|c| RecordedCamera {
-                    name: c.name.clone(),
-                    width: c.width,
-                    height: c.height,
-                })
-                .collect(),
+            RecordedCamera::of_site(&site),
         )?),
         None => None,
     };

@@ -1053,11 +1053,7 @@ impl Rig {
     fn new(width: u32, cols: u32, seed: u64, dir: &Path) -> Result<Rig> {
         let (site, mut scene) = eval_site(width, cols, dir)?;
         scene.seed = seed;
-        let views: Vec<CameraView> = site
-            .cameras
-            .par_iter()
-            .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
-            .collect();
+        let views = CameraView::for_site(&site, &scene);
         let backgrounds = views.iter().map(|v| v.background()).collect();
         Ok(Rig {
             site,
@@ -1463,11 +1459,7 @@ pub fn demo_outputs(site: &Site, seed: u64, frames: u32, out: &Path) -> Result<(
     let luts = plane_luts(site, true)?;
     let mut scene = Scene::demo();
     scene.seed = seed;
-    let views: Vec<CameraView> = site
-        .cameras
-        .par_iter()
-        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
-        .collect();
+    let views = CameraView::for_site(site, &scene);
     let backgrounds: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
     let opts = PipelineOptions {
         static_frames: (5.0 * FPS) as u16,

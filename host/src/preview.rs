@@ -173,10 +173,7 @@ pub fn run(args: &PreviewArgs, log: &mut dyn FnMut(&str)) -> Result<Vec<PathBuf>
         .with_context(|| format!("{}: cannot create folder", args.out.display()))?;
     let mut written = Vec::new();
     for (c, cam) in site.cameras.iter().enumerate() {
-        let found = ["png", "pgm"]
-            .iter()
-            .map(|e| bg_dir.join(format!("{}_background.{e}", cam.name)))
-            .find(|p| p.exists());
+        let found = crate::frames::background_file(&bg_dir, &cam.name);
         let bg = match &found {
             Some(p) => Some(crate::frames::load_gray(p, cam.width, cam.height)?.pixels),
             None => None,

@@ -38,6 +38,20 @@ pub struct RecordedCamera {
     pub height: u32,
 }
 
+impl RecordedCamera {
+    /// The cameras of `site`, in site order.
+    pub fn of_site(site: &crate::site::Site) -> Vec<RecordedCamera> {
+        site.cameras
+            .iter()
+            .map(|c| RecordedCamera {
+                name: c.name.clone(),
+                width: c.width,
+                height: c.height,
+            })
+            .collect()
+    }
+}
+
 /// The `record.toml` of a recording.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RecordInfo {
@@ -357,23 +371,8 @@ pub fn render_demo(site: &crate::site::Site, dir: &Path, frames: u32, fps: f64) 
     use crate::synth::{CameraView, Scene};
     use rayon::prelude::*;
     let scene = Scene::demo();
-    let views: Vec<CameraView> = site
-        .cameras
-        .par_iter()
-        .map(|c| CameraView::new(&c.camera, c.width, c.height, &scene))
-        .collect();
-    let mut rec = Recorder::create(
-        dir,
-        fps,
-        site.cameras
-            .iter()
-            .map(|c| RecordedCamera {
-                name: c.name.clone(),
-                width: c.width,
-                height: c.height,
-            })
-            .collect(),
-    )?;
+    let views = CameraView::for_site(site, &scene);
+    let mut rec = Recorder::create(dir, fps, RecordedCamera::of_site(site))?;
     for (cam, v) in site.cameras.iter().zip(&views) {
         let p = dir.join(format!("{}_background.png", cam.name));
         image::GrayImage::from_raw(cam.width, cam.height, v.background())

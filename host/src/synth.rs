@@ -516,6 +516,16 @@ impl CameraView {
         }
     }
 
+    /// The views of every camera of `site` (in site order) of the empty room of `scene`, cast
+    /// in parallel.
+    pub fn for_site(site: &crate::site::Site, scene: &Scene) -> Vec<CameraView> {
+        use rayon::prelude::*;
+        site.cameras
+            .par_iter()
+            .map(|c| CameraView::new(&c.camera, c.width, c.height, scene))
+            .collect()
+    }
+
     /// Image width, pixels.
     pub fn width(&self) -> u32 {
         self.width

@@ -136,6 +136,18 @@ fn replayed_maps_equal_the_kernel_and_a_missing_frame_is_a_dropped_camera() {
     assert_eq!(status["cameras"][2]["missed"], 1);
 }
 
+/// The error `live::run` gives for `o`, with its causes.
+fn run_err(o: &LiveOptions) -> String {
+    let e = live::run(
+        o,
+        Arc::new(AtomicBool::new(false)),
+        &mut |_| {},
+        &mut |_| {},
+    )
+    .expect_err("the run fails");
+    format!("{e:#}")
+}
+
 #[test]
 fn bad_sources_are_clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
@@ -147,15 +159,8 @@ fn bad_sources_are_clear_errors() {
         Path::new("none.lut"),
     );
     o.lut = None;
-    let e = live::run(
-        &o,
-        Arc::new(AtomicBool::new(false)),
-        &mut |_| {},
-        &mut |_| {},
-    )
-    .err()
-    .unwrap();
-    assert!(format!("{e:#}").contains("record.toml"), "{e:#}");
+    let e = run_err(&o);
+    assert!(e.contains("record.toml"), "{e}");
     #[cfg(not(feature = "v4l"))]
     {
         o.source = SourceSpec::Devices {
@@ -163,15 +168,8 @@ fn bad_sources_are_clear_errors() {
             formats: vec![],
             fps: 10,
         };
-        let e = live::run(
-            &o,
-            Arc::new(AtomicBool::new(false)),
-            &mut |_| {},
-            &mut |_| {},
-        )
-        .err()
-        .unwrap();
-        assert!(format!("{e:#}").contains("--features v4l"), "{e:#}");
+        let e = run_err(&o);
+        assert!(e.contains("--features v4l"), "{e}");
     }
     #[cfg(feature = "v4l")]
     {
@@ -180,15 +178,8 @@ fn bad_sources_are_clear_errors() {
             formats: freespace_host::luma::PixelFormat::ALL.to_vec(),
             fps: 10,
         };
-        let e = live::run(
-            &o,
-            Arc::new(AtomicBool::new(false)),
-            &mut |_| {},
-            &mut |_| {},
-        )
-        .err()
-        .unwrap();
-        let msg = format!("{e:#}");
+        let e = run_err(&o);
+        let msg = e;
         assert!(
             msg.contains("freespace-no-such-camera") && msg.contains("no such camera"),
             "{msg}"
