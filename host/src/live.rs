@@ -29,7 +29,7 @@ use crate::site::Site;
 use anyhow::{bail, Context, Result};
 use freespace_core::map::Cell;
 use freespace_core::stream::StreamKernel;
-use freespace_luts::Lut;
+use freespace_luts::LutStack;
 use image::{imageops, GrayImage, ImageFormat};
 use indicatif::ProgressBar;
 use serde::Serialize;
@@ -439,7 +439,9 @@ pub fn run(
         .lut
         .as_ref()
         .map_or_else(|| "generated LUT".to_string(), |p| p.display().to_string());
-    let lut = Lut::parse(&lut_bytes).with_context(|| format!("{lut_name}: invalid LUT"))?;
+    let lut = LutStack::parse(&lut_bytes)
+        .with_context(|| format!("{lut_name}: invalid LUT"))?
+        .floor();
     if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows) || lut.camera_count() != ncam {
         bail!("{lut_name}: LUT does not match the site's grid and cameras");
     }

@@ -3,9 +3,9 @@
 //!
 //! [`Pipeline`] runs one frame through the layers of [`freespace_core::layers`] in the order
 //! documented there (adaptive backgrounds, kernel, temporal filter, static layer, obstacles,
-//! heights from plane LUTs, tracking). [`plane_luts`] builds the LUTs of the horizontal planes
-//! (one LUT of the existing format per plane, see "What fell short" in the README section
-//! "Long-term map"). The scenarios of [`evaluate`] extend the demo scene: an object placed and
+//! heights from plane LUTs, tracking). [`plane_luts`] builds the site's LUT file with the
+//! floor and the horizontal planes of [`PLANES`] (one file, [`freespace_luts::LutStack`]). The
+//! scenarios of [`evaluate`] extend the demo scene: an object placed and
 //! left (static layer), a 20% brightness ramp over 10 s and a sudden light switch (background
 //! adaptation), all at [`FPS`] frames per second; brightness is applied to the rendered pixels
 //! here, not in the renderer.
@@ -20,7 +20,6 @@ use crate::picture;
 use crate::site::Site;
 use crate::synth::{self, CameraView, Coverage, Obstacle as SynthObstacle, Scene};
 use anyhow::{bail, Context, Result};
-use freespace_core::camera::CameraModel;
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::layers::active::ActiveUpdate;
 use freespace_core::layers::background::{
@@ -32,10 +31,9 @@ use freespace_core::layers::obstacles::{Obstacle, ObstacleSet};
 use freespace_core::layers::statics::StaticLayer;
 use freespace_core::layers::tracking::{Track, TrackParams, TrackState, Tracker};
 use freespace_core::map::{Cell, Grid, OccupancyMap};
-use freespace_luts::{encode, CameraTable, Lut, NO_CELL};
+use freespace_luts::{Lut, LutStack};
 use image::{Rgb, RgbImage};
 use indicatif::ProgressBar;
-use nalgebra::Point2;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -61,82 +59,32 @@ pub const MAX_TRACKS: usize = 64;
 // ---------------------------------------------------------------------------------------------
 // Plane LUTs.
 
-/// The LUT of the plane `z` (issue 7 item 3): every pixel inside the camera's floor mask whose
-/// ray crosses `z` above the grid maps to the cell where it crosses. The camera and the grid
-/// are inside the room, so whatever the ray meets beyond (floor or wall) lies past the plane:
-/// when that pixel shows no difference, the ray is free up to there and frees the plane cell.
-/// `K` is the
-/// largest pixel count of a cell, so nothing spills and [`height::plane_cell_occupied`] is
-/// exact.
-pub fn plane_lut(site: &Site, z: f64) -> Result<Vec<u8>> {
-    let grid = site.grid;
-    let tables: Vec<CameraTable> = site
-        .cameras
-        .iter()
-        .map(|cam| {
-            let cells = (0..cam.height)
-                .into_par_iter()
-                .flat_map_iter(|y| {
-                    (0..cam.width).map(move |x| {
-                        let p = Point2::new(x as f64, y as f64);
-                        if !cam.mask.contains(x, y) {
-                            return NO_CELL;
-                        }
-                        cam.camera
-                            .pixel_to_plane(p, z)
-                            .and_then(|q| grid.index_of(q.x, q.y))
-                            .unwrap_or(NO_CELL)
-                    })
-                })
-                .collect();
-            CameraTable {
-                width: cam.width,
-                height: cam.height,
-                threshold: cam.threshold,
-                cells,
-            }
-        })
-        .collect();
-    let mut per_cell = vec![0u32; grid.cell_count()];
-    for t in &tables {
-        for &c in t.cells.iter().filter(|&&c| c != NO_CELL) {
-            per_cell[c as usize] += 1;
-        }
-    }
-    let k = per_cell
-        .iter()
-        .copied()
-        .max()
-        .unwrap_or(1)
-        .clamp(1, u16::MAX as u32) as u16;
-    Ok(encode(grid.cols, grid.rows, &tables, Some(k))
-        .with_context(|| format!("encoding the LUT of plane z = {z}"))?
-        .bytes)
-}
-
-/// The floor LUT and one LUT per plane of [`PLANES`], as bytes.
+/// The LUT file of a site for the long-term map: the floor record, then (with heights) one
+/// plane record per height of [`PLANES`], in the one LUT format ([`freespace_luts::LutStack`]).
 pub struct SiteLuts {
-    /// The floor LUT (from [`lutgen::generate`]).
-    pub floor: Vec<u8>,
-    /// `(z, LUT bytes)` per plane.
-    pub planes: Vec<(f32, Vec<u8>)>,
+    /// The LUT file.
+    pub bytes: Vec<u8>,
 }
 
-/// Generates the floor LUT and, if `heights`, the plane LUTs of `site`.
+impl SiteLuts {
+    /// The same LUT without its planes (no heights).
+    pub fn floor_only(&self) -> Result<SiteLuts> {
+        let stack = LutStack::parse(&self.bytes).context("site LUT")?;
+        Ok(SiteLuts {
+            bytes: stack.floor().as_bytes().to_vec(),
+        })
+    }
+}
+
+/// Generates the LUT file of `site`: the floor and, if `heights`, the planes of [`PLANES`].
 pub fn plane_luts(site: &Site, heights: bool) -> Result<SiteLuts> {
-    let (floor, _) = lutgen::generate(site, None, &ProgressBar::hidden())?;
-    let planes = if heights {
-        PLANES
-            .iter()
-            .map(|&z| Ok((z, plane_lut(site, z as f64)?)))
-            .collect::<Result<_>>()?
+    let planes: Vec<i32> = if heights {
+        PLANES.iter().map(|&z| z as i32).collect()
     } else {
         Vec::new()
     };
-    Ok(SiteLuts {
-        floor: floor.bytes,
-        planes,
-    })
+    let (bytes, _) = lutgen::generate_stack(site, None, &planes, &ProgressBar::hidden())?;
+    Ok(SiteLuts { bytes })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -260,12 +208,10 @@ impl<'a> Pipeline<'a> {
         backgrounds: &[Vec<u8>],
         opts: PipelineOptions,
     ) -> Result<Pipeline<'a>> {
-        let lut = Lut::parse(&luts.floor).context("floor LUT")?;
-        let planes = luts
-            .planes
-            .iter()
-            .map(|(z, bytes)| Ok((*z, Lut::parse(bytes).context("plane LUT")?)))
-            .collect::<Result<Vec<_>>>()?;
+        let stack = LutStack::parse(&luts.bytes).context("site LUT")?;
+        let lut = stack.floor();
+        let planes: Vec<(f32, Lut<'a>)> =
+            stack.planes().map(|p| (p.plane_z_mm() as f32, p)).collect();
         if site.cameras.len() > MAX_CAMERAS || planes.len() > MAX_PLANES {
             bail!(
                 "at most {MAX_CAMERAS} cameras and {MAX_PLANES} planes, {} and {} given",
@@ -1280,10 +1226,7 @@ pub fn evaluate(opts: &EvalOptions) -> Result<Figures> {
     // 2. Lighting ramp: +20% over 10 s, people moving; against fixed light and backgrounds.
     say("lighting ramp ...");
     let ramp_frames = (10.0 * FPS) as u32;
-    let no_height = SiteLuts {
-        floor: luts.floor.clone(),
-        planes: Vec::new(),
-    };
+    let no_height = luts.floor_only()?;
     let fixed = PipelineOptions {
         adapt: false,
         ..PipelineOptions::default()

@@ -107,10 +107,15 @@ impl LutReport {
     }
 }
 
-/// Traces every pixel of `cam` to its cell in `grid` (equations 2-3); rows run in parallel.
+/// Traces every pixel of `cam` to its cell in `grid` on the horizontal plane `z` mm above the
+/// floor (equations 2-3; `z = 0` is the floor); rows run in parallel. For a plane, the cell is
+/// where the pixel's ray crosses it: the camera and the grid are inside the room, so whatever
+/// the ray meets beyond lies past the plane, and a pixel that shows no difference frees the
+/// plane cell it crosses.
 pub fn camera_table(
     cam: &SiteCamera,
     grid: &Grid,
+    z: f64,
     progress: &ProgressBar,
 ) -> (CameraTable, CameraReport) {
     let (w, h) = (cam.width, cam.height);
@@ -126,7 +131,7 @@ pub fn camera_table(
                 } else {
                     match cam
                         .camera
-                        .pixel_to_plane(Point2::new(x as f64, y as f64), 0.0)
+                        .pixel_to_plane(Point2::new(x as f64, y as f64), z)
                     {
                         None => {
                             counts[2] += 1;
@@ -184,7 +189,7 @@ pub fn site_tables(site: &Site, progress: &ProgressBar) -> (Vec<CameraTable>, Ve
     progress.set_length(site.cameras.iter().map(|c| c.height as u64).sum());
     site.cameras
         .iter()
-        .map(|c| camera_table(c, &site.grid, progress))
+        .map(|c| camera_table(c, &site.grid, 0.0, progress))
         .unzip()
 }
 
@@ -198,6 +203,49 @@ pub fn generate(
     let encoded = encode(site.grid.cols, site.grid.rows, &tables, k)?;
     let report = report(site.grid.cols, site.grid.rows, &tables, &encoded, cameras);
     Ok((encoded, report))
+}
+
+/// The record of the plane `z_mm` above the floor (issue 7 item 3): `K` is the largest pixel
+/// count of a cell, so nothing spills and a plane cell's pixels are all in its `L_M` slots.
+pub fn plane_record(site: &Site, z_mm: i32) -> Result<Encoded, EncodeError> {
+    let hidden = ProgressBar::hidden();
+    let tables: Vec<CameraTable> = site
+        .cameras
+        .iter()
+        .map(|c| camera_table(c, &site.grid, z_mm as f64, &hidden).0)
+        .collect();
+    let mut per_cell = vec![0u32; site.grid.cell_count()];
+    for t in &tables {
+        for &c in t.cells.iter().filter(|&&c| c != NO_CELL) {
+            per_cell[c as usize] += 1;
+        }
+    }
+    let k = per_cell
+        .iter()
+        .copied()
+        .max()
+        .unwrap_or(1)
+        .clamp(1, u16::MAX as u32) as u16;
+    let mut e = encode(site.grid.cols, site.grid.rows, &tables, Some(k))?;
+    e.set_plane_z(z_mm);
+    Ok(e)
+}
+
+/// Generates the LUT file of a site with planes: the floor record ([`generate`]), then one
+/// [`plane_record`] per height of `planes_mm` (increasing, above 0, at most
+/// [`freespace_luts::MAX_PLANES`]), back to back as [`freespace_luts::LutStack`] reads them.
+pub fn generate_stack(
+    site: &Site,
+    k: Option<u16>,
+    planes_mm: &[i32],
+    progress: &ProgressBar,
+) -> Result<(Vec<u8>, LutReport), EncodeError> {
+    let (floor, report) = generate(site, k, progress)?;
+    let mut bytes = floor.bytes;
+    for &z in planes_mm {
+        bytes.extend(plane_record(site, z)?.bytes);
+    }
+    Ok((bytes, report))
 }
 
 fn report(

@@ -5,7 +5,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
 use freespace_host::{bench, demo, frames, lutgen, picture, site::Site};
-use freespace_luts::Lut;
+use freespace_luts::LutStack;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -85,6 +85,10 @@ enum Command {
         /// Pixel slots per cell of L_M [default: the smallest holding 95% of the mappings].
         #[arg(long)]
         k: Option<u16>,
+        /// Also write the records of horizontal planes at these heights above the floor, mm,
+        /// increasing (for heights in the long-term map), e.g. `500,1000,1500,2000`.
+        #[arg(long, value_delimiter = ',')]
+        planes: Vec<i32>,
     },
     /// Compute occupancy maps from image files: in FRAMES, `<camera>_background.pgm|png` and
     /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`.
@@ -207,7 +211,12 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Calibrate(a) => freespace_host::calibrate::cli::run_calibrate(a),
         Command::ImportCalib(a) => freespace_host::calibrate::cli::run_import(a),
-        Command::Lutgen { site, out, k } => cmd_lutgen(&site, out, k),
+        Command::Lutgen {
+            site,
+            out,
+            k,
+            planes,
+        } => cmd_lutgen(&site, out, k, &planes),
         Command::Background {
             site,
             frames,
@@ -270,7 +279,12 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn cmd_lutgen(site_path: &Path, out: Option<PathBuf>, k: Option<u16>) -> Result<()> {
+fn cmd_lutgen(
+    site_path: &Path,
+    out: Option<PathBuf>,
+    k: Option<u16>,
+    planes: &[i32],
+) -> Result<()> {
     let site = Site::load(site_path)?;
     let out = out.unwrap_or_else(|| {
         site_path
@@ -280,17 +294,35 @@ fn cmd_lutgen(site_path: &Path, out: Option<PathBuf>, k: Option<u16>) -> Result<
     });
     let pb = bar(0, "pixels");
     let t = Instant::now();
-    let (enc, report) = lutgen::generate(&site, k, &pb)
+    if planes.len() > freespace_luts::MAX_PLANES
+        || planes.first().is_some_and(|&z| z <= 0)
+        || planes.windows(2).any(|w| w[1] <= w[0])
+    {
+        bail!(
+            "--planes: at most {} heights above 0 mm, increasing (got {planes:?})",
+            freespace_luts::MAX_PLANES
+        );
+    }
+    let (bytes, report) = lutgen::generate_stack(&site, k, planes, &pb)
         .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
     pb.finish_and_clear();
     let secs = t.elapsed().as_secs_f64();
-    std::fs::write(&out, &enc.bytes).with_context(|| format!("{}: cannot write", out.display()))?;
-    let lut = Lut::parse(&enc.bytes).context("generated LUT does not parse")?;
+    std::fs::write(&out, &bytes).with_context(|| format!("{}: cannot write", out.display()))?;
+    let stack = LutStack::parse(&bytes).context("generated LUT does not parse")?;
+    let lut = stack.floor();
     let cov = picture::coverage_image(&lut);
     let cov_path = out.with_extension("coverage.png");
     cov.save(&cov_path)
         .with_context(|| format!("{}: cannot write", cov_path.display()))?;
     print!("{}", report.to_text());
+    for p in stack.planes() {
+        println!(
+            "plane z = {} mm: K = {}, {} cells seen",
+            p.plane_z_mm(),
+            p.slots_per_cell(),
+            p.coverage().iter().filter(|&&c| c > 0).count()
+        );
+    }
     println!(
         "generated in {:.0} ms; wrote {} and {} (cameras per cell)",
         secs * 1e3,
@@ -322,7 +354,9 @@ fn cmd_map(
         || site_path.display().to_string(),
         |p| p.display().to_string(),
     );
-    let lut = Lut::parse(&bytes).with_context(|| format!("{lut_name}: invalid LUT"))?;
+    let lut = LutStack::parse(&bytes)
+        .with_context(|| format!("{lut_name}: invalid LUT"))?
+        .floor();
     if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows)
         || lut.camera_count() != site.cameras.len()
     {

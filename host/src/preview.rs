@@ -158,7 +158,9 @@ pub fn run(args: &PreviewArgs, log: &mut dyn FnMut(&str)) -> Result<Vec<PathBuf>
                 .bytes
         }
     };
-    let lut = Lut::parse(&bytes).context("invalid LUT")?;
+    let lut = freespace_luts::LutStack::parse(&bytes)
+        .context("invalid LUT")?
+        .floor();
     if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows)
         || lut.camera_count() != site.cameras.len()
     {

@@ -298,3 +298,41 @@ fn live_without_devices_or_with_a_bad_device_flag_says_what_to_do() {
     let e = stderr_line(&o);
     assert!(e.contains("no camera `camX`") && e.contains("cam0"), "{e}");
 }
+
+#[test]
+fn lutgen_writes_planes_into_the_one_lut_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo.lut");
+    let site = demo_site();
+    let o = freespace(&[
+        "lutgen",
+        site.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--planes",
+        "500,1000",
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("plane z = 500 mm") && stdout.contains("plane z = 1000 mm"),
+        "{stdout}"
+    );
+    let bytes = std::fs::read(&out).unwrap();
+    let stack = freespace_luts::LutStack::parse(&bytes).unwrap();
+    assert_eq!(stack.plane_count(), 2);
+    // Every tool that reads a LUT file takes its floor.
+    let prev = dir.path().join("preview");
+    let o = freespace(&[
+        "preview",
+        site.to_str().unwrap(),
+        "--lut",
+        out.to_str().unwrap(),
+        "-o",
+        prev.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bad = freespace(&["lutgen", site.to_str().unwrap(), "--planes", "1000,500"]);
+    assert!(!bad.status.success());
+    assert!(stderr_line(&bad).contains("increasing"));
+}

@@ -21,7 +21,7 @@
 //! | 16 | 4 | map rows |
 //! | 20 | 4 | spill count `S`: mappings that did not fit in `K` slots |
 //! | 24 | 4 | total length of the file in bytes, CRC included |
-//! | 28 | 4 | reserved, zero |
+//! | 28 | 4 | plane height `z` above the floor, i32 mm: `0` for the floor LUT |
 //! | 32 | 16 C | cameras: width u32, height u32, threshold u8, 7 reserved zero bytes |
 //! | | P w_c | `L_I`: per camera, row-major, one cell index per pixel; `P` = all pixels |
 //! | | 8 R | spans: per camera row (`R` = all rows), start u32 and end u32 of the pixels whose entry is not the sentinel; outside `start..end` every entry is the sentinel |
@@ -34,6 +34,16 @@
 //! outside the floor mask (paper, section 4.1, sentinel addressing). A pixel id is global:
 //! camera `c`'s pixel `(x, y)` is `first_pixel(c) + y * width + x`; a pixel id equal to the
 //! total pixel count is the sentinel of an unused `L_M` slot.
+//!
+//! # Planes
+//!
+//! A LUT record maps pixels to the cells of the horizontal plane at height `z` (header offset
+//! 28): `z = 0` is the floor, the paper's LUT; a record with `z > 0` is a plane of the 2.5-D
+//! extension (a pixel whose ray reaches the floor unobstructed frees every plane cell it
+//! crosses, so the freespace rule applies per plane). One LUT file holds one record or
+//! several back to back: the floor first, then planes of increasing `z`, all with the same
+//! cameras and grid. [`LutStack::parse`] checks every record and their agreement;
+//! [`Lut::parse`] reads a file of one record.
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -57,6 +67,8 @@ pub const CAMERA_LEN: usize = 16;
 pub const CRC_LEN: usize = 4;
 /// Length of one row span record.
 pub const SPAN_LEN: usize = 8;
+/// Most plane records a LUT file holds after the floor.
+pub const MAX_PLANES: usize = 8;
 
 /// The CRC used over the file: CRC-32/ISO-HDLC (the zlib / PNG CRC).
 pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
@@ -73,7 +85,7 @@ mod field {
     pub const ROWS: Range<usize> = 16..20;
     pub const SPILL: Range<usize> = 20..24;
     pub const TOTAL: Range<usize> = 24..28;
-    pub const RESERVED: Range<usize> = 28..32;
+    pub const PLANE_Z: Range<usize> = 28..32;
     pub const CAM_WIDTH: Range<usize> = 0..4;
     pub const CAM_HEIGHT: Range<usize> = 4..8;
     pub const CAM_THRESHOLD: usize = 8;
@@ -123,6 +135,20 @@ pub enum LutError {
     },
     /// A reserved field is not zero.
     ReservedNotZero,
+    /// The first record of a LUT file is not the floor (`z = 0`).
+    FloorNotFirst,
+    /// A plane record's `z` is not above the record before it.
+    PlaneOrder {
+        /// Record index in the file.
+        index: u16,
+    },
+    /// A plane record's cameras or grid differ from the floor's.
+    PlaneMismatch {
+        /// Record index in the file.
+        index: u16,
+    },
+    /// More plane records than [`MAX_PLANES`].
+    TooManyPlanes,
     /// An `L_I` entry points past the sentinel cell.
     CellIndexOutOfRange,
     /// An `L_M` entry points past the sentinel pixel, or a used slot follows an unused one.
@@ -160,6 +186,20 @@ impl fmt::Display for LutError {
                 "LUT header announces {announced} bytes, its dimensions imply {implied}"
             ),
             LutError::ReservedNotZero => write!(f, "LUT reserved field is not zero"),
+            LutError::FloorNotFirst => write!(f, "LUT file does not start with the floor (z = 0)"),
+            LutError::PlaneOrder { index } => {
+                write!(
+                    f,
+                    "LUT plane record {index} is not above the record before it"
+                )
+            }
+            LutError::PlaneMismatch { index } => write!(
+                f,
+                "LUT plane record {index} has other cameras or another grid than the floor"
+            ),
+            LutError::TooManyPlanes => {
+                write!(f, "LUT file has more than {MAX_PLANES} plane records")
+            }
             LutError::CellIndexOutOfRange => write!(f, "LUT image table points outside the map"),
             LutError::PixelIndexOutOfRange => {
                 write!(f, "LUT map table points outside the images")
@@ -427,9 +467,6 @@ impl<'a> Lut<'a> {
         if stored != computed {
             return Err(LutError::CrcMismatch { stored, computed });
         }
-        if u32_at(bytes, field::RESERVED) != 0 {
-            return Err(LutError::ReservedNotZero);
-        }
         let cw_byte = bytes.get(field::CELL_WIDTH).copied().unwrap_or(0);
         let pw_byte = bytes.get(field::PIXEL_WIDTH).copied().unwrap_or(0);
         let cell_width = IndexWidth::from_byte(cw_byte).ok_or(LutError::BadIndexWidth(cw_byte))?;
@@ -586,6 +623,12 @@ impl<'a> Lut<'a> {
     /// The whole file, CRC included.
     pub fn as_bytes(&self) -> &'a [u8] {
         self.bytes
+    }
+
+    /// Height of this record's plane above the floor, mm: `0` for the floor LUT (see
+    /// "Planes" in the crate documentation).
+    pub fn plane_z_mm(&self) -> i32 {
+        u32_at(self.bytes, field::PLANE_Z) as i32
     }
 
     /// Map columns.
@@ -771,6 +814,98 @@ impl<'a> Lut<'a> {
             first = first.wrapping_add(n);
         }
         None
+    }
+}
+
+/// A LUT file of the floor record followed by up to [`MAX_PLANES`] plane records (see
+/// "Planes" in the crate documentation), each checked by [`Lut::parse`] and checked to share
+/// the floor's cameras and grid, with `z` increasing.
+#[derive(Debug, Clone, Copy)]
+pub struct LutStack<'a> {
+    floor: Lut<'a>,
+    planes: [Option<Lut<'a>>; MAX_PLANES],
+    plane_count: usize,
+}
+
+impl<'a> LutStack<'a> {
+    /// Checks `bytes` as a floor record followed by plane records, back to back. The first
+    /// failing record's error is returned; a file of one floor record is a stack without
+    /// planes.
+    pub fn parse(bytes: &'a [u8]) -> Result<LutStack<'a>, LutError> {
+        let mut rest = bytes;
+        let mut floor: Option<Lut<'a>> = None;
+        let mut planes = [None; MAX_PLANES];
+        let mut plane_count = 0;
+        let mut index: u16 = 0;
+        while !rest.is_empty() || floor.is_none() {
+            // A record announces its own length; a short or absurd one is reported by the
+            // record's own parse below.
+            let announced = if rest.len() >= HEADER_LEN {
+                u32_at(rest, field::TOTAL) as usize
+            } else {
+                rest.len()
+            };
+            let len = announced.clamp(HEADER_LEN.min(rest.len()), rest.len());
+            let (record, tail) = rest.split_at(len);
+            let lut = Lut::parse(record)?;
+            match floor {
+                None => {
+                    if lut.plane_z_mm() != 0 {
+                        return Err(LutError::FloorNotFirst);
+                    }
+                    floor = Some(lut);
+                }
+                Some(f) => {
+                    let below = planes
+                        .iter()
+                        .take(plane_count)
+                        .flatten()
+                        .last()
+                        .map_or(f.plane_z_mm(), |p: &Lut<'a>| p.plane_z_mm());
+                    if lut.plane_z_mm() <= below {
+                        return Err(LutError::PlaneOrder { index });
+                    }
+                    let same = lut.cols() == f.cols()
+                        && lut.rows() == f.rows()
+                        && lut.camera_count() == f.camera_count()
+                        && lut.cameras().zip(f.cameras()).all(|(a, b)| a == b);
+                    if !same {
+                        return Err(LutError::PlaneMismatch { index });
+                    }
+                    let slot = planes.get_mut(plane_count).ok_or(LutError::TooManyPlanes)?;
+                    *slot = Some(lut);
+                    plane_count += 1;
+                }
+            }
+            rest = tail;
+            index = index.saturating_add(1);
+        }
+        match floor {
+            Some(floor) => Ok(LutStack {
+                floor,
+                planes,
+                plane_count,
+            }),
+            None => Err(LutError::Truncated {
+                needed: (HEADER_LEN + CRC_LEN) as u64,
+                got: 0,
+            }),
+        }
+    }
+
+    /// The floor record (`z = 0`), the paper's LUT.
+    pub fn floor(&self) -> Lut<'a> {
+        self.floor
+    }
+
+    /// The plane records, in increasing `z`.
+    pub fn planes(&self) -> impl Iterator<Item = Lut<'a>> + '_ {
+        self.planes.iter().take(self.plane_count).flatten().copied()
+    }
+
+    /// Number of plane records.
+    pub fn plane_count(&self) -> usize {
+        self.plane_count
     }
 }
 

@@ -199,9 +199,113 @@ fn dimension_errors() {
     reseal(&mut b);
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadIndexWidth(3));
     let mut b = good.clone();
-    b[28] = 1;
+    b[32 + 9] = 1;
     reseal(&mut b);
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::ReservedNotZero);
+}
+
+/// The sample's tables encoded as the record of plane `z`.
+fn plane(z: i32) -> Vec<u8> {
+    let mut e = encode(3, 2, &tables(), None).unwrap();
+    e.set_plane_z(z);
+    e.bytes
+}
+
+#[test]
+fn a_stack_holds_the_floor_then_planes() {
+    let floor = sample();
+    let one = LutStack::parse(&floor).unwrap();
+    assert_eq!((one.floor().plane_z_mm(), one.plane_count()), (0, 0));
+    let file = [floor.clone(), plane(500), plane(1000)].concat();
+    let st = LutStack::parse(&file).unwrap();
+    assert_eq!(st.floor().as_bytes(), &floor[..]);
+    let z: Vec<i32> = st.planes().map(|p| p.plane_z_mm()).collect();
+    assert_eq!(z, vec![500, 1000]);
+    // Each plane is a complete LUT of its own.
+    assert_eq!(Lut::parse(&plane(500)).unwrap().plane_z_mm(), 500);
+    // A one-record view of a stack file sees the trailing records.
+    assert!(matches!(
+        Lut::parse(&file),
+        Err(LutError::TrailingBytes { .. })
+    ));
+}
+
+#[test]
+fn stack_errors() {
+    let floor = sample();
+    assert_eq!(
+        LutStack::parse(&plane(500)).unwrap_err(),
+        LutError::FloorNotFirst
+    );
+    let file = [floor.clone(), plane(1000), plane(500)].concat();
+    assert_eq!(
+        LutStack::parse(&file).unwrap_err(),
+        LutError::PlaneOrder { index: 2 }
+    );
+    let file = [floor.clone(), plane(0)].concat();
+    assert_eq!(
+        LutStack::parse(&file).unwrap_err(),
+        LutError::PlaneOrder { index: 1 }
+    );
+    // Another grid.
+    let mut other = encode(2, 3, &tables(), None).unwrap();
+    other.set_plane_z(500);
+    let file = [floor.clone(), other.bytes].concat();
+    assert_eq!(
+        LutStack::parse(&file).unwrap_err(),
+        LutError::PlaneMismatch { index: 1 }
+    );
+    // Another threshold.
+    let mut t = tables();
+    t[0].threshold += 1;
+    let mut other = encode(3, 2, &t, None).unwrap();
+    other.set_plane_z(500);
+    let file = [floor.clone(), other.bytes].concat();
+    assert_eq!(
+        LutStack::parse(&file).unwrap_err(),
+        LutError::PlaneMismatch { index: 1 }
+    );
+    let mut file = floor.clone();
+    for k in 1..=(MAX_PLANES as i32 + 1) {
+        file.extend(plane(100 * k));
+    }
+    assert_eq!(LutStack::parse(&file).unwrap_err(), LutError::TooManyPlanes);
+    // A truncated last record, and a corrupt one, are the record's own errors.
+    let file = [floor.clone(), plane(500)].concat();
+    assert!(matches!(
+        LutStack::parse(&file[..file.len() - 3]),
+        Err(LutError::Truncated { .. })
+    ));
+    let mut bad = file.clone();
+    let n = bad.len();
+    bad[n - 10] ^= 1;
+    assert!(matches!(
+        LutStack::parse(&bad),
+        Err(LutError::CrcMismatch { .. })
+    ));
+    assert!(matches!(
+        LutStack::parse(&[]),
+        Err(LutError::Truncated { .. })
+    ));
+    // A few stray bytes after the floor.
+    let file = [floor.clone(), vec![0; 5]].concat();
+    assert!(matches!(
+        LutStack::parse(&file),
+        Err(LutError::Truncated { .. })
+    ));
+}
+
+proptest! {
+    /// Any byte string is a stack or an error, never a panic.
+    #[test]
+    fn stack_parse_never_panics(cut in 0usize..600, flip in 0usize..600, bit in 0u8..8) {
+        let mut file = [sample(), plane(500)].concat();
+        if flip < file.len() {
+            file[flip] ^= 1 << bit;
+        }
+        let cut = cut.min(file.len());
+        let _ = LutStack::parse(&file[..cut]);
+    }
 }
 
 #[test]
@@ -242,6 +346,10 @@ fn errors_display_one_line() {
             computed: 2,
         },
         LutError::BadDimensions,
+        LutError::FloorNotFirst,
+        LutError::PlaneOrder { index: 2 },
+        LutError::PlaneMismatch { index: 1 },
+        LutError::TooManyPlanes,
     ];
     for e in errs {
         let s = e.to_string();

@@ -33,6 +33,18 @@ pub struct Encoded {
 }
 
 impl Encoded {
+    /// Marks the record as the LUT of the plane `z_mm` above the floor (header offset 28, see
+    /// "Planes" in the crate documentation) and recomputes the CRC.
+    pub fn set_plane_z(&mut self, z_mm: i32) {
+        let n = self.bytes.len();
+        if n < crate::HEADER_LEN + crate::CRC_LEN {
+            return;
+        }
+        self.bytes[28..32].copy_from_slice(&z_mm.to_le_bytes());
+        let crc = crate::CRC.checksum(&self.bytes[..n - crate::CRC_LEN]);
+        self.bytes[n - crate::CRC_LEN..].copy_from_slice(&crc.to_le_bytes());
+    }
+
     /// Share of all mappings that fit in the `K` slots (1.0 when there are none).
     pub fn slot_coverage(&self) -> f64 {
         if self.mappings == 0 {
