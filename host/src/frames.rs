@@ -76,6 +76,23 @@ pub fn background_file(dir: &Path, camera: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// Writes `pixels` (row-major, `width x height`) as the background `dir/<camera>_background.png`,
+/// where [`background_file`] finds it; returns the path.
+pub fn save_background(
+    dir: &Path,
+    camera: &str,
+    width: u32,
+    height: u32,
+    pixels: &[u8],
+) -> Result<PathBuf> {
+    let p = dir.join(format!("{camera}_background.png"));
+    image::GrayImage::from_raw(width, height, pixels.to_vec())
+        .context("background size")?
+        .save(&p)
+        .with_context(|| format!("{}: cannot write", p.display()))?;
+    Ok(p)
+}
+
 /// Finds backgrounds and frames in `dir` for the named cameras (see the module doc); every
 /// camera must have a background.
 pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {

@@ -426,25 +426,13 @@ pub fn run(
             opts.site.display()
         );
     }
-    let lut_bytes = match &opts.lut {
-        Some(p) => std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?,
-        None => {
-            log("generating the LUT from the site ...");
-            let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden())
-                .with_context(|| format!("{}: cannot generate LUT", opts.site.display()))?;
-            enc.bytes
-        }
-    };
-    let lut_name = opts
-        .lut
-        .as_ref()
-        .map_or_else(|| "generated LUT".to_string(), |p| p.display().to_string());
-    let lut = LutStack::parse(&lut_bytes)
-        .with_context(|| format!("{lut_name}: invalid LUT"))?
-        .floor();
-    if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows) || lut.camera_count() != ncam {
-        bail!("{lut_name}: LUT does not match the site's grid and cameras");
+    if opts.lut.is_none() {
+        log("generating the LUT from the site ...");
     }
+    let lut_bytes = lutgen::site_lut(&site, opts.lut.as_deref(), &ProgressBar::hidden())?;
+    let lut = LutStack::parse(&lut_bytes)
+        .context("LUT checked by site_lut")?
+        .floor();
     std::fs::create_dir_all(opts.out.join("maps"))
         .with_context(|| format!("{}: cannot create folder", opts.out.display()))?;
 
@@ -458,11 +446,10 @@ pub fn run(
     };
 
     // Backgrounds: from files, or taken now from the first frames.
-    let bg_dir = opts.backgrounds.clone().unwrap_or_else(|| {
-        opts.site
-            .parent()
-            .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
-    });
+    let bg_dir = opts
+        .backgrounds
+        .clone()
+        .unwrap_or_else(|| site.dir().to_path_buf());
     let loaded = if opts.take_background {
         None
     } else {
@@ -479,7 +466,7 @@ pub fn run(
     let cells = lut.cell_count();
     let mut kernel: StreamKernel<'_, Vec<u8>, MAX_CAMERAS> =
         StreamKernel::new(&lut, &bg_refs, vec![0; cells + 1], vec![0; cells + 1])
-            .map_err(|e| anyhow::anyhow!("{lut_name}: {e}"))?;
+            .map_err(|e| anyhow::anyhow!("LUT: {e}"))?;
 
     let mut recorder = match &opts.record {
         Some(dir) => Some(Recorder::create(
@@ -581,12 +568,12 @@ pub fn run(
         }
         let map = kernel.map();
         let n = summary.frames;
-        let img = picture::map_image(map, scale);
-        let map_path = opts.out.join(format!("maps/map_{n:06}.png"));
-        img.save(&map_path)
-            .with_context(|| format!("{}: cannot write", map_path.display()))?;
+        // Encoded once: the same bytes go to the file and to the page.
         let mut buf = Cursor::new(Vec::new());
-        img.write_to(&mut buf, ImageFormat::Png)?;
+        picture::map_image(map, scale).write_to(&mut buf, ImageFormat::Png)?;
+        let map_path = opts.out.join(format!("maps/map_{n:06}.png"));
+        std::fs::write(&map_path, buf.get_ref())
+            .with_context(|| format!("{}: cannot write", map_path.display()))?;
         summary.frames += 1;
         if group.is_complete() {
             summary.complete += 1;
@@ -736,11 +723,7 @@ fn take_backgrounds(
             log(&format!("warning: {w}"));
             summary.warnings.push(w);
         }
-        let p = dir.join(format!("{}_background.png", cam.name));
-        GrayImage::from_raw(cam.width, cam.height, bg.pixels.clone())
-            .context("background size")?
-            .save(&p)
-            .with_context(|| format!("{}: cannot write", p.display()))?;
+        let p = crate::frames::save_background(&dir, &cam.name, cam.width, cam.height, &bg.pixels)?;
         log(&format!(
             "{}: background from {} frames, {:.2}% unstable pixels -> {}",
             cam.name,

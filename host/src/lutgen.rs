@@ -205,6 +205,47 @@ pub fn generate(
     Ok((encoded, report))
 }
 
+/// The LUT file a tool works with: `path` if given (a file from `freespace lutgen`, with or
+/// without plane records), else the site's LUT generated now (`progress` shows it). The
+/// floor record is checked to match the site's grid and cameras; errors name the file.
+pub fn site_lut(
+    site: &Site,
+    path: Option<&std::path::Path>,
+    progress: &ProgressBar,
+) -> anyhow::Result<Vec<u8>> {
+    use anyhow::Context as _;
+    let (bytes, name) = match path {
+        Some(p) => (
+            std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (
+            generate(site, None, progress)
+                .with_context(|| format!("{}: cannot encode LUT", site.path.display()))?
+                .0
+                .bytes,
+            site.path.display().to_string(),
+        ),
+    };
+    let lut = freespace_luts::LutStack::parse(&bytes)
+        .with_context(|| format!("{name}: invalid LUT"))?
+        .floor();
+    if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows)
+        || lut.camera_count() != site.cameras.len()
+    {
+        anyhow::bail!(
+            "{name}: LUT is for a {}x{} map and {} cameras, the site has {}x{} and {}",
+            lut.cols(),
+            lut.rows(),
+            lut.camera_count(),
+            site.grid.cols,
+            site.grid.rows,
+            site.cameras.len()
+        );
+    }
+    Ok(bytes)
+}
+
 /// The record of the plane `z_mm` above the floor (issue 7 item 3): `K` is the largest pixel
 /// count of a cell, so nothing spills and a plane cell's pixels are all in its `L_M` slots.
 pub fn plane_record(site: &Site, z_mm: i32) -> Result<Encoded, EncodeError> {

@@ -286,12 +286,7 @@ fn cmd_lutgen(
     planes: &[i32],
 ) -> Result<()> {
     let site = Site::load(site_path)?;
-    let out = out.unwrap_or_else(|| {
-        site_path
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join(format!("{}.lut", site.name))
-    });
+    let out = out.unwrap_or_else(|| site.dir().join(format!("{}.lut", site.name)));
     let pb = bar(0, "pixels");
     let t = Instant::now();
     if planes.len() > freespace_luts::MAX_PLANES
@@ -340,36 +335,12 @@ fn cmd_map(
     variant: Variant,
 ) -> Result<()> {
     let site = Site::load(site_path)?;
-    let bytes = match lut_path {
-        Some(p) => std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?,
-        None => {
-            let pb = bar(0, "LUTs");
-            let (enc, _) = lutgen::generate(&site, None, &pb)
-                .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
-            pb.finish_and_clear();
-            enc.bytes
-        }
-    };
-    let lut_name = lut_path.map_or_else(
-        || site_path.display().to_string(),
-        |p| p.display().to_string(),
-    );
+    let pb = bar(0, "LUTs");
+    let bytes = lutgen::site_lut(&site, lut_path, &pb)?;
+    pb.finish_and_clear();
     let lut = LutStack::parse(&bytes)
-        .with_context(|| format!("{lut_name}: invalid LUT"))?
+        .context("LUT checked by site_lut")?
         .floor();
-    if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows)
-        || lut.camera_count() != site.cameras.len()
-    {
-        bail!(
-            "{lut_name}: LUT is for a {}x{} map and {} cameras, the site has {}x{} and {}",
-            lut.cols(),
-            lut.rows(),
-            lut.camera_count(),
-            site.grid.cols,
-            site.grid.rows,
-            site.cameras.len()
-        );
-    }
     let names: Vec<&str> = site.cameras.iter().map(|c| c.name.as_str()).collect();
     let files = frames::find(dir, &names)?;
     let backgrounds = files
@@ -469,11 +440,7 @@ fn cmd_background(site_path: &Path, dir: &Path, out: Option<PathBuf>, count: usi
         let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
         let bg = freespace_host::background::median(&refs, cam.threshold)
             .with_context(|| format!("camera `{}`", cam.name))?;
-        let p = out.join(format!("{}_background.png", cam.name));
-        image::GrayImage::from_raw(cam.width, cam.height, bg.pixels.clone())
-            .context("background size")?
-            .save(&p)
-            .with_context(|| format!("{}: cannot write", p.display()))?;
+        let p = frames::save_background(&out, &cam.name, cam.width, cam.height, &bg.pixels)?;
         pb.suspend(|| {
             println!(
                 "{}: median of {} frames, {:.2}% unstable pixels -> {}",

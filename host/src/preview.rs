@@ -23,7 +23,7 @@ use freespace_luts::Lut;
 use image::{Rgb, RgbImage};
 use indicatif::ProgressBar;
 use nalgebra::Point3;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Colour of the projected grid lines.
 pub const GRID: Rgb<u8> = Rgb([0, 220, 255]);
@@ -149,28 +149,14 @@ pub struct PreviewArgs {
 /// per picture.
 pub fn run(args: &PreviewArgs, log: &mut dyn FnMut(&str)) -> Result<Vec<PathBuf>> {
     let site = Site::load(&args.site)?;
-    let bytes = match &args.lut {
-        Some(p) => std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?,
-        None => {
-            lutgen::generate(&site, None, &ProgressBar::hidden())
-                .with_context(|| format!("{}: cannot generate LUT", args.site.display()))?
-                .0
-                .bytes
-        }
-    };
+    let bytes = lutgen::site_lut(&site, args.lut.as_deref(), &ProgressBar::hidden())?;
     let lut = freespace_luts::LutStack::parse(&bytes)
-        .context("invalid LUT")?
+        .context("LUT checked by site_lut")?
         .floor();
-    if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows)
-        || lut.camera_count() != site.cameras.len()
-    {
-        anyhow::bail!("the LUT does not match the site's grid and cameras");
-    }
-    let bg_dir = args.backgrounds.clone().unwrap_or_else(|| {
-        args.site
-            .parent()
-            .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
-    });
+    let bg_dir = args
+        .backgrounds
+        .clone()
+        .unwrap_or_else(|| site.dir().to_path_buf());
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create folder", args.out.display()))?;
     let mut written = Vec::new();

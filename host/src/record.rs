@@ -374,11 +374,7 @@ pub fn render_demo(site: &crate::site::Site, dir: &Path, frames: u32, fps: f64) 
     let views = CameraView::for_site(site, &scene);
     let mut rec = Recorder::create(dir, fps, RecordedCamera::of_site(site))?;
     for (cam, v) in site.cameras.iter().zip(&views) {
-        let p = dir.join(format!("{}_background.png", cam.name));
-        image::GrayImage::from_raw(cam.width, cam.height, v.background())
-            .context("background size")?
-            .save(&p)
-            .with_context(|| format!("{}: cannot write", p.display()))?;
+        crate::frames::save_background(dir, &cam.name, cam.width, cam.height, &v.background())?;
     }
     let period = (1e6 / fps.max(1e-3)) as u64;
     for f in 0..frames {

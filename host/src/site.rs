@@ -284,6 +284,12 @@ struct RawCamera {
 }
 
 impl Site {
+    /// The folder of the site file: relative calibration and mask paths start there, and tools
+    /// look there for backgrounds and write the LUT there by default.
+    pub fn dir(&self) -> &Path {
+        self.path.parent().unwrap_or_else(|| Path::new("."))
+    }
+
     /// Reads, parses and validates the site file at `path`, with its calibration files and
     /// mask images.
     pub fn load(path: &Path) -> Result<Site, SiteError> {

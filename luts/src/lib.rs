@@ -836,6 +836,8 @@ impl<'a> LutStack<'a> {
         let mut floor: Option<Lut<'a>> = None;
         let mut planes = [None; MAX_PLANES];
         let mut plane_count = 0;
+        // The `z` of the last record read: each plane must lie above it.
+        let mut below = 0;
         let mut index: u16 = 0;
         while !rest.is_empty() || floor.is_none() {
             // A record announces its own length; a short or absurd one is reported by the
@@ -856,12 +858,6 @@ impl<'a> LutStack<'a> {
                     floor = Some(lut);
                 }
                 Some(f) => {
-                    let below = planes
-                        .iter()
-                        .take(plane_count)
-                        .flatten()
-                        .last()
-                        .map_or(f.plane_z_mm(), |p: &Lut<'a>| p.plane_z_mm());
                     if lut.plane_z_mm() <= below {
                         return Err(LutError::PlaneOrder { index });
                     }
@@ -875,6 +871,7 @@ impl<'a> LutStack<'a> {
                     let slot = planes.get_mut(plane_count).ok_or(LutError::TooManyPlanes)?;
                     *slot = Some(lut);
                     plane_count += 1;
+                    below = lut.plane_z_mm();
                 }
             }
             rest = tail;
