@@ -40,6 +40,7 @@
 
 pub mod active;
 pub mod background;
+pub mod blocks;
 pub mod filter;
 pub mod height;
 pub mod obstacles;

@@ -25,6 +25,7 @@ use freespace_core::layers::active::ActiveUpdate;
 use freespace_core::layers::background::{
     self, AdaptiveBackground, BackgroundEvent, BackgroundParams,
 };
+use freespace_core::layers::blocks::{BlockRule, Blocks};
 use freespace_core::layers::filter::{FilterParams, TemporalFilter};
 use freespace_core::layers::height::{self, Images, Plane};
 use freespace_core::layers::obstacles::{Obstacle, ObstacleSet};
@@ -103,6 +104,10 @@ pub struct PipelineOptions {
     pub static_frames: u16,
     /// Frames free in a row before a static cell is released.
     pub release_frames: u16,
+    /// Side of a layer cell, mm: the layers keep one cell per block of kernel cells about
+    /// this wide ([`freespace_core::layers::blocks`]; the kernel's cells when they are at
+    /// least as wide).
+    pub layer_cell: f64,
     /// Smallest obstacle, mm² (100 x 100 mm by default).
     pub min_area: f64,
     /// Footprint cells sampled per obstacle and plane for its height.
@@ -117,9 +122,18 @@ impl Default for PipelineOptions {
             filter: FilterParams::FREESPACE,
             static_frames: (10.0 * FPS) as u16,
             release_frames: (5.0 * FPS) as u16,
+            layer_cell: 50.0,
             min_area: 10_000.0,
             height_samples: 32,
         }
+    }
+}
+
+impl PipelineOptions {
+    /// How the kernel cells of `kernel` merge into layer cells of about
+    /// [`PipelineOptions::layer_cell`].
+    pub fn block_rule(&self, kernel: &Grid) -> BlockRule {
+        BlockRule::for_cell_size(kernel.cell_size, self.layer_cell)
     }
 }
 
@@ -130,6 +144,8 @@ pub struct StepTime {
     pub background: f64,
     /// The kernel (fast variant): the reference the layers' cost is measured against.
     pub kernel: f64,
+    /// Kernel cells merged into layer cells ([`freespace_core::layers::blocks`]).
+    pub blocks: f64,
     /// The temporal filter and the static layer, one pass over the cells
     /// ([`freespace_core::layers::active`]).
     pub active: f64,
@@ -143,8 +159,9 @@ pub struct StepTime {
 
 impl StepTime {
     /// Names of the layer stages, in the order of [`StepTime::stages`].
-    pub const STAGES: [&'static str; 5] = [
+    pub const STAGES: [&'static str; 6] = [
         "background",
+        "blocks",
         "filter + static",
         "obstacles",
         "heights",
@@ -152,9 +169,10 @@ impl StepTime {
     ];
 
     /// The layer stages (everything but the kernel), in the order of [`StepTime::STAGES`].
-    pub fn stages(&self) -> [f64; 5] {
+    pub fn stages(&self) -> [f64; 6] {
         [
             self.background,
+            self.blocks,
             self.active,
             self.obstacles,
             self.heights,
@@ -170,16 +188,21 @@ impl StepTime {
 
 /// The long-term map of one site, over host storage (issue 7; [`freespace_core::layers`]).
 pub struct Pipeline<'a> {
-    /// The map grid.
+    /// The grid of the layers (one cell per block of kernel cells).
     pub grid: Grid,
+    /// The kernel's grid, the site's.
+    pub kernel_grid: Grid,
+    blocks: Blocks,
     lut: Lut<'a>,
     planes: Vec<(f32, Lut<'a>)>,
     tau: Vec<u8>,
     opts: PipelineOptions,
     backgrounds: Vec<AdaptiveBackground<Vec<u16>, Vec<u8>>>,
     distrusted: Vec<Vec<u8>>,
-    /// The frame's map from the kernel.
+    /// The frame's map from the kernel, on the kernel's grid.
     pub raw: OccupancyMap<Vec<u8>>,
+    /// The frame's map on the layers' grid.
+    pub cells: OccupancyMap<Vec<u8>>,
     /// The active layer (filtered).
     pub active: OccupancyMap<Vec<u8>>,
     filter: TemporalFilter<Vec<i8>>,
@@ -219,7 +242,10 @@ impl<'a> Pipeline<'a> {
                 planes.len()
             );
         }
-        let grid = site.grid;
+        let kernel_grid = site.grid;
+        let rule = opts.block_rule(&kernel_grid);
+        let blocks = Blocks::new(rule, kernel_grid.cols, kernel_grid.rows)?;
+        let grid = rule.grid(&kernel_grid);
         let cells = grid.cell_count();
         let backgrounds = site
             .cameras
@@ -239,6 +265,8 @@ impl<'a> Pipeline<'a> {
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Pipeline {
             grid,
+            kernel_grid,
+            blocks,
             tau: site.cameras.iter().map(|c| c.threshold).collect(),
             distrusted: backgrounds
                 .iter()
@@ -246,7 +274,12 @@ impl<'a> Pipeline<'a> {
                 .collect(),
             events: vec![BackgroundEvent::Adapted; backgrounds.len()],
             backgrounds,
-            raw: OccupancyMap::new(grid.cols, grid.rows, vec![0; cells + 1])?,
+            raw: OccupancyMap::new(
+                kernel_grid.cols,
+                kernel_grid.rows,
+                vec![0; kernel_grid.cell_count() + 1],
+            )?,
+            cells: OccupancyMap::new(grid.cols, grid.rows, vec![0; cells + 1])?,
             active: OccupancyMap::new(grid.cols, grid.rows, vec![0; cells + 1])?,
             filter: TemporalFilter::new(cells, opts.filter, vec![0; cells])?,
             update: ActiveUpdate::new(
@@ -326,8 +359,10 @@ impl<'a> Pipeline<'a> {
         let frames = FrameSet::new(&self.lut, live, bg_refs)?.with_thresholds(&self.tau)?;
         compute(&frames, Variant::Fast, &mut self.raw)?;
         lap(&mut time.kernel);
+        self.blocks.reduce(&self.raw, &mut self.cells)?;
+        lap(&mut time.blocks);
         self.update.update(
-            &self.raw,
+            &self.cells,
             &mut self.filter,
             &mut self.statics,
             &mut self.active,
@@ -345,6 +380,7 @@ impl<'a> Pipeline<'a> {
             if !self.planes.is_empty() {
                 let footprints = Footprints {
                     cols: self.grid.cols as usize,
+                    blocks: &self.blocks,
                     per: self.opts.height_samples.max(1),
                     samples: &mut self.samples,
                 };
@@ -378,11 +414,12 @@ impl<'a> Pipeline<'a> {
             let Some(table) = self.lut.image_table(c) else {
                 continue;
             };
-            let statics = &self.statics;
+            let (statics, blocks) = (&self.statics, &self.blocks);
             changed += bg.absorb(l, |i| {
                 table
                     .get(i)
-                    .is_some_and(|cell| statics.is_static(cell as usize))
+                    .and_then(|cell| blocks.block_of(cell as usize))
+                    .is_some_and(|b| statics.is_static(b))
             });
         }
         self.statics.pin_static();
@@ -397,7 +434,10 @@ impl<'a> Pipeline<'a> {
 
 /// Where the sampled footprint cells of the obstacles go, and how many.
 struct Footprints<'s> {
+    /// Layer columns.
     cols: usize,
+    /// Layer cells to kernel cells (a sample is the kernel cell at a layer cell's centre).
+    blocks: &'s Blocks,
     per: usize,
     samples: &'s mut [Vec<usize>],
 }
@@ -435,7 +475,12 @@ fn heights(
         let skip = (st - *c0 % st) % st;
         let base = r.row as usize * f.cols + r.start as usize;
         let room = f.per.saturating_sub(v.len());
-        v.extend((skip..len).step_by(st).take(room).map(|j| base + j));
+        v.extend(
+            (skip..len)
+                .step_by(st)
+                .take(room)
+                .filter_map(|j| f.blocks.centre_of(base + j)),
+        );
         *c0 += len;
     }
     let mut planes = [Plane { z: 0.0, lut: first }; MAX_PLANES];
@@ -818,8 +863,10 @@ pub struct EvalOptions {
 /// Every figure of "Accuracy to reach" (issue 7).
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Figures {
-    /// Map cell size, mm.
+    /// Layer cell size, mm.
     pub cell_mm: f64,
+    /// Kernel cell size, mm.
+    pub kernel_cell_mm: f64,
     /// Frames of the tracking sequence.
     pub frames: u32,
     /// Id switches of obstacles in view and more than two cells apart.
@@ -859,6 +906,8 @@ pub struct Figures {
     pub cost_pct: Option<f64>,
     /// Per-stage times behind `cost_pct`, seconds.
     pub cost: Option<Cost>,
+    /// The same with the layers at the kernel's cells (12.5 mm, no blocks), for comparison.
+    pub cost_kernel_cells: Option<Cost>,
     /// Static layer survives save and load.
     pub static_round_trip: bool,
 }
@@ -870,8 +919,8 @@ impl Figures {
         let ok = |b: bool| if b { "ok" } else { "MISSED" };
         let _ = writeln!(
             s,
-            "long-term map, {} frames at {FPS} fps, cells of {} mm",
-            self.frames, self.cell_mm
+            "long-term map, {} frames at {FPS} fps, layer cells of {} mm over kernel cells of {} mm",
+            self.frames, self.cell_mm, self.kernel_cell_mm
         );
         let _ = writeln!(
             s,
@@ -945,26 +994,9 @@ impl Figures {
                 let _ = writeln!(s, "light switch: never recovered MISSED");
             }
         }
-        match &self.cost {
-            Some(c) => {
-                let p = c.percent();
-                let _ = writeln!(
-                    s,
-                    "per-frame cost, 4 x 640x480 -> 640x480: layers {:.3} ms vs kernel {:.3} ms = {p:.1}% (target <= 20%) {}",
-                    c.layers * 1e3,
-                    c.stages.kernel * 1e3,
-                    ok(p <= 20.0)
-                );
-                for (name, t) in StepTime::STAGES.iter().zip(c.stages.stages()) {
-                    let _ = writeln!(
-                        s,
-                        "  {name}: {:.3} ms = {:.1}% of the kernel",
-                        t * 1e3,
-                        100.0 * t / c.stages.kernel
-                    );
-                }
-            }
-            None => {
+        match (&self.cost, &self.cost_kernel_cells) {
+            (Some(c), Some(k)) => s += &cost_text(c, k),
+            _ => {
                 let _ = writeln!(s, "per-frame cost: not measured (--no-cost)");
             }
         }
@@ -1053,9 +1085,12 @@ pub fn evaluate(opts: &EvalOptions) -> Result<Figures> {
     let dir = tempfile::tempdir()?;
     let rig = Rig::new(opts.width, opts.cols, opts.seed, dir.path())?;
     let luts = plane_luts(&rig.site, true)?;
-    let grid = rig.site.grid;
+    let grid = PipelineOptions::default()
+        .block_rule(&rig.site.grid)
+        .grid(&rig.site.grid);
     let mut fig = Figures {
         cell_mm: grid.cell_size,
+        kernel_cell_mm: rig.site.grid.cell_size,
         frames: opts.frames,
         plane_spacing_mm: (PLANES[1] - PLANES[0]) as f64,
         static_time_s: PipelineOptions::default().static_frames as f64 / FPS,
@@ -1287,11 +1322,58 @@ pub fn evaluate(opts: &EvalOptions) -> Result<Figures> {
     // 4. Cost on the paper's configuration, measured in this run.
     if opts.cost {
         say("cost on 4 x 640x480 -> 640x480 ...");
-        let c = cost(opts.seed)?;
+        let (c, k) = costs(opts.seed)?;
         fig.cost_pct = Some(c.percent());
         fig.cost = Some(c);
+        fig.cost_kernel_cells = Some(k);
     }
     Ok(fig)
+}
+
+/// The cost figures as text: the default layers (`c`) against the 20% target, per stage, and
+/// the layers at the kernel's cells (`k`) for comparison.
+pub fn cost_text(c: &Cost, k: &Cost) -> String {
+    let mut s = String::new();
+    let p = c.percent();
+    let _ = writeln!(
+        s,
+        "per-frame cost, 4 x 640x480 -> 640x480 map, layers at {} mm: layers {:.3} ms vs kernel {:.3} ms = {p:.1}% (target <= 20%) {}",
+        c.layer_cell_mm,
+        c.layers * 1e3,
+        c.stages.kernel * 1e3,
+        if p <= 20.0 { "ok" } else { "MISSED" }
+    );
+    for (name, t) in StepTime::STAGES.iter().zip(c.stages.stages()) {
+        let _ = writeln!(
+            s,
+            "  {name}: {:.3} ms = {:.1}% of the kernel",
+            t * 1e3,
+            100.0 * t / c.stages.kernel
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  for comparison, layers at the kernel's {} mm cells: {:.3} ms vs kernel {:.3} ms = {:.1}%",
+        k.layer_cell_mm,
+        k.layers * 1e3,
+        k.stages.kernel * 1e3,
+        k.percent()
+    );
+    s
+}
+
+/// [`cost`] with the default options, then with the layers at the kernel's cells, on the
+/// same frames.
+pub fn costs(seed: u64) -> Result<(Cost, Cost)> {
+    let c = cost(seed, PipelineOptions::default())?;
+    let k = cost(
+        seed,
+        PipelineOptions {
+            layer_cell: 0.0,
+            ..PipelineOptions::default()
+        },
+    )?;
+    Ok((c, k))
 }
 
 /// The per-frame cost of the layers on the paper's configuration (issue 7, "Per-frame cost
@@ -1302,6 +1384,8 @@ pub struct Cost {
     pub stages: StepTime,
     /// Median time of all layer stages together, per frame.
     pub layers: f64,
+    /// Side of the layer cells, mm.
+    pub layer_cell_mm: f64,
 }
 
 impl Cost {
@@ -1314,16 +1398,11 @@ impl Cost {
 /// The cost for the paper's configuration (4 cameras 640x480, 640x480 map), over 40 rendered
 /// frames of the demo scene with the placed object, run three times (the first pass warms up
 /// and is not counted): the median per stage and of the layers' total.
-pub fn cost(seed: u64) -> Result<Cost> {
+pub fn cost(seed: u64, opts: PipelineOptions) -> Result<Cost> {
     let dir = tempfile::tempdir()?;
     let rig = Rig::new(640, 640, seed, dir.path())?;
     let luts = plane_luts(&rig.site, true)?;
-    let mut p = Pipeline::new(
-        &rig.site,
-        &luts,
-        &rig.backgrounds,
-        PipelineOptions::default(),
-    )?;
+    let mut p = Pipeline::new(&rig.site, &luts, &rig.backgrounds, opts)?;
     let frames: Vec<Vec<Vec<u8>>> = (0..40)
         .map(|f| rig.render(&scene_at(&rig.scene, f, true), f, 1.0))
         .collect();
@@ -1345,12 +1424,14 @@ pub fn cost(seed: u64) -> Result<Cost> {
         stages: StepTime {
             background: median(&|t| t.background),
             kernel: median(&|t| t.kernel),
+            blocks: median(&|t| t.blocks),
             active: median(&|t| t.active),
             obstacles: median(&|t| t.obstacles),
             heights: median(&|t| t.heights),
             tracking: median(&|t| t.tracking),
         },
         layers: median(&|t| t.layers()),
+        layer_cell_mm: p.grid.cell_size,
     })
 }
 
@@ -1375,10 +1456,19 @@ pub struct LongtermArgs {
     /// Skip the cost measurement on the paper's configuration.
     #[arg(long)]
     pub no_cost: bool,
+    /// Only measure and print the cost on the paper's configuration.
+    #[arg(long, conflicts_with = "no_cost")]
+    pub cost_only: bool,
 }
 
 /// `freespace longterm`: evaluates, prints every figure, writes the outputs.
 pub fn run(args: &LongtermArgs) -> Result<()> {
+    if args.cost_only {
+        eprintln!("cost on 4 x 640x480 -> 640x480 ...");
+        let (c, k) = costs(args.seed)?;
+        print!("{}", cost_text(&c, &k));
+        return Ok(());
+    }
     let fig = evaluate(&EvalOptions {
         width: args.width,
         cols: args.cols,
