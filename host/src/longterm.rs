@@ -253,14 +253,13 @@ impl<'a> Pipeline<'a> {
             .zip(backgrounds)
             .map(|(c, b)| {
                 let n = b.len();
-                AdaptiveBackground::new(
-                    c.width,
-                    c.height,
-                    opts.background,
-                    b,
-                    vec![0; n],
-                    vec![0; n],
-                )
+                // At rate 1 the background needs no 8.8 accumulator.
+                let acc = if opts.background.rate_shift == 0 {
+                    Vec::new()
+                } else {
+                    vec![0; n]
+                };
+                AdaptiveBackground::new(c.width, c.height, opts.background, b, acc, vec![0; n])
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Pipeline {
@@ -325,6 +324,28 @@ impl<'a> Pipeline<'a> {
         self.backgrounds.iter().map(|b| b.image()).collect()
     }
 
+    /// Each camera's background for the kernel: its image, or [`background::fill_distrusted`]'s
+    /// while it re-learns.
+    fn background_refs<'s>(
+        backgrounds: &'s [AdaptiveBackground<Vec<u16>, Vec<u8>>],
+        distrusted: &'s [Vec<u8>],
+    ) -> [&'s [u8]; MAX_CAMERAS] {
+        let mut r: [&[u8]; MAX_CAMERAS] = [&[]; MAX_CAMERAS];
+        for ((r, b), d) in r.iter_mut().zip(backgrounds).zip(distrusted) {
+            *r = if b.trusted() { b.image() } else { d.as_slice() };
+        }
+        r
+    }
+
+    /// The kernel's map of `live` into [`Pipeline::raw`].
+    fn map_frame(&mut self, live: &[&[u8]]) -> Result<()> {
+        let bg_refs = Self::background_refs(&self.backgrounds, &self.distrusted);
+        let bg_refs = &bg_refs[..self.backgrounds.len()];
+        let frames = FrameSet::new(&self.lut, live, bg_refs)?.with_thresholds(&self.tau)?;
+        compute(&frames, Variant::Fast, &mut self.raw)?;
+        Ok(())
+    }
+
     /// Runs one frame of live images (one per camera) through every layer; returns the time
     /// of each stage.
     pub fn step(&mut self, live: &[&[u8]]) -> Result<StepTime> {
@@ -335,30 +356,35 @@ impl<'a> Pipeline<'a> {
             *slot = (now - clock).as_secs_f64();
             clock = now;
         };
+        // Cameras still re-learning give the kernel no free evidence.
         let mut trusted = true;
-        for (c, (bg, l)) in self.backgrounds.iter_mut().zip(live).enumerate() {
-            if self.opts.adapt {
-                self.events[c] = bg.update(l, self.tau[c])?;
-            }
+        for (c, (bg, l)) in self.backgrounds.iter().zip(live).enumerate() {
             if !bg.trusted() {
                 background::fill_distrusted(l, &mut self.distrusted[c]);
                 trusted = false;
             }
         }
-        let ncam = self.backgrounds.len();
-        let mut bg_refs: [&[u8]; MAX_CAMERAS] = [&[]; MAX_CAMERAS];
-        for ((r, b), d) in bg_refs
-            .iter_mut()
-            .zip(&self.backgrounds)
-            .zip(&self.distrusted)
-        {
-            *r = if b.trusted() { b.image() } else { d.as_slice() };
-        }
-        let bg_refs = &bg_refs[..ncam];
-        lap(&mut time.background);
-        let frames = FrameSet::new(&self.lut, live, bg_refs)?.with_thresholds(&self.tau)?;
-        compute(&frames, Variant::Fast, &mut self.raw)?;
+        self.map_frame(live)?;
         lap(&mut time.kernel);
+        // Adapt after the kernel, which has just read these images: the rows blended are in
+        // the cache. A camera whose light switched in this frame cannot be trusted in it
+        // either, so the map is made again without its free evidence (rare: once a switch).
+        if self.opts.adapt {
+            let mut switched = false;
+            for (c, (bg, l)) in self.backgrounds.iter_mut().zip(live).enumerate() {
+                let was = bg.trusted();
+                self.events[c] = bg.update(l, self.tau[c])?;
+                if was && !bg.trusted() {
+                    background::fill_distrusted(l, &mut self.distrusted[c]);
+                    switched = true;
+                }
+            }
+            if switched {
+                trusted = false;
+                self.map_frame(live)?;
+            }
+        }
+        lap(&mut time.background);
         self.blocks.reduce(&self.raw, &mut self.cells)?;
         lap(&mut time.blocks);
         self.update.update(
@@ -370,6 +396,8 @@ impl<'a> Pipeline<'a> {
         )?;
         lap(&mut time.active);
         if trusted {
+            let bg_refs = Self::background_refs(&self.backgrounds, &self.distrusted);
+            let bg_refs = &bg_refs[..self.backgrounds.len()];
             self.obstacles.extract_mask(
                 self.update.obstacle_mask(),
                 self.grid.cols,

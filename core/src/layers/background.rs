@@ -10,6 +10,9 @@
 //!   away. Pixels that differ (objects) are left alone, so objects are not learned. To keep
 //!   the cost a fraction of the kernel's, one row in `period` is updated per frame (rows
 //!   `r` with `r % period == frame % period`).
+//!   At rate 1 (`rate_shift` 0, the default) the blend is a copy and needs no fraction: give
+//!   empty accumulator storage and only the `u8` image is kept, a byte per pixel less to
+//!   read and write.
 //! - **Sudden global change** (lights switched): when more than `switch_percent` % of the
 //!   rows updated in a frame differ, the camera re-learns for `relearn_frames` frames and is
 //!   not trusted meanwhile ([`AdaptiveBackground::trusted`]; give the kernel
@@ -134,7 +137,7 @@ pub fn fill_distrusted(live: &[u8], out: &mut [u8]) {
 
 impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackground<A, B> {
     /// A background of `width x height` pixels starting from `initial`, over `acc` and
-    /// `image` (each `width * height` long).
+    /// `image` (each `width * height` long; `acc` may be empty when `rate_shift` is 0).
     pub fn new(
         width: u32,
         height: u32,
@@ -151,19 +154,20 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
             return Err(BackgroundError::BadParams);
         }
         let expected = width as usize * height as usize;
-        for got in [initial.len(), acc.as_ref().len(), image.as_ref().len()] {
+        let acc_len = match acc.as_ref().len() {
+            0 if params.rate_shift == 0 => expected,
+            n => n,
+        };
+        for got in [initial.len(), acc_len, image.as_ref().len()] {
             if got != expected {
                 return Err(BackgroundError::Size { expected, got });
             }
         }
-        for ((a, i), &v) in acc
-            .as_mut()
-            .iter_mut()
-            .zip(image.as_mut().iter_mut())
-            .zip(initial)
-        {
-            *a = (v as u16) << 8;
+        for (i, &v) in image.as_mut().iter_mut().zip(initial) {
             *i = v;
+        }
+        for (a, &v) in acc.as_mut().iter_mut().zip(initial) {
+            *a = (v as u16) << 8;
         }
         Ok(AdaptiveBackground {
             width: width as usize,
@@ -214,6 +218,9 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
             {
                 sampled += live.len();
                 differ += blend(acc, img, live, tau, p.rate_shift);
+            } else if let (Some(img), Some(live)) = (img.get_mut(a..b), live.get(a..b)) {
+                sampled += live.len();
+                differ += blend_image(img, live, tau, p.rate_shift);
             }
             row += period;
         }
@@ -250,12 +257,19 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
         }
         let acc = self.acc.as_mut();
         let img = self.image.as_mut();
-        for (a, i) in acc.iter_mut().zip(img.iter_mut()) {
-            let v = ((*a as u32 * median) >> 6).min(255 << 8);
-            *a = v as u16;
-            *i = ((v + 128) >> 8).min(255) as u8;
+        if acc.is_empty() {
+            for i in img.iter_mut() {
+                *i = ((*i as u32 * median + 32) >> 6).min(255) as u8;
+            }
+            blend_image(img, live, tau, 1);
+        } else {
+            for (a, i) in acc.iter_mut().zip(img.iter_mut()) {
+                let v = ((*a as u32 * median) >> 6).min(255 << 8);
+                *a = v as u16;
+                *i = ((v + 128) >> 8).min(255) as u8;
+            }
+            blend(acc, img, live, tau, 1);
         }
-        blend(acc, img, live, tau, 1);
         self.relearn_left = self.relearn_left.saturating_sub(1);
         if self.relearn_left == 0 {
             BackgroundEvent::Relearned
@@ -274,15 +288,47 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
         let mut changed = 0;
         let acc = self.acc.as_mut();
         let img = self.image.as_mut();
-        for (k, ((a, i), &l)) in acc.iter_mut().zip(img.iter_mut()).zip(live).enumerate() {
+        for (k, (i, &l)) in img.iter_mut().zip(live).enumerate() {
             if select(k) {
-                *a = (l as u16) << 8;
+                if let Some(a) = acc.get_mut(k) {
+                    *a = (l as u16) << 8;
+                }
                 *i = l;
                 changed += 1;
             }
         }
         changed
     }
+}
+
+/// [`blend`] without the accumulator: `b += (live - b) / 2^shift` rounded to the nearest
+/// level (at shift 0 a copy, 64 pixels counted in a byte; the loops are vectorised).
+#[inline]
+fn blend_image(img: &mut [u8], live: &[u8], tau: u8, shift: u8) -> usize {
+    let mut differ = 0usize;
+    if shift == 0 {
+        for (i64, l64) in img.chunks_mut(64).zip(live.chunks(64)) {
+            let mut d = 0u8;
+            for (i, &l) in i64.iter_mut().zip(l64) {
+                let same = l.abs_diff(*i) <= tau;
+                d += !same as u8;
+                *i = if same { l } else { *i };
+            }
+            differ += d as usize;
+        }
+        return differ;
+    }
+    let shift = shift.min(8) as u32;
+    let keep = (1u16 << shift) - 1;
+    let round = (1u16 << shift) >> 1;
+    for (i, &l) in img.iter_mut().zip(live) {
+        let same = l.abs_diff(*i) <= tau;
+        differ += !same as usize;
+        // b * (2^s - 1) + live + 2^(s-1) <= 255 * 255 + 255 + 128 fits in u16.
+        let next = ((*i as u16 * keep + l as u16 + round) >> shift) as u8;
+        *i = if same { next } else { *i };
+    }
+    differ
 }
 
 /// Blends the pixels of one stretch that agree with the background; returns how many differ.
@@ -413,6 +459,64 @@ mod tests {
             }
             assert!(b.image().iter().all(|&v| v >= 108), "{p:?}");
         }
+    }
+
+    #[test]
+    fn without_accumulator_at_rate_one() {
+        // The same images as with the accumulator, drift, objects and a switch included
+        // (the re-learning rescale rounds once instead of in 8.8: within one level).
+        let (w, h) = (16u32, 24u32);
+        let n = (w * h) as usize;
+        let initial: Vec<u8> = (0..n).map(|i| 60 + (i * 7 % 120) as u8).collect();
+        let p = BackgroundParams {
+            period: 3,
+            ..BackgroundParams::default()
+        };
+        let mut with = bg(&initial, w, p);
+        let mut without =
+            AdaptiveBackground::new(w, h, p, &initial, Vec::<u16>::new(), vec![0u8; n]).unwrap();
+        for f in 0..60u32 {
+            let gain = if f >= 30 { 0.6 } else { 1.0 + f as f32 / 300.0 };
+            let live: Vec<u8> = initial
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| {
+                    if (i + f as usize) % 50 < 5 {
+                        5
+                    } else {
+                        (v as f32 * gain) as u8
+                    }
+                })
+                .collect();
+            let (a, b) = (
+                with.update(&live, 20).unwrap(),
+                without.update(&live, 20).unwrap(),
+            );
+            assert_eq!(a, b, "frame {f}");
+            let worst = with
+                .image()
+                .iter()
+                .zip(without.image())
+                .map(|(x, y)| x.abs_diff(*y))
+                .max();
+            let bound = if f < 30 { 0 } else { 1 };
+            assert!(worst <= Some(bound), "frame {f}: {worst:?}");
+        }
+        assert_eq!(without.absorb(&vec![7; n], |i| i == 3), 1);
+        assert_eq!(without.image()[3], 7);
+        // The accumulator can only be left out at rate 1.
+        let slow = BackgroundParams {
+            rate_shift: 2,
+            ..BackgroundParams::default()
+        };
+        assert_eq!(
+            AdaptiveBackground::new(w, h, slow, &initial, Vec::<u16>::new(), vec![0u8; n])
+                .unwrap_err(),
+            BackgroundError::Size {
+                expected: n,
+                got: 0
+            }
+        );
     }
 
     #[test]
