@@ -112,6 +112,9 @@ pub struct PipelineOptions {
     pub min_area: f64,
     /// Footprint cells sampled per obstacle and plane for its height.
     pub height_samples: usize,
+    /// A track's height is estimated again every this many frames (at once when it has
+    /// none): heights change slowly and their estimate is the costliest stage.
+    pub height_every: u32,
 }
 
 impl Default for PipelineOptions {
@@ -125,6 +128,7 @@ impl Default for PipelineOptions {
             layer_cell: 50.0,
             min_area: 10_000.0,
             height_samples: 32,
+            height_every: 4,
         }
     }
 }
@@ -405,7 +409,10 @@ impl<'a> Pipeline<'a> {
                 self.min_cells,
             );
             lap(&mut time.obstacles);
+            self.tracker.update(self.obstacles.obstacles());
+            lap(&mut time.tracking);
             if !self.planes.is_empty() {
+                let want = self.tracker.wants_height(self.opts.height_every);
                 let footprints = Footprints {
                     cols: self.grid.cols as usize,
                     blocks: &self.blocks,
@@ -414,16 +421,27 @@ impl<'a> Pipeline<'a> {
                 };
                 heights(
                     &mut self.obstacles,
+                    want,
                     footprints,
                     &self.planes,
                     &self.tau,
                     live,
                     bg_refs,
                 );
+                for (k, o) in self.obstacles.obstacles().iter().enumerate() {
+                    if want >> k & 1 == 1 {
+                        self.tracker.set_height(k as u16, o.height);
+                    }
+                }
+                // Every obstacle shows its track's latest height.
+                let tracks = self.tracker.tracks();
+                for (k, o) in self.obstacles.obstacles_mut().iter_mut().enumerate() {
+                    if let Some(t) = tracks.iter().find(|t| t.obstacle == Some(k as u16)) {
+                        o.height = t.height;
+                    }
+                }
             }
             lap(&mut time.heights);
-            self.tracker.update(self.obstacles.obstacles());
-            lap(&mut time.tracking);
         } else {
             self.tracker.coast();
             lap(&mut time.tracking);
@@ -470,10 +488,13 @@ struct Footprints<'s> {
     samples: &'s mut [Vec<usize>],
 }
 
-/// Heights of the [`MAX_HEIGHTS`] largest obstacles from the planes: each samples at most
-/// `per` of its footprint cells, evenly along its runs, gathered in one pass over the runs.
+/// Heights of the obstacles of `want` (bit `i` for obstacle `i`; at most [`MAX_HEIGHTS`],
+/// the largest) from the planes: each samples at most `per` of its footprint cells, evenly
+/// along its runs, gathered in one pass over the runs.
+#[allow(clippy::too_many_arguments)]
 fn heights(
     obstacles: &mut ObstacleSet<MAX_RUNS, MAX_OBSTACLES>,
+    want: u64,
     f: Footprints<'_>,
     plane_luts: &[(f32, Lut<'_>)],
     tau: &[u8],
@@ -483,7 +504,10 @@ fn heights(
     let Some((_, first)) = plane_luts.first() else {
         return;
     };
-    let n = obstacles.obstacles().len().min(MAX_HEIGHTS);
+    let want = want & ((1u64 << MAX_HEIGHTS) - 1);
+    if want == 0 {
+        return;
+    }
     let mut stride = [1usize; MAX_HEIGHTS];
     let mut seen = [0usize; MAX_HEIGHTS];
     for (k, (s, o)) in stride.iter_mut().zip(obstacles.obstacles()).enumerate() {
@@ -494,6 +518,9 @@ fn heights(
     }
     for r in obstacles.runs() {
         let k = r.obstacle as usize;
+        if k >= 64 || want >> k & 1 == 0 {
+            continue;
+        }
         let (Some(v), Some(&st), Some(c0)) = (f.samples.get_mut(k), stride.get(k), seen.get_mut(k))
         else {
             continue;
@@ -521,13 +548,15 @@ fn heights(
         background,
         tau,
     };
-    for (o, v) in obstacles
+    for (k, (o, v)) in obstacles
         .obstacles_mut()
         .iter_mut()
         .zip(f.samples.iter())
-        .take(n)
+        .enumerate()
     {
-        o.height = height::estimate(planes, &images, v.iter().copied());
+        if want >> k & 1 == 1 {
+            o.height = height::estimate(planes, &images, v.iter().copied());
+        }
     }
 }
 

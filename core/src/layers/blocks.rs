@@ -142,13 +142,27 @@ pub struct Blocks {
     rule: BlockRule,
     cols: u32,
     rows: u32,
+    /// For factor 4: the state of every sum `occupied + 32 * free` of a block.
+    table4: [u8; TABLE4],
 }
+
+/// Entries of [`Blocks`]' table: sums up to `16 + 32 * 16`.
+const TABLE4: usize = 32 * 16 + 17;
 
 impl Blocks {
     /// A reduction of `cols x rows` kernel maps by `rule`.
     pub fn new(rule: BlockRule, cols: u32, rows: u32) -> Result<Blocks, BlockError> {
         rule.check()?;
-        Ok(Blocks { rule, cols, rows })
+        let mut table4 = [Cell::Unknown as u8; TABLE4];
+        for (s, t) in table4.iter_mut().enumerate() {
+            *t = rule.decide(s as u32 & 31, s as u32 >> 5) as u8;
+        }
+        Ok(Blocks {
+            rule,
+            cols,
+            rows,
+            table4,
+        })
     }
 
     /// The rule.
@@ -275,27 +289,28 @@ impl Blocks {
             _mm_setzero_si128, _mm_slli_epi16, _mm_sub_epi8,
         };
         let cols = self.cols as usize;
-        let chunks = cols / 16;
+        let (r0, rest) = band.split_at(cols.min(band.len()));
+        let (r1, rest) = rest.split_at(cols.min(rest.len()));
+        let (r2, r3) = rest.split_at(cols.min(rest.len()));
+        let table = &self.table4;
         let mut written = 0;
-        for (k, out) in line.chunks_exact_mut(4).take(chunks).enumerate() {
-            let x0 = 16 * k;
-            let row = |r: usize| -> Option<&[u8; 16]> {
-                band.get(r * cols + x0..r * cols + x0 + 16)?.try_into().ok()
-            };
-            let (Some(r0), Some(r1), Some(r2), Some(r3)) = (row(0), row(1), row(2), row(3)) else {
-                return written;
-            };
-            let rows = [r0, r1, r2, r3];
+        for ((((out, a), b), c), d) in line
+            .chunks_exact_mut(4)
+            .zip(r0.chunks_exact(16))
+            .zip(r1.chunks_exact(16))
+            .zip(r2.chunks_exact(16))
+            .zip(r3.chunks_exact(16))
+        {
             // SAFETY: these intrinsics only need SSE2, which every x86-64 CPU has and the
-            // x86_64 targets enable; each load reads the 16 bytes of one `&[u8; 16]` above,
-            // through a pointer made from that reference (unaligned loads). Tested equal
-            // to the cell-by-cell rule in `sse2_equals_reference`.
+            // x86_64 targets enable; each load reads one 16-byte chunk from `chunks_exact(16)`
+            // through its own pointer (unaligned loads). Tested equal to the cell-by-cell
+            // rule in `sse2_equals_reference`.
             #[allow(unsafe_code)]
             let sums = unsafe {
                 let zero = _mm_setzero_si128();
                 let one = _mm_set1_epi8(Cell::Occupied as i8);
                 let (mut occ, mut free) = (zero, zero);
-                for row in rows {
+                for row in [a, b, c, d] {
                     let v = _mm_loadu_si128(row.as_ptr() as *const __m128i);
                     // cmpeq gives -1 per matching byte: subtracting counts it.
                     occ = _mm_sub_epi8(occ, _mm_cmpeq_epi8(v, one));
@@ -307,17 +322,17 @@ impl Blocks {
                 let even = _mm_set_epi32(0, -1, 0, -1);
                 let odd = _mm_set_epi32(-1, 0, -1, 0);
                 // Sums of bytes 0..4 and 8..12 (blocks 0 and 2), of 4..8 and 12..16 (1 and 3).
-                let a = _mm_sad_epu8(_mm_and_si128(code, even), zero);
-                let b = _mm_sad_epu8(_mm_and_si128(code, odd), zero);
+                let x = _mm_sad_epu8(_mm_and_si128(code, even), zero);
+                let y = _mm_sad_epu8(_mm_and_si128(code, odd), zero);
                 [
-                    _mm_cvtsi128_si32(a) as u32 & 0xFFFF,
-                    _mm_cvtsi128_si32(b) as u32 & 0xFFFF,
-                    _mm_extract_epi16(a, 4) as u32,
-                    _mm_extract_epi16(b, 4) as u32,
+                    _mm_cvtsi128_si32(x) as usize & 0xFFFF,
+                    _mm_cvtsi128_si32(y) as usize & 0xFFFF,
+                    _mm_extract_epi16(x, 4) as usize,
+                    _mm_extract_epi16(y, 4) as usize,
                 ]
             };
-            for (d, s) in out.iter_mut().zip(sums) {
-                *d = self.rule.decide(s & 31, s >> 5) as u8;
+            for (o, s) in out.iter_mut().zip(sums) {
+                *o = table.get(s).copied().unwrap_or(Cell::Unknown as u8);
             }
             written += 4;
         }

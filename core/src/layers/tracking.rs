@@ -164,6 +164,36 @@ impl<const N: usize> Tracker<N> {
         &self.tracks
     }
 
+    /// Gives `height` to every track that took obstacle `obstacle` in the last update: for
+    /// heights estimated after tracking, only for the tracks that need a new one (see
+    /// [`Tracker::wants_height`]).
+    pub fn set_height(&mut self, obstacle: u16, height: Option<f32>) {
+        if height.is_none() {
+            return;
+        }
+        for t in self.tracks.iter_mut() {
+            if t.obstacle == Some(obstacle) {
+                t.height = height;
+            }
+        }
+    }
+
+    /// The obstacles of the last update whose tracks want a height now, as bit `i` for
+    /// obstacle `i < 64`: a track without a height yet at once, every other one every
+    /// `every` frames of its age (heights change slowly; the estimate is the costly part).
+    pub fn wants_height(&self, every: u32) -> u64 {
+        let every = every.max(1);
+        let mut want = 0u64;
+        for t in self.tracks.iter() {
+            if let Some(o) = t.obstacle {
+                if o < 64 && (t.height.is_none() || t.age % every == 0) {
+                    want |= 1 << o;
+                }
+            }
+        }
+        want
+    }
+
     /// Frames processed.
     pub fn frame(&self) -> u32 {
         self.frame
@@ -427,6 +457,32 @@ mod tests {
             tr.update(&[obs(0.0, 0.0, 100.0)]);
         }
         assert_eq!(ids(&tr).as_slice(), &[2]);
+    }
+
+    #[test]
+    fn heights_are_asked_for_when_missing_then_every_few_frames() {
+        let mut tr = Tracker::<8>::new(params());
+        let (a, b) = (obs(0.0, 0.0, 200.0), obs(3000.0, 0.0, 200.0));
+        tr.update(&[a, b]);
+        // New tracks have no height: both obstacles are asked for.
+        assert_eq!(tr.wants_height(4), 0b11);
+        tr.set_height(1, Some(800.0));
+        tr.set_height(0, None);
+        let mut asked = [0u32; 2];
+        for _ in 0..8 {
+            tr.update(&[a, b]);
+            let w = tr.wants_height(4);
+            for (k, n) in asked.iter_mut().enumerate() {
+                *n += (w >> k & 1) as u32;
+            }
+        }
+        // Obstacle 0 never got one: asked every frame; obstacle 1 every fourth frame.
+        assert_eq!(asked, [8, 2]);
+        let t = tr.tracks().iter().find(|t| t.obstacle == Some(1)).unwrap();
+        assert_eq!(t.height, Some(800.0));
+        // Tracks that took no obstacle in the last frame are not asked for.
+        tr.coast();
+        assert_eq!(tr.wants_height(1), 0);
     }
 
     #[test]
