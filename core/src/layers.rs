@@ -9,6 +9,7 @@
 //! `no_std`, allocation-free, over caller storage or fixed capacities, reporting overflow in its
 //! result and never panicking:
 //!
+//! - [`blocks`]: the layers' cells, each a block of kernel cells merged by a share rule;
 //! - [`background`]: the per-camera background, blended in slowly where the pixel sees the
 //!   background (selective running average), re-learned after a sudden global change;
 //! - [`filter`]: per-cell log-odds over the kernel's maps, the active layer;
@@ -22,21 +23,28 @@
 //!
 //! # One frame, in order
 //!
-//! 1. Each camera's [`background::AdaptiveBackground::update`] with its live image; a camera
-//!    that is re-learning is not trusted: the kernel is given
+//! 1. The kernel ([`crate::kernel::compute`]) gives the frame's map. A camera that is
+//!    re-learning its background is not trusted: the kernel is given
 //!    [`background::fill_distrusted`] as its background, so none of its pixels says "free".
-//! 2. The kernel ([`crate::kernel::compute`]) gives the frame's map.
-//! 3. [`filter::TemporalFilter::update`] turns it into the active layer; while any camera is
+//! 2. Each camera's [`background::AdaptiveBackground::update`] with its live image, after the
+//!    kernel has read it (its rows are then in the cache). A camera whose light switched in
+//!    this frame is distrusted at once, and the map is made again without its free evidence.
+//! 3. [`blocks::Blocks::reduce`] merges the kernel's cells into the layers' cells (4 x 4
+//!    kernel cells of 12.5 mm into one of 50 mm in the paper's configuration; one for one
+//!    when the kernel's cells are that wide already).
+//! 4. [`filter::TemporalFilter::update`] turns it into the active layer; while any camera is
 //!    re-learning, [`filter::TemporalFilter::update_free_only`] instead (a camera that cannot
 //!    say "free" makes every cell it sees look occupied, so occupied evidence is withheld).
-//! 4. [`statics::StaticLayer::update`] with the active layer (skipped while re-learning).
-//!    [`active::ActiveUpdate::update`] does 3 and 4 in one pass, with the same result.
-//! 5. [`obstacles::ObstacleSet::extract`] on the frame's map, leaving out static cells
+//! 5. [`statics::StaticLayer::update`] with the active layer (skipped while re-learning).
+//!    [`active::ActiveUpdate::update`] does 4 and 5 in one pass, with the same result.
+//! 6. [`obstacles::ObstacleSet::extract`] on the frame's layer map, leaving out static cells
 //!    ([`obstacles::ObstacleSet::extract_mask`] on [`active::ActiveUpdate::obstacle_mask`]
 //!    is the same): obstacles answer "what is there now", without the filter's lag.
-//! 6. [`height::estimate`] per obstacle, with the plane LUTs.
 //! 7. [`tracking::Tracker::update`] with the obstacles ([`tracking::Tracker::coast`] while
 //!    re-learning).
+//! 8. [`height::estimate`] for the obstacles whose confirmed tracks want a height
+//!    ([`tracking::Tracker::wants_height`]: at once, then every few frames), with the plane
+//!    LUTs; [`tracking::Tracker::set_height`] hands it to the track.
 
 pub mod active;
 pub mod background;

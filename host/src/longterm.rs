@@ -2,8 +2,8 @@
 //! its outputs, and every figure of "Accuracy to reach".
 //!
 //! [`Pipeline`] runs one frame through the layers of [`freespace_core::layers`] in the order
-//! documented there (adaptive backgrounds, kernel, temporal filter, static layer, obstacles,
-//! heights from plane LUTs, tracking). [`plane_luts`] builds the site's LUT file with the
+//! documented there (kernel, adaptive backgrounds, blocks of kernel cells, temporal filter,
+//! static layer, obstacles, tracking, heights from plane LUTs). [`plane_luts`] builds the site's LUT file with the
 //! floor and the horizontal planes of [`PLANES`] (one file, [`freespace_luts::LutStack`]). The
 //! scenarios of [`evaluate`] extend the demo scene: an object placed and
 //! left (static layer), a 20% brightness ramp over 10 s and a sudden light switch (background
@@ -127,7 +127,7 @@ impl Default for PipelineOptions {
             release_frames: (5.0 * FPS) as u16,
             layer_cell: 50.0,
             min_area: 10_000.0,
-            height_samples: 32,
+            height_samples: 16,
             height_every: 4,
         }
     }

@@ -86,14 +86,14 @@ impl BackgroundParams {
 }
 
 impl Default for BackgroundParams {
-    /// Every 16th row per frame at rate 1 (a pixel that agrees with the background takes the
-    /// live value): a time constant of 16 frames, the same as every 8th row at rate 1/2 at
-    /// half the cost per frame; switch at 60% of pixels differing, 10 frames of
-    /// re-learning.
+    /// Every 32nd row per frame at rate 1 (a pixel that agrees with the background takes the
+    /// live value, no accumulator needed): a time constant of 32 frames (3.2 s at 10 frames
+    /// a second), the same as every 16th row at rate 1/2 at half the cost per frame; switch
+    /// at 60% of pixels differing, 10 frames of re-learning.
     fn default() -> Self {
         BackgroundParams {
             rate_shift: 0,
-            period: 16,
+            period: 32,
             switch_percent: 60,
             relearn_frames: 10,
         }
@@ -389,8 +389,11 @@ mod tests {
             assert_eq!(b.update(&live, 25).unwrap(), BackgroundEvent::Adapted);
             assert!(b.trusted());
         }
+        // Followed with a lag of at most one time constant (0.2 a frame), rounding aside.
+        let lag = (20 * BackgroundParams::default().time_constant_frames()).div_ceil(100) as u8;
+        let low = 119 - lag - 1;
         assert!(
-            b.image()[1..].iter().all(|&x| (114..=120).contains(&x)),
+            b.image()[1..].iter().all(|&x| (low..=120).contains(&x)),
             "{:?}",
             &b.image()[..20]
         );
@@ -443,11 +446,11 @@ mod tests {
     fn fewer_rows_at_a_faster_rate_keep_the_time_constant() {
         let d = BackgroundParams::default();
         let half = BackgroundParams {
-            period: 8,
+            period: 16,
             rate_shift: 1,
             ..d
         };
-        assert_eq!(d.time_constant_frames(), 16);
+        assert_eq!(d.time_constant_frames(), 32);
         assert_eq!(half.time_constant_frames(), d.time_constant_frames());
         // Both follow the same step change within their time constant, objects aside.
         for p in [d, half] {

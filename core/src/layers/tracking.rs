@@ -135,6 +135,9 @@ pub struct Tracker<const N: usize> {
     frame: u32,
 }
 
+/// Room for the gated (track, obstacle) pairs of one association.
+const PAIRS: usize = 256;
+
 /// Factor by which a merged track's velocity fades per frame.
 const MERGED_DAMPING: f32 = 0.8;
 
@@ -178,15 +181,17 @@ impl<const N: usize> Tracker<N> {
         }
     }
 
-    /// The obstacles of the last update whose tracks want a height now, as bit `i` for
-    /// obstacle `i < 64`: a track without a height yet at once, every other one every
+    /// The obstacles of the last update whose confirmed tracks want a height now, as bit `i`
+    /// for obstacle `i < 64`: a track without a height yet at once, every other one every
     /// `every` frames of its age (heights change slowly; the estimate is the costly part).
+    /// Tentative tracks, mostly noise that never comes back, get none.
     pub fn wants_height(&self, every: u32) -> u64 {
         let every = every.max(1);
         let mut want = 0u64;
         for t in self.tracks.iter() {
             if let Some(o) = t.obstacle {
-                if o < 64 && (t.height.is_none() || t.age % every == 0) {
+                let due = t.height.is_none() || t.age % every == 0;
+                if o < 64 && t.state != TrackState::Tentative && due {
                     want |= 1 << o;
                 }
             }
@@ -210,6 +215,123 @@ impl<const N: usize> Tracker<N> {
         self.frame += 1;
     }
 
+    /// Track `ti` takes obstacle `oi` (alpha-beta update of its position and velocity;
+    /// confirmed after `confirm_hits`).
+    fn take(
+        &mut self,
+        ti: usize,
+        oi: usize,
+        obstacles: &[Obstacle],
+        taken: &mut Vec<bool, 256>,
+        rep: &mut TrackReport,
+    ) {
+        let p = self.params;
+        let frame = self.frame;
+        if let (Some(t), Some(o), Some(tk)) = (
+            self.tracks.get_mut(ti),
+            obstacles.get(oi),
+            taken.get_mut(oi),
+        ) {
+            *tk = true;
+            let pr = [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
+            let r = [o.centroid[0] - pr[0], o.centroid[1] - pr[1]];
+            t.position = [pr[0] + p.alpha * r[0], pr[1] + p.alpha * r[1]];
+            t.velocity = [t.velocity[0] + p.beta * r[0], t.velocity[1] + p.beta * r[1]];
+            if t.state == TrackState::Merged {
+                t.state = TrackState::Confirmed;
+                rep.unmerged += 1;
+            }
+            t.obstacle = Some(oi as u16);
+            t.hits += 1;
+            t.misses = 0;
+            t.last_seen = frame;
+            t.half = [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0];
+            if o.height.is_some() {
+                t.height = o.height;
+            }
+            if t.state == TrackState::Tentative && t.hits >= p.confirm_hits as u32 {
+                t.state = TrackState::Confirmed;
+                t.id = self.next_id;
+                self.next_id = self.next_id.wrapping_add(1).max(1);
+                rep.entered += 1;
+            }
+        }
+    }
+
+    /// Greedy association by (rank, distance, track, obstacle) over the gated pairs, found
+    /// once and sorted: the same as [`Tracker::associate_greedy`] at a fraction of its cost.
+    /// Returns `false`, having taken nothing, when there are more than [`PAIRS`] pairs.
+    fn associate_sorted(
+        &mut self,
+        obstacles: &[Obstacle],
+        taken: &mut Vec<bool, 256>,
+        rep: &mut TrackReport,
+    ) -> bool {
+        let gate = self.params.gate;
+        let mut pairs: Vec<(u8, f32, u16, u16), PAIRS> = Vec::new();
+        for (ti, t) in self.tracks.iter().enumerate() {
+            let rank = (t.state == TrackState::Tentative) as u8;
+            let pr = [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
+            for (oi, o) in obstacles.iter().enumerate() {
+                if let Some(d) = gated(gate, pr, o) {
+                    if pairs.push((rank, d, ti as u16, oi as u16)).is_err() {
+                        return false;
+                    }
+                }
+            }
+        }
+        pairs.sort_unstable_by(|a, b| {
+            a.0.cmp(&b.0)
+                .then(a.1.total_cmp(&b.1))
+                .then((a.2, a.3).cmp(&(b.2, b.3)))
+        });
+        for &(_, _, ti, oi) in pairs.iter() {
+            let (ti, oi) = (ti as usize, oi as usize);
+            let free_track = self.tracks.get(ti).is_some_and(|t| t.obstacle.is_none());
+            if free_track && !taken.get(oi).copied().unwrap_or(true) {
+                self.take(ti, oi, obstacles, taken, rep);
+            }
+        }
+        true
+    }
+
+    /// Greedy association: again and again, the gated pair of a free track and a free
+    /// obstacle with the lowest (rank, distance), first in (track, obstacle) order on ties.
+    fn associate_greedy(
+        &mut self,
+        obstacles: &[Obstacle],
+        taken: &mut Vec<bool, 256>,
+        rep: &mut TrackReport,
+    ) {
+        let gate = self.params.gate;
+        loop {
+            let mut best: Option<(u8, f32, usize, usize)> = None;
+            for (ti, t) in self.tracks.iter().enumerate() {
+                if t.obstacle.is_some() {
+                    continue;
+                }
+                let rank = (t.state == TrackState::Tentative) as u8;
+                let pr = [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
+                for (oi, o) in obstacles.iter().enumerate() {
+                    if taken.get(oi).copied().unwrap_or(true) {
+                        continue;
+                    }
+                    if let Some(d) = gated(gate, pr, o) {
+                        let better = match best {
+                            None => true,
+                            Some((br, bd, _, _)) => (rank, d) < (br, bd),
+                        };
+                        if better {
+                            best = Some((rank, d, ti, oi));
+                        }
+                    }
+                }
+            }
+            let Some((_, _, ti, oi)) = best else { break };
+            self.take(ti, oi, obstacles, taken, rep);
+        }
+    }
+
     /// One frame: associates `obstacles` with the tracks following the rules of the module
     /// documentation. Obstacles past index `u16::MAX` are ignored.
     pub fn update(&mut self, obstacles: &[Obstacle]) -> TrackReport {
@@ -230,59 +352,8 @@ impl<const N: usize> Tracker<N> {
         }
         let before = self.tracks.clone();
         // Association: greedy by (rank, distance).
-        loop {
-            let mut best: Option<(u8, f32, usize, usize)> = None;
-            for (ti, t) in self.tracks.iter().enumerate() {
-                if t.obstacle.is_some() {
-                    continue;
-                }
-                let rank = (t.state == TrackState::Tentative) as u8;
-                let pr = pred(t);
-                for (oi, o) in obstacles.iter().enumerate() {
-                    if taken.get(oi).copied().unwrap_or(true) {
-                        continue;
-                    }
-                    if let Some(d) = gated(p.gate, pr, o) {
-                        let better = match best {
-                            None => true,
-                            Some((br, bd, _, _)) => (rank, d) < (br, bd),
-                        };
-                        if better {
-                            best = Some((rank, d, ti, oi));
-                        }
-                    }
-                }
-            }
-            let Some((_, _, ti, oi)) = best else { break };
-            if let (Some(t), Some(o), Some(tk)) = (
-                self.tracks.get_mut(ti),
-                obstacles.get(oi),
-                taken.get_mut(oi),
-            ) {
-                *tk = true;
-                let pr = pred(t);
-                let r = [o.centroid[0] - pr[0], o.centroid[1] - pr[1]];
-                t.position = [pr[0] + p.alpha * r[0], pr[1] + p.alpha * r[1]];
-                t.velocity = [t.velocity[0] + p.beta * r[0], t.velocity[1] + p.beta * r[1]];
-                if t.state == TrackState::Merged {
-                    t.state = TrackState::Confirmed;
-                    rep.unmerged += 1;
-                }
-                t.obstacle = Some(oi as u16);
-                t.hits += 1;
-                t.misses = 0;
-                t.last_seen = frame;
-                t.half = [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0];
-                if o.height.is_some() {
-                    t.height = o.height;
-                }
-                if t.state == TrackState::Tentative && t.hits >= p.confirm_hits as u32 {
-                    t.state = TrackState::Confirmed;
-                    t.id = self.next_id;
-                    self.next_id = self.next_id.wrapping_add(1).max(1);
-                    rep.entered += 1;
-                }
-            }
+        if !self.associate_sorted(obstacles, &mut taken, &mut rep) {
+            self.associate_greedy(obstacles, &mut taken, &mut rep);
         }
         // Unmatched tracks: merged into a blob another track took, or coasting.
         let mut blobs: Vec<u16, N> = Vec::new();
@@ -463,8 +534,13 @@ mod tests {
     fn heights_are_asked_for_when_missing_then_every_few_frames() {
         let mut tr = Tracker::<8>::new(params());
         let (a, b) = (obs(0.0, 0.0, 200.0), obs(3000.0, 0.0, 200.0));
+        // Tentative tracks are not asked for.
+        for _ in 1..params().confirm_hits {
+            tr.update(&[a, b]);
+            assert_eq!(tr.wants_height(4), 0);
+        }
         tr.update(&[a, b]);
-        // New tracks have no height: both obstacles are asked for.
+        // Confirmed tracks with no height: both obstacles are asked for.
         assert_eq!(tr.wants_height(4), 0b11);
         tr.set_height(1, Some(800.0));
         tr.set_height(0, None);
@@ -483,6 +559,48 @@ mod tests {
         // Tracks that took no obstacle in the last frame are not asked for.
         tr.coast();
         assert_eq!(tr.wants_height(1), 0);
+    }
+
+    #[test]
+    fn sorted_association_equals_greedy() {
+        // Crowded random scenes, tracks and obstacles close enough to gate many pairs.
+        let mut s = 7u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s % 1000) as f32
+        };
+        let mut a = Tracker::<32>::new(params());
+        for _ in 0..40 {
+            let n = (rnd() as usize) % 20;
+            let obstacles: heapless::Vec<Obstacle, 32> = (0..n)
+                .map(|_| obs(rnd() * 2.0, rnd() * 2.0, 50.0 + rnd() / 10.0))
+                .collect();
+            a.update(&obstacles);
+            // One more frame both ways, from the same state.
+            let mut b = a.clone();
+            let mut c = a.clone();
+            for t in b.tracks.iter_mut().chain(c.tracks.iter_mut()) {
+                t.obstacle = None;
+            }
+            let (mut tb, mut tc) = (heapless::Vec::<bool, 256>::new(), heapless::Vec::new());
+            for _ in 0..n {
+                let _ = tb.push(false);
+                let _ = tc.push(false);
+            }
+            let (mut rb, mut rc) = (TrackReport::default(), TrackReport::default());
+            assert!(b.associate_sorted(&obstacles, &mut tb, &mut rb));
+            c.associate_greedy(&obstacles, &mut tc, &mut rc);
+            assert_eq!(tb, tc);
+            assert_eq!(rb, rc);
+            for (x, y) in b.tracks.iter().zip(&c.tracks) {
+                assert_eq!(
+                    (x.id, x.obstacle, x.position),
+                    (y.id, y.obstacle, y.position)
+                );
+            }
+        }
     }
 
     #[test]
