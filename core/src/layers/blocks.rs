@@ -261,11 +261,14 @@ impl Blocks {
     fn reduce_band(&self, band: &[u8], line: &mut [u8]) {
         let cols = self.cols as usize;
         let f = self.rule.factor as usize;
-        let mut done = 0;
         #[cfg(target_arch = "x86_64")]
-        if f == 4 && band.len() == 4 * cols {
-            done = self.reduce_band4_sse2(band, line);
-        }
+        let done = if f == 4 && band.len() == 4 * cols {
+            self.reduce_band4_sse2(band, line)
+        } else {
+            0
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let done = 0;
         for (bc, d) in line.iter_mut().enumerate().skip(done) {
             let (c0, c1) = (bc * f, ((bc + 1) * f).min(cols));
             let (mut occ, mut free) = (0u32, 0u32);
