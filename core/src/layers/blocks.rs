@@ -7,14 +7,17 @@
 //! one pixel per cell the kernel's map also carries the speckle of single pixels (one camera's
 //! noise decides a cell only that camera sees), and every speckle is a cell the filter, the
 //! static layer and the obstacle search must handle in every frame. A block merges those
-//! cells by a share rule, the occupancy analogue of a majority vote:
+//! cells by a share rule:
 //!
 //! - **occupied** when at least one kernel cell of the block is occupied and the occupied
 //!   ones are at least `occupied_percent` % of the block's viewed cells (free or occupied);
 //! - **free** otherwise, when at least one kernel cell of the block is free;
 //! - **unknown** when no kernel cell of the block is viewed.
 //!
-//! With `factor` 1 the layer map is the kernel's map. Blocks at the right and bottom edges
+//! At 100 % ([`BlockRule::for_cell_size`]) this is the paper's rule (eq. 5) for the block as
+//! one cell: free when a pixel viewing any part of it sees the floor, occupied only when every
+//! viewed cell is; a speckle among free cells leaves its block free. Lower shares call a block
+//! occupied when part of it is. With `factor` 1 the layer map is the kernel's map. Blocks at the right and bottom edges
 //! may be short; they count the cells they have. [`Blocks::reduce`] is exact for any factor
 //! (tested against a cell-by-cell reference); factor 4 on x86-64 takes 16 cells a row at a
 //! time.
@@ -71,12 +74,14 @@ impl BlockRule {
     /// The layer map is the kernel's map.
     pub const IDENTITY: BlockRule = BlockRule {
         factor: 1,
-        occupied_percent: 50,
+        occupied_percent: 100,
     };
 
     /// The block side that makes layer cells about `layer_cell` world units wide over kernel
-    /// cells of `cell`, at least 1 and at most [`MAX_FACTOR`]; half of the viewed cells must
-    /// be occupied.
+    /// cells of `cell`, at least 1 and at most [`MAX_FACTOR`], with the paper's rule for the
+    /// block (`occupied_percent` 100): free when one of its cells is free, that is when one
+    /// pixel viewing the block sees the floor (eq. 5), occupied only when all its viewed cells
+    /// are.
     pub fn for_cell_size(cell: f64, layer_cell: f64) -> BlockRule {
         let f = if cell > 0.0 && layer_cell > cell {
             libm::round(layer_cell / cell)
@@ -85,7 +90,7 @@ impl BlockRule {
         };
         BlockRule {
             factor: f.clamp(1.0, MAX_FACTOR as f64) as u8,
-            occupied_percent: 50,
+            occupied_percent: 100,
         }
     }
 
