@@ -25,7 +25,7 @@ use freespace_core::layers::active::ActiveUpdate;
 use freespace_core::layers::background::{
     self, AdaptiveBackground, BackgroundEvent, BackgroundParams,
 };
-use freespace_core::layers::blocks::{BlockRule, Blocks};
+use freespace_core::layers::blocks::{BlockRule, Blocks, Square};
 use freespace_core::layers::filter::{FilterParams, TemporalFilter};
 use freespace_core::layers::height::{self, Images, Plane};
 use freespace_core::layers::obstacles::{Obstacle, ObstacleSet};
@@ -212,7 +212,7 @@ pub struct Pipeline<'a> {
     filter: TemporalFilter<Vec<i8>>,
     update: ActiveUpdate<Vec<u64>>,
     /// Per obstacle of [`MAX_HEIGHTS`]: the footprint cells sampled for its height.
-    samples: Vec<Vec<usize>>,
+    samples: Vec<Vec<Square>>,
     /// The static layer.
     pub statics: StaticLayer<Vec<u16>>,
     obstacles: Box<ObstacleSet<MAX_RUNS, MAX_OBSTACLES>>,
@@ -482,10 +482,10 @@ impl<'a> Pipeline<'a> {
 struct Footprints<'s> {
     /// Layer columns.
     cols: usize,
-    /// Layer cells to kernel cells (a sample is the kernel cell at a layer cell's centre).
+    /// Layer cells to kernel cells (a sample is a layer cell's block of kernel cells).
     blocks: &'s Blocks,
     per: usize,
-    samples: &'s mut [Vec<usize>],
+    samples: &'s mut [Vec<Square>],
 }
 
 /// Heights of the obstacles of `want` (bit `i` for obstacle `i`; at most [`MAX_HEIGHTS`],
@@ -534,7 +534,7 @@ fn heights(
             (skip..len)
                 .step_by(st)
                 .take(room)
-                .filter_map(|j| f.blocks.centre_of(base + j)),
+                .filter_map(|j| f.blocks.square_of(base + j)),
         );
         *c0 += len;
     }
@@ -1643,6 +1643,48 @@ mod tests {
             "the ramp matters without adaptation"
         );
         assert_lighting(&fig);
+    }
+
+    /// The layers of a finer kernel map are the coarser site's: 2 x 2 blocks of 25 mm kernel
+    /// cells, merged by the paper's rule, equal the 50 mm site's kernel map frame by frame (the
+    /// pixels of a block are those of its cells), and so do the active and static layers. So
+    /// the accuracy figures of the 50 mm site hold for the layers of a finer map.
+    #[test]
+    fn blocks_of_a_finer_map_are_the_coarser_map() {
+        let dir = tempfile::tempdir().unwrap();
+        let (fd, cd) = (dir.path().join("fine"), dir.path().join("coarse"));
+        std::fs::create_dir_all(&fd).unwrap();
+        std::fs::create_dir_all(&cd).unwrap();
+        let fine = Rig::new(320, 320, 1, &fd).unwrap();
+        let coarse = Rig::new(320, 160, 1, &cd).unwrap();
+        assert_eq!(fine.backgrounds, coarse.backgrounds);
+        let (lf, lc) = (
+            plane_luts(&fine.site, true).unwrap(),
+            plane_luts(&coarse.site, true).unwrap(),
+        );
+        let opts = PipelineOptions::default();
+        let mut pf = Pipeline::new(&fine.site, &lf, &fine.backgrounds, opts).unwrap();
+        let mut pc = Pipeline::new(&coarse.site, &lc, &coarse.backgrounds, opts).unwrap();
+        assert_eq!(pf.kernel_grid.cell_size, 25.0);
+        assert_eq!(pf.grid, pc.grid);
+        let (mut occupied, mut with_height) = (0, 0);
+        for f in (0..60).step_by(3) {
+            let live = fine.render(&scene_at(&fine.scene, f, true), f, 1.0);
+            pf.step(&refs(&live)).unwrap();
+            pc.step(&refs(&live)).unwrap();
+            assert_eq!(pf.cells, pc.raw, "frame {f}");
+            assert_eq!(pf.active, pc.active, "frame {f}");
+            assert_eq!(pf.obstacles().len(), pc.obstacles().len(), "frame {f}");
+            occupied += pc.raw.count(Cell::Occupied);
+            // Heights judge a block's plane cells over the pixels of all of them.
+            let heights = |p: &Pipeline<'_>| -> Vec<(u32, Option<f32>)> {
+                p.confirmed().map(|t| (t.id, t.height)).collect()
+            };
+            assert_eq!(heights(&pf), heights(&pc), "frame {f}");
+            with_height += heights(&pc).iter().filter(|t| t.1.is_some()).count();
+        }
+        assert!(occupied > 0, "the frames have obstacles");
+        assert!(with_height > 0, "the tracks have heights");
     }
 
     #[test]

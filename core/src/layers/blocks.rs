@@ -140,6 +140,19 @@ impl Default for BlockRule {
     }
 }
 
+/// A square of `side x side` kernel cells from cell `(col, row)`: the cells of one layer cell
+/// ([`Blocks::square_of`]), judged as one cell by [`super::height::plane_square_occupied`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Square {
+    /// Column of its first cell.
+    pub col: u32,
+    /// Row of its first cell.
+    pub row: u32,
+    /// Cells along each side.
+    pub side: u32,
+}
+
 /// A reduction from kernel maps of one size to layer maps by one [`BlockRule`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -191,18 +204,19 @@ impl Blocks {
         Some((index / cols / f) * lc as usize + (index % cols) / f)
     }
 
-    /// The kernel cell at the centre of layer cell `block` (its lower-right middle for even
-    /// factors, inside the map for short edge blocks); `None` outside.
-    pub fn centre_of(&self, block: usize) -> Option<usize> {
+    /// The kernel cells of layer cell `block`, as a square (clipped at the map's edges by
+    /// its users); `None` outside.
+    pub fn square_of(&self, block: usize) -> Option<Square> {
         let (lc, lr) = self.shape();
         if lc == 0 || block >= lc as usize * lr as usize {
             return None;
         }
-        let f = self.rule.factor as usize;
-        let (bc, br) = (block % lc as usize, block / lc as usize);
-        let c = (bc * f + f / 2).min(self.cols as usize - 1);
-        let r = (br * f + f / 2).min(self.rows as usize - 1);
-        Some(r * self.cols as usize + c)
+        let f = self.rule.factor as u32;
+        Some(Square {
+            col: (block % lc as usize) as u32 * f,
+            row: (block / lc as usize) as u32 * f,
+            side: f,
+        })
     }
 
     fn check_maps<A: AsRef<[u8]> + AsMut<[u8]>, B: AsRef<[u8]> + AsMut<[u8]>>(
@@ -472,10 +486,10 @@ mod tests {
         assert_eq!(b.block_of(9), Some(2));
         assert_eq!(b.block_of(4 * 10 + 5), Some(4));
         assert_eq!(b.block_of(60), None);
-        assert_eq!(b.centre_of(0), Some(2 * 10 + 2));
-        // The short corner block's centre stays inside the map.
-        assert_eq!(b.centre_of(5), Some(5 * 10 + 9));
-        assert_eq!(b.centre_of(6), None);
+        let sq = |col, row| Some(Square { col, row, side: 4 });
+        assert_eq!(b.square_of(0), sq(0, 0));
+        assert_eq!(b.square_of(5), sq(8, 4));
+        assert_eq!(b.square_of(6), None);
         let g = Grid {
             origin_x: -1.0,
             origin_y: 2.0,

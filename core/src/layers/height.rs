@@ -17,6 +17,7 @@
 //! cells are occupied, plus half a plane spacing (the box ends somewhere between that plane
 //! and the next).
 
+use super::blocks::Square;
 use crate::luts::Lut;
 
 /// One horizontal plane: its height and its LUT (same cameras and map grid as the floor's).
@@ -130,13 +131,55 @@ pub fn plane_cell_occupied(lut: &Lut<'_>, images: &Images<'_>, cell: usize) -> O
     any.then_some(true)
 }
 
-/// The height of an obstacle whose footprint is `cells` (linear indices of the floor map),
-/// from `planes` (checked with [`check`]): see the module documentation. `None` when the
-/// footprint is empty.
+/// [`plane_cell_occupied`] for a square of cells as one cell, by the same rule over the
+/// pixels of all of them: `None` when fewer than two cameras have a pixel on it, `Some(false)`
+/// when one of those pixels sees the floor, `Some(true)` when all differ. A side of 1 is
+/// [`plane_cell_occupied`].
+pub fn plane_square_occupied(lut: &Lut<'_>, images: &Images<'_>, sq: Square) -> Option<bool> {
+    let cols = lut.cols() as usize;
+    if sq.side <= 1 {
+        return plane_cell_occupied(lut, images, sq.row as usize * cols + sq.col as usize);
+    }
+    let sentinel = lut.pixel_sentinel();
+    let coverage = lut.coverage();
+    let mut cameras = 0u64;
+    let rows = sq.row..(sq.row.saturating_add(sq.side)).min(lut.rows());
+    let cs = sq.col as usize..(sq.col.saturating_add(sq.side)).min(lut.cols()) as usize;
+    for r in rows {
+        for cell in cs.clone().map(|c| r as usize * cols + c) {
+            if coverage.get(cell).is_none_or(|&n| n == 0) {
+                continue;
+            }
+            let Some(slots) = lut.map_slots(cell) else {
+                continue;
+            };
+            for p in slots.iter().take_while(|&p| p != sentinel) {
+                let Some((c, off)) = lut.locate_pixel(p) else {
+                    continue;
+                };
+                let (Some(l), Some(b)) = (
+                    images.live.get(c).and_then(|l| l.get(off)),
+                    images.background.get(c).and_then(|b| b.get(off)),
+                ) else {
+                    continue;
+                };
+                if l.abs_diff(*b) <= images.tau.get(c).copied().unwrap_or(0) {
+                    return Some(false);
+                }
+                cameras |= 1u64.checked_shl(c as u32).unwrap_or(0);
+            }
+        }
+    }
+    (cameras.count_ones() >= 2).then_some(true)
+}
+
+/// The height of an obstacle whose footprint is `cells` (squares of kernel cells, one per
+/// layer cell, [`super::blocks::Blocks::square_of`]; side 1 for single cells), from `planes` (checked with [`check`]): see the module
+/// documentation. `None` when the footprint is empty.
 pub fn estimate(
     planes: &[Plane<'_>],
     images: &Images<'_>,
-    cells: impl Iterator<Item = usize> + Clone,
+    cells: impl Iterator<Item = Square> + Clone,
 ) -> Option<f32> {
     cells.clone().next()?;
     let total = cells.clone().count() as i64;
@@ -147,7 +190,7 @@ pub fn estimate(
         let mut left = total;
         for c in cells.clone() {
             left -= 1;
-            if let Some(o) = plane_cell_occupied(p.lut, images, c) {
+            if let Some(o) = plane_square_occupied(p.lut, images, c) {
                 seen += 1;
                 occ += o as i64;
             }
