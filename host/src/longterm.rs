@@ -127,8 +127,8 @@ impl Default for PipelineOptions {
             release_frames: (5.0 * FPS) as u16,
             layer_cell: 50.0,
             min_area: 10_000.0,
-            height_samples: 16,
-            height_every: 4,
+            height_samples: 8,
+            height_every: 8,
         }
     }
 }
@@ -1400,14 +1400,26 @@ pub fn cost_text(c: &Cost, k: &Cost) -> String {
         c.stages.kernel * 1e3,
         if p <= 20.0 { "ok" } else { "MISSED" }
     );
-    for (name, t) in StepTime::STAGES.iter().zip(c.stages.stages()) {
+    for ((name, t), m) in StepTime::STAGES
+        .iter()
+        .zip(c.stages.stages())
+        .zip(c.means.stages())
+    {
         let _ = writeln!(
             s,
-            "  {name}: {:.3} ms = {:.1}% of the kernel",
+            "  {name}: {:.3} ms = {:.1}% of the kernel (mean {:.3} ms)",
             t * 1e3,
-            100.0 * t / c.stages.kernel
+            100.0 * t / c.stages.kernel,
+            m * 1e3
         );
     }
+    let _ = writeln!(
+        s,
+        "  means over the frames: layers {:.3} ms vs kernel {:.3} ms = {:.1}%",
+        c.layers_mean * 1e3,
+        c.means.kernel * 1e3,
+        100.0 * c.layers_mean / c.means.kernel
+    );
     let _ = writeln!(
         s,
         "  for comparison, layers at the kernel's {} mm cells: {:.3} ms vs kernel {:.3} ms = {:.1}%",
@@ -1441,6 +1453,10 @@ pub struct Cost {
     pub stages: StepTime,
     /// Median time of all layer stages together, per frame.
     pub layers: f64,
+    /// Mean time of all layer stages together, per frame (heights run in some frames only).
+    pub layers_mean: f64,
+    /// Mean time of each stage (the kernel's included).
+    pub means: StepTime,
     /// Side of the layer cells, mm.
     pub layer_cell_mm: f64,
 }
@@ -1472,6 +1488,8 @@ pub fn cost(seed: u64, opts: PipelineOptions) -> Result<Cost> {
             }
         }
     }
+    let mean =
+        |f: &dyn Fn(&StepTime) -> f64| times.iter().map(f).sum::<f64>() / times.len().max(1) as f64;
     let median = |f: &dyn Fn(&StepTime) -> f64| {
         let mut v: Vec<f64> = times.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
@@ -1488,6 +1506,16 @@ pub fn cost(seed: u64, opts: PipelineOptions) -> Result<Cost> {
             tracking: median(&|t| t.tracking),
         },
         layers: median(&|t| t.layers()),
+        layers_mean: mean(&|t| t.layers()),
+        means: StepTime {
+            background: mean(&|t| t.background),
+            kernel: mean(&|t| t.kernel),
+            blocks: mean(&|t| t.blocks),
+            active: mean(&|t| t.active),
+            obstacles: mean(&|t| t.obstacles),
+            heights: mean(&|t| t.heights),
+            tracking: mean(&|t| t.tracking),
+        },
         layer_cell_mm: p.grid.cell_size,
     })
 }

@@ -8,8 +8,9 @@
 //!   the background (eq. 4, `|live - background| <= tau`) is blended in,
 //!   `b += (live - b) / 2^rate_shift`, in 8.8 fixed point so slow drifts are not rounded
 //!   away. Pixels that differ (objects) are left alone, so objects are not learned. To keep
-//!   the cost a fraction of the kernel's, one row in `period` is updated per frame (rows
-//!   `r` with `r % period == frame % period`).
+//!   the cost a fraction of the kernel's, one band of [`BAND`] rows in `period` is updated per
+//!   frame (rows `r` with `(r / BAND) % period == frame % period`): every row once in
+//!   `period` frames, in stretches of memory the cache fetches ahead.
 //!   At rate 1 (`rate_shift` 0, the default) the blend is a copy and needs no fraction: give
 //!   empty accumulator storage and only the `u8` image is kept, a byte per pixel less to
 //!   read and write.
@@ -23,6 +24,9 @@
 //!   the rescaled background at rate 1/2.
 //! - **Absorbing objects** ([`AdaptiveBackground::absorb`]): only when the user asks, pixels
 //!   chosen by the caller (those viewing static cells) take the live value.
+
+/// Rows are adapted in bands of this many consecutive rows, one band in `period` per frame.
+pub const BAND: usize = 8;
 
 /// The median brightness ratio of a re-learning frame is taken over every `RATIO_STEP`-th
 /// pixel: a global change moves all of them alike.
@@ -66,7 +70,7 @@ impl core::error::Error for BackgroundError {}
 pub struct BackgroundParams {
     /// Blend rate `1 / 2^rate_shift` per update of a row.
     pub rate_shift: u8,
-    /// One row in `period` is updated per frame.
+    /// One band of [`BAND`] rows in `period` is updated per frame.
     pub period: u8,
     /// Share of differing pixels (percent) in a frame's updated rows that means a sudden
     /// global change.
@@ -86,9 +90,9 @@ impl BackgroundParams {
 }
 
 impl Default for BackgroundParams {
-    /// Every 32nd row per frame at rate 1 (a pixel that agrees with the background takes the
+    /// One band in 32 per frame at rate 1 (a pixel that agrees with the background takes the
     /// live value, no accumulator needed): a time constant of 32 frames (3.2 s at 10 frames
-    /// a second), the same as every 16th row at rate 1/2 at half the cost per frame; switch
+    /// a second), the same as one band in 16 at rate 1/2 at half the cost per frame; switch
     /// at 60% of pixels differing, 10 frames of re-learning.
     fn default() -> Self {
         BackgroundParams {
@@ -210,9 +214,11 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
         let first = frame as usize % period;
         let acc = self.acc.as_mut();
         let img = self.image.as_mut();
-        let mut row = first;
-        while row * w < n {
-            let (a, b) = (row * w, (row * w + w).min(n));
+        // Bands `first`, `first + period`, ... of BAND rows each: one stretch of memory per
+        // band, which the cache fetches ahead.
+        let mut start = first * BAND;
+        while start * w < n {
+            let (a, b) = (start * w, ((start + BAND) * w).min(n));
             if let (Some(acc), Some(img), Some(live)) =
                 (acc.get_mut(a..b), img.get_mut(a..b), live.get(a..b))
             {
@@ -222,7 +228,7 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
                 sampled += live.len();
                 differ += blend_image(img, live, tau, p.rate_shift);
             }
-            row += period;
+            start += period * BAND;
         }
         if differ * 100 > p.switch_percent as usize * sampled.max(1) {
             self.relearn_left = p.relearn_frames;
@@ -520,6 +526,30 @@ mod tests {
                 got: 0
             }
         );
+    }
+
+    #[test]
+    fn every_row_once_a_period_in_bands() {
+        let (w, h) = (3u32, 5 * BAND as u32 + 3);
+        let n = (w * h) as usize;
+        let p = BackgroundParams {
+            period: 4,
+            ..BackgroundParams::default()
+        };
+        let mut b = bg(&vec![100; n], w, p);
+        let mut updates = vec![0u32; h as usize];
+        for f in 0..8u8 {
+            let before = b.image().to_vec();
+            b.update(&vec![101 + f; n], 25).unwrap();
+            for (r, u) in updates.iter_mut().enumerate() {
+                let row = r * w as usize..(r + 1) * w as usize;
+                if b.image()[row.clone()] != before[row] {
+                    *u += 1;
+                    assert_eq!((r / BAND) % 4, f as usize % 4, "row {r} in frame {f}");
+                }
+            }
+        }
+        assert!(updates.iter().all(|&u| u == 2), "{updates:?}");
     }
 
     #[test]
