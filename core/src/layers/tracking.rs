@@ -106,6 +106,9 @@ pub struct Track {
     pub half: [f32; 2],
     /// Height of the last obstacle it took that had one.
     pub height: Option<f32>,
+    /// [`Track::half`] when [`Track::height`] was set: a footprint that changed since asks for
+    /// a new height ([`Tracker::wants_height`]).
+    pub height_half: [f32; 2],
 }
 
 /// What one update did.
@@ -177,20 +180,27 @@ impl<const N: usize> Tracker<N> {
         for t in self.tracks.iter_mut() {
             if t.obstacle == Some(obstacle) {
                 t.height = height;
+                t.height_half = t.half;
             }
         }
     }
 
     /// The obstacles of the last update whose confirmed tracks want a height now, as bit `i`
-    /// for obstacle `i < 64`: a track without a height yet at once, every other one every
-    /// `every` frames of its age (heights change slowly; the estimate is the costly part).
-    /// Tentative tracks, mostly noise that never comes back, get none.
+    /// for obstacle `i < 64`: a track without a height yet, or whose footprint grew or shrank
+    /// by more than a quarter along an axis since its height was set (it came out of a blob,
+    /// or was half hidden), at once; every other one every `every` frames of its age (heights
+    /// change slowly; the estimate is the costly part). Tentative tracks, mostly noise that
+    /// never comes back, get none.
     pub fn wants_height(&self, every: u32) -> u64 {
         let every = every.max(1);
         let mut want = 0u64;
         for t in self.tracks.iter() {
             if let Some(o) = t.obstacle {
-                let due = t.height.is_none() || t.age % every == 0;
+                let changed = (0..2).any(|a| {
+                    let (now, then) = (t.half[a], t.height_half[a]);
+                    4.0 * libm::fabsf(now - then) > then.max(1.0)
+                });
+                let due = t.height.is_none() || changed || t.age % every == 0;
                 if o < 64 && t.state != TrackState::Tentative && due {
                     want |= 1 << o;
                 }
@@ -248,6 +258,7 @@ impl<const N: usize> Tracker<N> {
             t.half = [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0];
             if o.height.is_some() {
                 t.height = o.height;
+                t.height_half = t.half;
             }
             if t.state == TrackState::Tentative && t.hits >= p.confirm_hits as u32 {
                 t.state = TrackState::Confirmed;
@@ -458,6 +469,7 @@ impl<const N: usize> Tracker<N> {
                 obstacle: Some(oi as u16),
                 half: [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0],
                 height: o.height,
+                height_half: [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0],
             };
             if self.tracks.push(t).is_err() {
                 rep.overflow += 1;
@@ -556,6 +568,14 @@ mod tests {
         assert_eq!(asked, [8, 2]);
         let t = tr.tracks().iter().find(|t| t.obstacle == Some(1)).unwrap();
         assert_eq!(t.height, Some(800.0));
+        // A footprint that grew by more than a quarter (out of a blob) asks at once.
+        tr.update(&[a, b]);
+        assert_eq!(tr.wants_height(1000) & 0b10, 0);
+        tr.update(&[a, obs(3000.0, 0.0, 260.0)]);
+        assert_eq!(tr.wants_height(1000) & 0b10, 0b10);
+        tr.set_height(1, Some(900.0));
+        tr.update(&[a, obs(3000.0, 0.0, 260.0)]);
+        assert_eq!(tr.wants_height(1000) & 0b10, 0);
         // Tracks that took no obstacle in the last frame are not asked for.
         tr.coast();
         assert_eq!(tr.wants_height(1), 0);
