@@ -25,7 +25,8 @@
 //! - **Absorbing objects** ([`AdaptiveBackground::absorb`]): only when the user asks, pixels
 //!   chosen by the caller (those viewing static cells) take the live value.
 
-/// Rows are adapted in bands of this many consecutive rows, one band in `period` per frame.
+/// Rows are adapted in bands of this many consecutive rows (fewer in images of fewer than
+/// `period * BAND` rows), one band in `period` per frame.
 pub const BAND: usize = 8;
 
 /// The median brightness ratio of a re-learning frame is taken over every `RATIO_STEP`-th
@@ -214,11 +215,14 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
         let first = frame as usize % period;
         let acc = self.acc.as_mut();
         let img = self.image.as_mut();
-        // Bands `first`, `first + period`, ... of BAND rows each: one stretch of memory per
-        // band, which the cache fetches ahead.
-        let mut start = first * BAND;
+        // Bands `first`, `first + period`, ... of `band` rows each: one stretch of memory per
+        // band, which the cache fetches ahead. Bands are narrower than BAND when the image has
+        // fewer than `period * BAND` rows, so that every frame has one (a switch is seen in
+        // the frame it happens).
+        let band = (n.div_ceil(w) / period).clamp(1, BAND);
+        let mut start = first * band;
         while start * w < n {
-            let (a, b) = (start * w, ((start + BAND) * w).min(n));
+            let (a, b) = (start * w, ((start + band) * w).min(n));
             if let (Some(acc), Some(img), Some(live)) =
                 (acc.get_mut(a..b), img.get_mut(a..b), live.get(a..b))
             {
@@ -228,7 +232,7 @@ impl<A: AsRef<[u16]> + AsMut<[u16]>, B: AsRef<[u8]> + AsMut<[u8]>> AdaptiveBackg
                 sampled += live.len();
                 differ += blend_image(img, live, tau, p.rate_shift);
             }
-            start += period * BAND;
+            start += period * band;
         }
         if differ * 100 > p.switch_percent as usize * sampled.max(1) {
             self.relearn_left = p.relearn_frames;
@@ -550,6 +554,24 @@ mod tests {
             }
         }
         assert!(updates.iter().all(|&u| u == 2), "{updates:?}");
+    }
+
+    #[test]
+    fn a_switch_is_seen_in_its_frame_whatever_the_phase() {
+        // 240 rows at the default period of 32: bands of 7 rows, one or more every frame.
+        let (w, h) = (4u32, 240u32);
+        let n = (w * h) as usize;
+        for phase in 0..BackgroundParams::default().period as usize {
+            let mut b = bg(&vec![100; n], w, BackgroundParams::default());
+            for _ in 0..phase {
+                b.update(&vec![100; n], 25).unwrap();
+            }
+            assert_eq!(
+                b.update(&vec![40; n], 25).unwrap(),
+                BackgroundEvent::Switched,
+                "phase {phase}"
+            );
+        }
     }
 
     #[test]
