@@ -184,6 +184,21 @@ impl StepTime {
         ]
     }
 
+    /// Each stage of `times` (the kernel's included), reduced by `reduce` over that stage's
+    /// values.
+    fn each(times: &[StepTime], reduce: impl Fn(Vec<f64>) -> f64) -> StepTime {
+        let stage = |f: fn(&StepTime) -> f64| reduce(times.iter().map(f).collect());
+        StepTime {
+            background: stage(|t| t.background),
+            kernel: stage(|t| t.kernel),
+            blocks: stage(|t| t.blocks),
+            active: stage(|t| t.active),
+            obstacles: stage(|t| t.obstacles),
+            heights: stage(|t| t.heights),
+            tracking: stage(|t| t.tracking),
+        }
+    }
+
     /// Everything of issue 7: the sum of the layer stages.
     pub fn layers(&self) -> f64 {
         self.stages().iter().sum()
@@ -1488,34 +1503,17 @@ pub fn cost(seed: u64, opts: PipelineOptions) -> Result<Cost> {
             }
         }
     }
-    let mean =
-        |f: &dyn Fn(&StepTime) -> f64| times.iter().map(f).sum::<f64>() / times.len().max(1) as f64;
-    let median = |f: &dyn Fn(&StepTime) -> f64| {
-        let mut v: Vec<f64> = times.iter().map(f).collect();
+    let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
     };
+    let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let layers = || times.iter().map(StepTime::layers).collect::<Vec<f64>>();
     Ok(Cost {
-        stages: StepTime {
-            background: median(&|t| t.background),
-            kernel: median(&|t| t.kernel),
-            blocks: median(&|t| t.blocks),
-            active: median(&|t| t.active),
-            obstacles: median(&|t| t.obstacles),
-            heights: median(&|t| t.heights),
-            tracking: median(&|t| t.tracking),
-        },
-        layers: median(&|t| t.layers()),
-        layers_mean: mean(&|t| t.layers()),
-        means: StepTime {
-            background: mean(&|t| t.background),
-            kernel: mean(&|t| t.kernel),
-            blocks: mean(&|t| t.blocks),
-            active: mean(&|t| t.active),
-            obstacles: mean(&|t| t.obstacles),
-            heights: mean(&|t| t.heights),
-            tracking: mean(&|t| t.tracking),
-        },
+        stages: StepTime::each(&times, median),
+        layers: median(layers()),
+        layers_mean: mean(layers()),
+        means: StepTime::each(&times, mean),
         layer_cell_mm: p.grid.cell_size,
     })
 }

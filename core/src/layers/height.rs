@@ -115,20 +115,20 @@ pub fn plane_cell_occupied(lut: &Lut<'_>, images: &Images<'_>, cell: usize) -> O
     let mut any = false;
     for p in slots.iter().take_while(|&p| p != sentinel) {
         any = true;
-        let Some((c, off)) = lut.locate_pixel(p) else {
-            continue;
-        };
-        let (Some(l), Some(b)) = (
-            images.live.get(c).and_then(|l| l.get(off)),
-            images.background.get(c).and_then(|b| b.get(off)),
-        ) else {
-            continue;
-        };
-        if l.abs_diff(*b) <= images.tau.get(c).copied().unwrap_or(0) {
+        if let Some((_, true)) = sees_floor(lut, images, p) {
             return Some(false);
         }
     }
     any.then_some(true)
+}
+
+/// Pixel `p` of `lut` (a global pixel id): its camera and whether it sees the background,
+/// `|live - background| <= tau` (eq. 4); `None` when it is outside the LUT or the images.
+fn sees_floor(lut: &Lut<'_>, images: &Images<'_>, p: u32) -> Option<(usize, bool)> {
+    let (c, off) = lut.locate_pixel(p)?;
+    let l = images.live.get(c)?.get(off)?;
+    let b = images.background.get(c)?.get(off)?;
+    Some((c, l.abs_diff(*b) <= images.tau.get(c).copied().unwrap_or(0)))
 }
 
 /// [`plane_cell_occupied`] for a square of cells as one cell, by the same rule over the
@@ -154,19 +154,11 @@ pub fn plane_square_occupied(lut: &Lut<'_>, images: &Images<'_>, sq: Square) -> 
                 continue;
             };
             for p in slots.iter().take_while(|&p| p != sentinel) {
-                let Some((c, off)) = lut.locate_pixel(p) else {
-                    continue;
-                };
-                let (Some(l), Some(b)) = (
-                    images.live.get(c).and_then(|l| l.get(off)),
-                    images.background.get(c).and_then(|b| b.get(off)),
-                ) else {
-                    continue;
-                };
-                if l.abs_diff(*b) <= images.tau.get(c).copied().unwrap_or(0) {
-                    return Some(false);
+                match sees_floor(lut, images, p) {
+                    Some((_, true)) => return Some(false),
+                    Some((c, false)) => cameras |= 1u64.checked_shl(c as u32).unwrap_or(0),
+                    None => {}
                 }
-                cameras |= 1u64.checked_shl(c as u32).unwrap_or(0);
             }
         }
     }
