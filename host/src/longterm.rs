@@ -3,12 +3,12 @@
 //!
 //! [`Pipeline`] runs one frame through the layers of [`freespace_core::layers`] in the order
 //! documented there (kernel, adaptive backgrounds, blocks of kernel cells, temporal filter,
-//! static layer, obstacles, tracking, heights from plane LUTs). [`plane_luts`] builds the site's LUT file with the
-//! floor and the horizontal planes of [`PLANES`] (one file, [`freespace_luts::LutStack`]). The
-//! scenarios of [`evaluate`] extend the demo scene: an object placed and
-//! left (static layer), a 20% brightness ramp over 10 s and a sudden light switch (background
-//! adaptation), all at [`FPS`] frames per second; brightness is applied to the rendered pixels
-//! here, not in the renderer.
+//! static layer, obstacles, tracking, heights from plane LUTs). [`plane_luts`] builds the
+//! site's LUT file with the floor and the horizontal planes of [`PLANES`] (one file,
+//! [`freespace_luts::LutStack`]). The scenarios of [`evaluate`] extend the demo scene: an
+//! object placed and left (static layer), a 20% brightness ramp over 10 s and a sudden light
+//! switch (background adaptation), all at [`FPS`] frames per second; brightness is applied to
+//! the rendered pixels here, not in the renderer.
 //!
 //! Outputs people use: the static layer as a ROS `map_server` map ([`write_ros_map`]: PGM +
 //! YAML), obstacles and tracks per frame as JSON lines ([`frame_json`]), and pictures of the
@@ -429,7 +429,6 @@ impl<'a> Pipeline<'a> {
             if !self.planes.is_empty() {
                 let want = self.tracker.wants_height(self.opts.height_every);
                 let footprints = Footprints {
-                    cols: self.grid.cols as usize,
                     blocks: &self.blocks,
                     per: self.opts.height_samples.max(1),
                     samples: &mut self.samples,
@@ -495,8 +494,6 @@ impl<'a> Pipeline<'a> {
 
 /// Where the sampled footprint cells of the obstacles go, and how many.
 struct Footprints<'s> {
-    /// Layer columns.
-    cols: usize,
     /// Layer cells to kernel cells (a sample is a layer cell's block of kernel cells).
     blocks: &'s Blocks,
     per: usize,
@@ -543,7 +540,7 @@ fn heights(
         let len = (r.end - r.start) as usize;
         // Cells numbered c0, c0 + 1, ... along the obstacle; keep multiples of the stride.
         let skip = (st - *c0 % st) % st;
-        let base = r.row as usize * f.cols + r.start as usize;
+        let base = r.row as usize * f.blocks.shape().0 as usize + r.start as usize;
         let room = f.per.saturating_sub(v.len());
         v.extend(
             (skip..len)
@@ -1446,17 +1443,22 @@ pub fn cost_text(c: &Cost, k: &Cost) -> String {
     s
 }
 
-/// [`cost`] with the default options, then with the layers at the kernel's cells, on the
-/// same frames.
+/// The cost for the paper's configuration (4 cameras 640x480, 640x480 map) with the default
+/// options, then with the layers at the kernel's cells, on the same 40 rendered frames of the
+/// demo scene with the placed object, each run three times (the first pass warms up).
 pub fn costs(seed: u64) -> Result<(Cost, Cost)> {
-    let c = cost(seed, PipelineOptions::default())?;
-    let k = cost(
-        seed,
-        PipelineOptions {
-            layer_cell: 0.0,
-            ..PipelineOptions::default()
-        },
-    )?;
+    let dir = tempfile::tempdir()?;
+    let rig = Rig::new(640, 640, seed, dir.path())?;
+    let luts = plane_luts(&rig.site, true)?;
+    let frames: Vec<Vec<Vec<u8>>> = (0..40)
+        .map(|f| rig.render(&scene_at(&rig.scene, f, true), f, 1.0))
+        .collect();
+    let c = cost(&rig, &luts, &frames, PipelineOptions::default())?;
+    let kernel_cells = PipelineOptions {
+        layer_cell: 0.0,
+        ..PipelineOptions::default()
+    };
+    let k = cost(&rig, &luts, &frames, kernel_cells)?;
     Ok((c, k))
 }
 
@@ -1483,20 +1485,18 @@ impl Cost {
     }
 }
 
-/// The cost for the paper's configuration (4 cameras 640x480, 640x480 map), over 40 rendered
-/// frames of the demo scene with the placed object, run three times (the first pass warms up
-/// and is not counted): the median per stage and of the layers' total.
-pub fn cost(seed: u64, opts: PipelineOptions) -> Result<Cost> {
-    let dir = tempfile::tempdir()?;
-    let rig = Rig::new(640, 640, seed, dir.path())?;
-    let luts = plane_luts(&rig.site, true)?;
-    let mut p = Pipeline::new(&rig.site, &luts, &rig.backgrounds, opts)?;
-    let frames: Vec<Vec<Vec<u8>>> = (0..40)
-        .map(|f| rig.render(&scene_at(&rig.scene, f, true), f, 1.0))
-        .collect();
+/// The cost of a pipeline with `opts` on `rig` over `frames`, run three times (the first pass
+/// warms up and is not counted): the median and the mean per stage and of the layers' total.
+fn cost(
+    rig: &Rig,
+    luts: &SiteLuts,
+    frames: &[Vec<Vec<u8>>],
+    opts: PipelineOptions,
+) -> Result<Cost> {
+    let mut p = Pipeline::new(&rig.site, luts, &rig.backgrounds, opts)?;
     let mut times = Vec::new();
     for pass in 0..3 {
-        for fr in &frames {
+        for fr in frames {
             let t = p.step(&refs(fr))?;
             if pass > 0 {
                 times.push(t);
@@ -1673,8 +1673,9 @@ mod tests {
 
     /// The layers of a finer kernel map are the coarser site's: 2 x 2 blocks of 25 mm kernel
     /// cells, merged by the paper's rule, equal the 50 mm site's kernel map frame by frame (the
-    /// pixels of a block are those of its cells), and so do the active and static layers. So
-    /// the accuracy figures of the 50 mm site hold for the layers of a finer map.
+    /// pixels of a block are those of its cells), and so do the active layer, the obstacles
+    /// and the tracks' heights. So the accuracy figures of the 50 mm site hold for the layers
+    /// of a finer map.
     #[test]
     fn blocks_of_a_finer_map_are_the_coarser_map() {
         let dir = tempfile::tempdir().unwrap();

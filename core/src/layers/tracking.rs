@@ -144,6 +144,16 @@ const PAIRS: usize = 256;
 /// Factor by which a merged track's velocity fades per frame.
 const MERGED_DAMPING: f32 = 0.8;
 
+/// Where track `t` is expected this frame: one frame of its velocity on.
+fn predicted(t: &Track) -> [f32; 2] {
+    [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]]
+}
+
+/// Half extents of obstacle `o`'s axis-aligned footprint.
+fn half_extents(o: &Obstacle) -> [f32; 2] {
+    [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0]
+}
+
 fn gated(gate: f32, pred: [f32; 2], o: &Obstacle) -> Option<f32> {
     let d = libm::hypotf(pred[0] - o.centroid[0], pred[1] - o.centroid[1]);
     let g = gate / 2.0;
@@ -218,7 +228,7 @@ impl<const N: usize> Tracker<N> {
     /// nothing is matched, started or deleted.
     pub fn coast(&mut self) {
         for t in self.tracks.iter_mut() {
-            t.position = [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
+            t.position = predicted(t);
             t.age += 1;
             t.obstacle = None;
         }
@@ -243,7 +253,7 @@ impl<const N: usize> Tracker<N> {
             taken.get_mut(oi),
         ) {
             *tk = true;
-            let pr = [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
+            let pr = predicted(t);
             let r = [o.centroid[0] - pr[0], o.centroid[1] - pr[1]];
             t.position = [pr[0] + p.alpha * r[0], pr[1] + p.alpha * r[1]];
             t.velocity = [t.velocity[0] + p.beta * r[0], t.velocity[1] + p.beta * r[1]];
@@ -255,7 +265,7 @@ impl<const N: usize> Tracker<N> {
             t.hits += 1;
             t.misses = 0;
             t.last_seen = frame;
-            t.half = [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0];
+            t.half = half_extents(o);
             if o.height.is_some() {
                 t.height = o.height;
                 t.height_half = t.half;
@@ -282,7 +292,7 @@ impl<const N: usize> Tracker<N> {
         let mut pairs: Vec<(u8, f32, u16, u16), PAIRS> = Vec::new();
         for (ti, t) in self.tracks.iter().enumerate() {
             let rank = (t.state == TrackState::Tentative) as u8;
-            let pr = [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
+            let pr = predicted(t);
             for (oi, o) in obstacles.iter().enumerate() {
                 if let Some(d) = gated(gate, pr, o) {
                     if pairs.push((rank, d, ti as u16, oi as u16)).is_err() {
@@ -322,7 +332,7 @@ impl<const N: usize> Tracker<N> {
                     continue;
                 }
                 let rank = (t.state == TrackState::Tentative) as u8;
-                let pr = [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
+                let pr = predicted(t);
                 for (oi, o) in obstacles.iter().enumerate() {
                     if taken.get(oi).copied().unwrap_or(true) {
                         continue;
@@ -352,7 +362,6 @@ impl<const N: usize> Tracker<N> {
         let p = self.params;
         let mut rep = TrackReport::default();
         let frame = self.frame;
-        let pred = |t: &Track| [t.position[0] + t.velocity[0], t.position[1] + t.velocity[1]];
         let mut taken: Vec<bool, 256> = Vec::new();
         for _ in 0..obstacles.len().min(256) {
             let _ = taken.push(false);
@@ -375,7 +384,7 @@ impl<const N: usize> Tracker<N> {
             if t.obstacle.is_some() || t.state == TrackState::Tentative {
                 continue;
             }
-            let pr = pred(&t);
+            let pr = predicted(&t);
             let blob = self.tracks.iter().filter_map(|u| u.obstacle).find(|&oi| {
                 obstacles.get(oi as usize).is_some_and(|o| {
                     pr[0] >= o.aabb[0]
@@ -420,7 +429,7 @@ impl<const N: usize> Tracker<N> {
             let Some(o) = obstacles.get(oi as usize) else {
                 continue;
             };
-            let pr = pred(old);
+            let pr = predicted(old);
             t.position = [
                 pr[0].clamp(o.aabb[0], o.aabb[2]),
                 pr[1].clamp(o.aabb[1], o.aabb[3]),
@@ -467,9 +476,9 @@ impl<const N: usize> Tracker<N> {
                 hits: 1,
                 misses: 0,
                 obstacle: Some(oi as u16),
-                half: [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0],
+                half: half_extents(o),
                 height: o.height,
-                height_half: [(o.aabb[2] - o.aabb[0]) / 2.0, (o.aabb[3] - o.aabb[1]) / 2.0],
+                height_half: half_extents(o),
             };
             if self.tracks.push(t).is_err() {
                 rep.overflow += 1;
