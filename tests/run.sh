@@ -7,6 +7,10 @@ cd "$(dirname "$0")/.."
 
 step() { printf '\n==> %s\n' "$*"; }
 
+# One-shot builds gain nothing from incremental caches, which were a third of the disk a
+# run used.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+
 if ! command -v cargo >/dev/null 2>&1; then
     echo "error: cargo not found; install Rust with rustup (https://rustup.rs)" >&2
     exit 1
