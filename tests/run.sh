@@ -11,6 +11,12 @@ step() { printf '\n==> %s\n' "$*"; }
 # run used.
 export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
 
+# A clean run builds about 2 GB (the firmware, the host with and without V4L2, the VM).
+avail_mb=$(df -Pm . | awk 'NR == 2 {print $4}')
+if [ "${avail_mb:-0}" -lt 3000 ]; then
+    echo "warning: only ${avail_mb} MB free here; a clean test run writes about 2 GB" >&2
+fi
+
 if ! command -v cargo >/dev/null 2>&1; then
     echo "error: cargo not found; install Rust with rustup (https://rustup.rs)" >&2
     exit 1
@@ -57,6 +63,9 @@ cargo clippy --workspace --all-targets -- -D warnings
 
 step "cargo clippy (host with V4L2 capture)"
 cargo clippy -p freespace-host --all-targets --features v4l -- -D warnings
+
+step "cargo doc (no broken links or markup)"
+RUSTDOCFLAGS="-D warnings" cargo doc -q --workspace --no-deps
 
 step "cargo test (workspace; the live page test in headless Chromium)"
 FREESPACE_REQUIRE_CHROMIUM=1 cargo test --workspace
@@ -105,4 +114,5 @@ cargo run -q -p freespace-host -- budget \
 step "capture test on vivid (4 virtual cameras) in a QEMU VM"
 tests/vivid/run.sh
 
+du -sh "${CARGO_TARGET_DIR:-target}" firmware/target 2>/dev/null | sed 's/^/build output: /' || true
 step "all checks passed"

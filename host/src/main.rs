@@ -79,7 +79,7 @@ enum Command {
     Lutgen {
         /// The site file (TOML).
         site: PathBuf,
-        /// Output LUT file [default: <site folder>/<site name>.lut].
+        /// Output LUT file [default: the site name with .lut, in the site's folder].
         #[arg(short, long)]
         out: Option<PathBuf>,
         /// Pixel slots per cell of L_M [default: the smallest holding 95% of the mappings].
@@ -101,7 +101,7 @@ enum Command {
         /// A LUT from `freespace lutgen` [default: generated from the site].
         #[arg(long)]
         lut: Option<PathBuf>,
-        /// Output folder [default: <FRAMES>/maps].
+        /// Output folder [default: maps, inside the frames folder].
         #[arg(short, long)]
         out: Option<PathBuf>,
         /// Kernel variant.

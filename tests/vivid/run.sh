@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The capture test on a real V4L2 driver: boots a small VM whose kernel loads the `vivid`
 # virtual video driver with four capture devices, and runs `vivid-check` (host/src/bin/
-# vivid_check.rs, statically linked) as the VM's only program. It negotiates formats, takes
-# backgrounds, detects movement, groups frames, runs the live loop with its page on loopback
-# and unplugs a camera mid-run. Called by tests/run.sh; runs alone too.
+# vivid_check.rs, with the host's C libraries) as the VM's only program. It negotiates
+# formats, takes backgrounds, detects movement, groups frames, runs the live loop with its
+# page on loopback and unplugs a camera mid-run. Called by tests/run.sh; runs alone too.
 #
 # Installs when missing: qemu-system-x86, busybox-static, cpio, kmod, libclang-dev (apt) and
 # downloads the Debian kernel image package once into target/vivid-cache/.
@@ -26,6 +26,9 @@ if [ ${#need[@]} -gt 0 ]; then
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
 fi
 
+# vivid and what it needs, in load order.
+MODULES="rc-core cec mc videodev videobuf2-common videobuf2-v4l2 videobuf2-memops \
+videobuf2-vmalloc videobuf2-dma-contig v4l2-dv-timings v4l2-tpg vivid"
 TARGET_DIR="${CARGO_TARGET_DIR:-target}"
 CACHE="$TARGET_DIR/vivid-cache"
 WORK="$TARGET_DIR/vivid-vm"
@@ -44,29 +47,34 @@ if [ ! -f "$CACHE/$KVER/boot/vmlinuz-$KVER" ]; then
     (cd "$CACHE" && apt-get download "$PKG" >/dev/null 2>&1)
     dpkg -x "$CACHE"/"$PKG"_*.deb "$CACHE/$KVER"
     rm -f "$CACHE"/*.deb
+    # Keep the kernel and these modules only: the whole package unpacks to about 400 MB.
+    gone=()
+    for m in $MODULES; do gone+=(! -name "$m.ko*"); done
+    find "$CACHE/$KVER" -type f ! -path "*/boot/vmlinuz-$KVER" "${gone[@]}" -delete
 fi
 KERNEL="$CACHE/$KVER/boot/vmlinuz-$KVER"
 MODDIR="$CACHE/$KVER/lib/modules/$KVER"
 
-say "building vivid-check (static) and the demo LUT"
-HOST_TRIPLE=$(rustc -vV | awk '/^host:/ {print $2}')
-RUSTFLAGS='-C target-feature=+crt-static' cargo build -q -p freespace-host --features v4l \
-    --bin vivid-check --target "$HOST_TRIPLE"
-BIN="$TARGET_DIR/$HOST_TRIPLE/debug/vivid-check"
+say "building vivid-check and the demo LUT"
+cargo build -q -p freespace-host --features v4l --bin vivid-check
+BIN="$TARGET_DIR/debug/vivid-check"
 rm -rf "$WORK"
 mkdir -p "$WORK/root"/{bin,dev,proc,sys,tmp,modules,site}
 cargo run -q -p freespace-host -- lutgen luts/demo/site.toml -o "$WORK/root/site/demo.lut" >/dev/null
 cp luts/demo/site.toml luts/demo/cam*.toml "$WORK/root/site/"
 cp "$BIN" "$WORK/root/vivid-check"
+# The host's C libraries and loader at their own paths: the VM runs the binary as built, with
+# no second static build of every crate.
+for lib in $(ldd "$BIN" | awk '$3 ~ /^\// {print $3} $1 ~ /^\// {print $1}'); do
+    mkdir -p "$WORK/root$(dirname "$lib")"
+    cp -L "$lib" "$WORK/root$lib"
+done
 cp /bin/busybox "$WORK/root/bin/busybox"
 
-# vivid and what it needs, in load order.
-MODULES="rc-core cec mc videodev videobuf2-common videobuf2-v4l2 videobuf2-memops \
-videobuf2-vmalloc videobuf2-dma-contig v4l2-dv-timings v4l2-tpg vivid"
 for m in $MODULES; do
     f=$(find "$MODDIR" -name "$m.ko*" | head -n1)
     if [ -z "$f" ]; then
-        echo "error: module $m not found in $PKG" >&2
+        echo "error: module $m not found in $PKG (delete $CACHE to unpack it again)" >&2
         exit 1
     fi
     case "$f" in

@@ -139,7 +139,7 @@ pub struct CheckerboardArgs {
 #[derive(Debug, Args)]
 pub struct ImportArgs {
     /// OpenCV FileStorage files (.yml, .yaml, .xml; intrinsics and extrinsics may be separate
-    /// files) or one Tsai XML file (<Camera> root).
+    /// files) or one Tsai XML file (root element Camera).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// Output native calibration file (.toml).
