@@ -95,31 +95,6 @@ pub struct ActiveUpdate<W> {
     static_cells: u32,
 }
 
-/// Free and occupied bits of eight cell bytes (bit `k` for byte `k`).
-#[inline(always)]
-fn masks8(w: &[u8]) -> (u64, u64) {
-    const L: u64 = 0x0101_0101_0101_0101;
-    const PACK: u64 = 0x0102_0408_1020_4080;
-    let mut b = [Cell::Unknown as u8; 8];
-    for (d, &s) in b.iter_mut().zip(w) {
-        *d = s;
-    }
-    let v = u64::from_le_bytes(b);
-    if v & 0xFCFC_FCFC_FCFC_FCFC == 0 {
-        // Every byte is 0..=3: free is 0 (neither low bit), occupied is 1.
-        let occ = v & !(v >> 1) & L;
-        let free = !(v | (v >> 1)) & L;
-        (free.wrapping_mul(PACK) >> 56, occ.wrapping_mul(PACK) >> 56)
-    } else {
-        let (mut f, mut o) = (0, 0);
-        for (k, &x) in b.iter().enumerate() {
-            f |= ((x == Cell::Free as u8) as u64) << k;
-            o |= ((x == Cell::Occupied as u8) as u64) << k;
-        }
-        (f, o)
-    }
-}
-
 /// Bit `g` set when byte `g` of `x` is not zero.
 #[inline(always)]
 fn any_per_byte(x: u64) -> u8 {
@@ -142,17 +117,58 @@ fn masks(seg: &[u8]) -> (u64, u64) {
     masks_portable(seg)
 }
 
-/// [`masks`] eight bytes at a time in a `u64`, for any target and length.
+/// [`masks`] four bytes at a time in 32-bit words, for any target and length (a 32-bit core
+/// has no 64-bit arithmetic to spare).
 #[inline]
 fn masks_portable(seg: &[u8]) -> (u64, u64) {
-    let (mut free, mut occ) = (0u64, 0u64);
-    for (k, w) in seg.chunks(8).enumerate() {
-        let (f, o) = masks8(w);
-        free |= f << (8 * k);
-        occ |= o << (8 * k);
+    let (lo, hi) = seg.split_at(seg.len().min(32));
+    let (f0, o0) = masks32(lo);
+    let (f1, o1) = masks32(hi);
+    (f0 as u64 | (f1 as u64) << 32, o0 as u64 | (o1 as u64) << 32)
+}
+
+/// Free and occupied masks of up to 32 cell bytes (bit `k` for byte `k`).
+#[inline]
+fn masks32(seg: &[u8]) -> (u32, u32) {
+    let (mut free, mut occ) = (0u32, 0u32);
+    let mut quads = seg.chunks_exact(4);
+    let mut shift = 0;
+    for q in &mut quads {
+        let (f, o) = masks4(u32::from_le_bytes([q[0], q[1], q[2], q[3]]));
+        free |= f << shift;
+        occ |= o << shift;
+        shift += 4;
     }
-    // Bytes past a short segment were padded as unknown: no bits.
+    for &b in quads.remainder() {
+        free |= ((b == Cell::Free as u8) as u32) << shift;
+        occ |= ((b == Cell::Occupied as u8) as u32) << shift;
+        shift += 1;
+    }
     (free, occ)
+}
+
+/// Free and occupied bits (bits 0 to 3) of four cell bytes in a little-endian word.
+#[inline(always)]
+fn masks4(v: u32) -> (u32, u32) {
+    const L: u32 = 0x0101_0101;
+    if v & 0xFCFC_FCFC == 0 {
+        // Every byte is 0..=3: free is 0 (neither low bit), occupied is 1.
+        (pack4(!(v | (v >> 1)) & L), pack4(v & !(v >> 1) & L))
+    } else {
+        let (mut f, mut o) = (0, 0);
+        for (k, x) in v.to_le_bytes().into_iter().enumerate() {
+            f |= ((x == Cell::Free as u8) as u32) << k;
+            o |= ((x == Cell::Occupied as u8) as u32) << k;
+        }
+        (f, o)
+    }
+}
+
+/// Bytes of 0 or 1 in a little-endian word packed into bits 0 to 3: the multiply puts byte
+/// `k` at bit `24 + k`, and no two partial products meet there.
+#[inline(always)]
+fn pack4(x: u32) -> u32 {
+    (x.wrapping_mul(0x0102_0408) >> 24) & 0xF
 }
 
 /// [`masks`] of 64 bytes, 16 compared per instruction (SSE2, part of every x86-64 CPU).
@@ -200,6 +216,7 @@ struct Consts {
 }
 
 /// One cell after one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct CellUpdate {
     log_odds: i8,
     active: u8,
@@ -222,13 +239,43 @@ struct Tally {
     statics: u8,
 }
 
-/// The filter ([`super::filter`]) and static ([`super::statics`]) update of one cell, as
-/// selects only, so that a word's loop is vectorised: the same results as the two separate
-/// updates (tested). A cell is fixed when its log-odds sit at the clamp the frame pushes
+/// The filter ([`super::filter`]) and static ([`super::statics`]) update of one cell: the
+/// same results as the two separate updates (tested). A cell is fixed when its log-odds sit at the clamp the frame pushes
 /// towards (or the frame says unknown) and its static run counter would neither count nor
 /// reset to a new value.
 #[inline(always)]
 fn cell(l: i8, s: u16, c: u8, k: &Consts) -> CellUpdate {
+    // Without vector units the selects cost some seventy instructions a cell; most cells of a
+    // group that must be updated are resting, and take a few.
+    #[cfg(not(target_arch = "x86_64"))]
+    if let Some(r) = resting(l, s, c, k) {
+        return r;
+    }
+    cell_selects(l, s, c, k)
+}
+
+/// The common cell of a group that must be updated: said free, at the free clamp, never
+/// counted towards static. It stays as it is and is fixed: what [`cell_selects`] gives for it
+/// under checked parameters (miss < 0, clamp_min above NEVER_SEEN and below the threshold,
+/// static frames >= 1; tested on every such cell). `None` for any other cell.
+#[inline(always)]
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))] // x86-64 keeps the vectorised selects
+fn resting(l: i8, s: u16, c: u8, k: &Consts) -> Option<CellUpdate> {
+    (c == Cell::Free as u8 && l == k.clamp_min && s == 0).then_some(CellUpdate {
+        log_odds: l,
+        active: Cell::Free as u8,
+        word: 0,
+        fixed: true,
+        obstacle: false,
+        became: false,
+        released: false,
+        is_static: false,
+    })
+}
+
+/// [`cell`] as selects only, so that a word's loop is vectorised on x86-64.
+#[inline(always)]
+fn cell_selects(l: i8, s: u16, c: u8, k: &Consts) -> CellUpdate {
     let is_free = c == Cell::Free as u8;
     let is_occ = c == Cell::Occupied as u8;
     let d = if is_free {
@@ -473,7 +520,9 @@ impl<W: AsRef<[u64]> + AsMut<[u64]>> ActiveUpdate<W> {
                     report.statics.became_static += tally.became as u32;
                     report.statics.released += tally.released as u32;
                     static_cells += tally.statics as u32;
-                    let (_, ob8) = masks8(&bits);
+                    let ob8 = (pack4(u32::from_le_bytes([bits[0], bits[1], bits[2], bits[3]]))
+                        | pack4(u32::from_le_bytes([bits[4], bits[5], bits[6], bits[7]])) << 4)
+                        as u64;
                     obst = (obst & !(0xFFu64 << (8 * g))) | (ob8 << (8 * g));
                     let bit = 1u8 << g;
                     quiet_bits = if tally.unfixed == 0 {
@@ -531,7 +580,73 @@ mod tests {
                 assert_eq!(want.1 >> i & 1 == 1, b == 1);
             }
             assert_eq!(masks(&seg), want, "{v}");
+            // Every length, so every split into quads and a tail.
+            for n in 0..=64 {
+                let (f, o) = masks_portable(&seg[..n]);
+                for (i, &b) in seg.iter().enumerate() {
+                    assert_eq!(f >> i & 1 == 1, i < n && b == 0, "{v} {n} {i}");
+                    assert_eq!(o >> i & 1 == 1, i < n && b == 1, "{v} {n} {i}");
+                }
+            }
         }
+        // pack4 puts byte k's low bit at bit k.
+        for x in 0..16u32 {
+            let spread = (0..4).fold(0u32, |a, k| a | ((x >> k) & 1) << (8 * k));
+            assert_eq!(pack4(spread), x);
+        }
+    }
+
+    /// The short cut of `cell` for resting cells gives what the selects give, for every
+    /// cell it takes, under several parameter sets; and it takes the resting cells.
+    #[test]
+    fn resting_cells_are_what_the_selects_give() {
+        let params = [
+            FilterParams::FREESPACE,
+            FilterParams::OCTOMAP,
+            FilterParams::from_probabilities(0.75, 0.35, 0.15, 0.9, 0.6).unwrap(),
+        ];
+        let mut taken = 0;
+        for p in params {
+            for (sf, rf) in [(1u16, 1u16), (6, 4), (100, 50)] {
+                let k = Consts {
+                    miss: p.miss,
+                    hit: p.hit,
+                    clamp_min: p.clamp_min,
+                    clamp_max: p.clamp_max,
+                    threshold: p.threshold,
+                    sf,
+                    rf,
+                };
+                let words = [
+                    0,
+                    1,
+                    sf.saturating_sub(1),
+                    sf,
+                    STATIC,
+                    STATIC | 1,
+                    PINNED,
+                    PINNED | STATIC,
+                    PINNED | 3,
+                    COUNT,
+                ];
+                for l in i8::MIN..=i8::MAX {
+                    for c in 0..=3u8 {
+                        for &w in &words {
+                            match resting(l, w, c, &k) {
+                                Some(r) => {
+                                    assert_eq!(r, cell_selects(l, w, c, &k), "{l} {w} {c}");
+                                    taken += 1;
+                                }
+                                None => {
+                                    assert!(!(c == 0 && l == p.clamp_min && w == 0), "{l} {w} {c}")
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(taken > 0);
     }
 
     type Layers = (

@@ -258,9 +258,7 @@ impl Blocks {
         let (lc, lr) = self.shape();
         let dst = out.cells_mut();
         if self.rule.factor == 1 {
-            for (d, &s) in dst.iter_mut().zip(cells) {
-                *d = Cell::from_byte(s) as u8;
-            }
+            copy_cells(cells, dst);
             return Ok(());
         }
         let f = self.rule.factor as usize;
@@ -362,9 +360,56 @@ impl Blocks {
     }
 }
 
+/// `dst[i] = Cell::from_byte(src[i])` over the shorter of the two: four bytes at a time where
+/// all four are cells already (0, 1 or 2, as every kernel map's are), byte by byte elsewhere.
+fn copy_cells(src: &[u8], dst: &mut [u8]) {
+    const HIGH: u32 = 0xFCFC_FCFC;
+    const LOW: u32 = 0x0101_0101;
+    let n = src.len().min(dst.len());
+    let (src, dst) = (&src[..n], &mut dst[..n]);
+    let mut d4 = dst.chunks_exact_mut(4);
+    let mut s4 = src.chunks_exact(4);
+    for (d, s) in (&mut d4).zip(&mut s4) {
+        let w = u32::from_le_bytes([s[0], s[1], s[2], s[3]]);
+        // A byte is a cell unless a bit above the two low ones is set, or both are (3).
+        if w & HIGH == 0 && w & (w >> 1) & LOW == 0 {
+            d.copy_from_slice(s);
+        } else {
+            for (d, &s) in d.iter_mut().zip(s) {
+                *d = Cell::from_byte(s) as u8;
+            }
+        }
+    }
+    for (d, &s) in d4.into_remainder().iter_mut().zip(s4.remainder()) {
+        *d = Cell::from_byte(s) as u8;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The word-at-a-time copy of factor 1 is `Cell::from_byte` on every byte: every byte
+    /// value, in every position of every length.
+    #[test]
+    fn copy_cells_is_from_byte() {
+        for v in 0..=255u8 {
+            let src: [u8; 23] =
+                core::array::from_fn(|i| if i % 7 == 3 { v } else { (i % 3) as u8 });
+            for n in 0..=src.len() {
+                let mut dst = [0xAAu8; 23];
+                copy_cells(&src[..n], &mut dst);
+                for i in 0..23 {
+                    let want = if i < n {
+                        Cell::from_byte(src[i]) as u8
+                    } else {
+                        0xAA
+                    };
+                    assert_eq!(dst[i], want, "{v} {n} {i}");
+                }
+            }
+        }
+    }
     extern crate std;
     use std::vec;
     use std::vec::Vec;
