@@ -3,7 +3,9 @@
 # semihosting, decodes the defmt log on stdout with defmt-print when it is installed (else
 # keeps the raw frames in <elf>.defmt), and exits with QEMU's status (the firmware's
 # semihosting exit code). Extra arguments become the semihosting command line (after the
-# program name, as QEMU's `-semihosting-config arg=`).
+# program name, as QEMU's `-semihosting-config arg=`). `-icount shift=5` makes virtual time,
+# and SysTick with it, advance by a fixed step per executed instruction (32 ns): runs are
+# deterministic, and `bench` reads instruction counts (up to one factor) off SysTick.
 set -uo pipefail
 elf=$1
 shift
@@ -11,7 +13,7 @@ semi="enable=on,target=native,arg=$(basename "$elf")"
 for a in "$@"; do
     semi="$semi,arg=$a"
 done
-qemu=(qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic
+qemu=(qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic -icount shift=5
     -semihosting-config "$semi" -kernel "$elf")
 if command -v defmt-print >/dev/null 2>&1; then
     "${qemu[@]}" | defmt-print -e "$elf"

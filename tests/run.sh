@@ -105,6 +105,9 @@ fi
 step "core unit tests on the target (defmt-test in QEMU)"
 (cd firmware && cargo test --release)
 
+step "long-term layers on the target: per-frame cost against the kernel (QEMU instruction counts)"
+(cd firmware && cargo run -q --release --bin bench) | grep -v ' pass [0-9]* frame '
+
 step "firmware budget (flash, static RAM, bytes per camera, inner loop)"
 FW_TARGET="${CARGO_TARGET_DIR:-firmware/target}"
 cargo run -q -p freespace-host -- budget \

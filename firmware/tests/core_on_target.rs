@@ -1,7 +1,8 @@
 //! Unit tests of `freespace-core` on the target (Cortex-M4F under QEMU, defmt-test): the
 //! embedded LUT's checked view, the streaming kernel against the frame-based kernel, evidence
-//! fusion, and the wire format's round trip and rejection of corrupt frames. A failed
-//! assertion exits QEMU with status 1.
+//! fusion, the wire format's round trip and rejection of corrupt frames, and the long-term
+//! layers (blocks against a plain reference, filter, static layer, obstacles, tracking) in
+//! fixed storage. A failed assertion exits QEMU with status 1.
 #![no_std]
 #![no_main]
 
@@ -9,7 +10,13 @@ use freespace_firmware as _;
 
 use freespace_core::evidence::Evidence;
 use freespace_core::kernel::{compute, FrameSet, Variant};
-use freespace_core::map::{Cell, OccupancyMap};
+use freespace_core::layers::active::ActiveUpdate;
+use freespace_core::layers::blocks::{BlockRule, Blocks};
+use freespace_core::layers::filter::{FilterParams, TemporalFilter};
+use freespace_core::layers::obstacles::ObstacleSet;
+use freespace_core::layers::statics::StaticLayer;
+use freespace_core::layers::tracking::{TrackParams, Tracker};
+use freespace_core::map::{Cell, Grid, OccupancyMap};
 use freespace_core::stream::StreamKernel;
 use freespace_core::wire::{self, Deframer, FrameMeta, WireError};
 use freespace_firmware::{BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH};
@@ -38,6 +45,34 @@ fn live() -> &'static mut [u8; CAMERAS * PIXELS] {
         }
     }
     live
+}
+
+/// Kernel map of the layers test: 160 x 120 cells of 12.5 mm, layer cells of 4 x 4 of them.
+const KC: u32 = 160;
+const KR: u32 = 120;
+const LC: u32 = KC / 4;
+const LR: u32 = KR / 4;
+const LCELLS: usize = (LC * LR) as usize;
+const WORDS: usize = ActiveUpdate::<[u64; 0]>::storage_len(LC, LR);
+
+/// Kernel map of frame `f`: free, with an unknown first column and an unknown 4 x 4 block,
+/// a 16 x 16 square moving 3 cells a frame along x from column 8 (rows 40..56), and a
+/// 12 x 12 square standing at columns 120..132, rows 80..92.
+fn kernel_frame(f: u32, map: &mut OccupancyMap<&mut [u8]>) {
+    let cells = map.cells_mut();
+    cells.fill(Cell::Free as u8);
+    let mut paint = |cols: core::ops::Range<u32>, rows: core::ops::Range<u32>, cell: Cell| {
+        for r in rows {
+            for c in cols.clone() {
+                cells[(r * KC + c) as usize] = cell as u8;
+            }
+        }
+    };
+    paint(0..1, 0..KR, Cell::Unknown);
+    paint(40..44, 100..104, Cell::Unknown);
+    let x0 = 8 + 3 * f;
+    paint(x0..x0 + 16, 40..56, Cell::Occupied);
+    paint(120..132, 80..92, Cell::Occupied);
 }
 
 #[defmt_test::tests]
@@ -127,5 +162,171 @@ mod tests {
             }
         }
         defmt::assert!(results >= 2);
+    }
+
+    #[test]
+    fn long_term_layers_follow_a_moving_square_and_keep_a_standing_one() {
+        let (fine, layer, active, filt, stat, words, obstacles, saved) =
+            defmt::unwrap!(cortex_m::singleton!(:
+            ([u8; CELLS + 1], [u8; LCELLS + 1], [u8; LCELLS + 1], [i8; LCELLS], [u16; LCELLS],
+             [u64; WORDS], ObstacleSet<256, 16>, [u8; 512]) =
+            ([0; CELLS + 1], [0; LCELLS + 1], [0; LCELLS + 1], [0; LCELLS], [0; LCELLS],
+             [0; WORDS], ObstacleSet::new(), [0; 512])));
+        let mut fine = defmt::unwrap!(OccupancyMap::new(KC, KR, &mut fine[..]));
+        let mut layer = defmt::unwrap!(OccupancyMap::new(LC, LR, &mut layer[..]));
+        let mut active = defmt::unwrap!(OccupancyMap::new(LC, LR, &mut active[..]));
+        let mut filter = defmt::unwrap!(TemporalFilter::new(
+            LCELLS,
+            FilterParams::FREESPACE,
+            &mut filt[..]
+        ));
+        let mut statics = defmt::unwrap!(StaticLayer::new(LC, LR, 10, 5, &mut stat[..]));
+        let mut update = defmt::unwrap!(ActiveUpdate::new(LC, LR, &mut words[..]));
+        let blocks = defmt::unwrap!(Blocks::new(BlockRule::for_cell_size(12.5, 50.0), KC, KR));
+        defmt::assert_eq!(blocks.shape(), (LC, LR));
+        let grid = Grid {
+            origin_x: 0.0,
+            origin_y: 0.0,
+            cell_size: 50.0,
+            cols: LC,
+            rows: LR,
+        };
+        let mut tracker: Tracker<8> = Tracker::new(TrackParams::for_cell_size(50.0));
+        let mut id = None;
+        for f in 0..24 {
+            kernel_frame(f, &mut fine);
+            defmt::unwrap!(blocks.reduce(&fine, &mut layer));
+            // The paper's rule per block, cell by cell: free if one cell is free, occupied if
+            // every viewed cell is, unknown if none is viewed.
+            for br in 0..LR {
+                for bc in 0..LC {
+                    let (mut free, mut occ, mut seen) = (false, true, false);
+                    for r in 4 * br..4 * br + 4 {
+                        for c in 4 * bc..4 * bc + 4 {
+                            match fine.get(c, r) {
+                                Some(Cell::Free) => (free, seen) = (true, true),
+                                Some(Cell::Occupied) => seen = true,
+                                _ => {}
+                            }
+                            occ &= fine.get(c, r) != Some(Cell::Free);
+                        }
+                    }
+                    let want = match (seen, free, occ) {
+                        (false, _, _) => Cell::Unknown,
+                        (true, true, _) => Cell::Free,
+                        _ => Cell::Occupied,
+                    };
+                    defmt::assert_eq!(layer.get(bc, br), Some(want));
+                }
+            }
+            defmt::unwrap!(update.update(&layer, &mut filter, &mut statics, &mut active, true));
+            obstacles.extract_mask(update.obstacle_mask(), LC, &grid, 1);
+            tracker.update(obstacles.obstacles());
+            // The moving square's centre, mm.
+            let x = (8.0 + 3.0 * f as f32 + 8.0) * 12.5;
+            let y = 48.0 * 12.5;
+            let near = tracker.tracks().iter().find(|t| {
+                let (dx, dy) = (t.position[0] - x, t.position[1] - y);
+                t.id != 0 && dx * dx + dy * dy < 100.0 * 100.0
+            });
+            if f >= 6 {
+                let t = defmt::unwrap!(near);
+                // One id from its confirmation on, moving along +x at about 37.5 mm a frame.
+                defmt::assert_eq!(*id.get_or_insert(t.id), t.id);
+                defmt::assert!(t.velocity[0] > 20.0 && t.velocity[0] < 60.0);
+            }
+        }
+        // The standing square is static, the moving one never was.
+        for r in 0..LR {
+            for c in 0..LC {
+                let i = (r * LC + c) as usize;
+                let standing = (30..33).contains(&c) && (20..23).contains(&r);
+                defmt::assert_eq!(statics.is_static(i), standing);
+            }
+        }
+        // The static layer survives a restart.
+        let n = defmt::unwrap!(statics.save(&mut saved[..]));
+        let mut again = defmt::unwrap!(StaticLayer::new(LC, LR, 10, 5, [0u16; LCELLS]));
+        defmt::unwrap!(again.load(&saved[..n]));
+        defmt::assert!((0..LCELLS).all(|i| again.is_static(i) == statics.is_static(i)));
+        defmt::assert!(again.load(&saved[..n - 1]).is_err());
+    }
+
+    /// The combined update (with its short cut for resting cells, taken on this target)
+    /// equals the temporal filter and the static layer updated one after the other, on a
+    /// random sequence: a moving blob, flicker, unknown holes, furniture, untrusted frames
+    /// and a pin from outside.
+    #[test]
+    fn the_combined_layer_update_equals_the_separate_ones() {
+        const C: u32 = 100; // two words a row, the second short
+        const R: u32 = 6;
+        const N: usize = (C * R) as usize;
+        const W: usize = ActiveUpdate::<[u64; 0]>::storage_len(C, R);
+        let (fa, fb, sa, sb, aa, ab, cells, words) = defmt::unwrap!(cortex_m::singleton!(:
+            ([i8; N], [i8; N], [u16; N], [u16; N], [u8; N + 1], [u8; N + 1], [u8; N + 1],
+             [u64; W]) =
+            ([0; N], [0; N], [0; N], [0; N], [0; N + 1], [0; N + 1], [0; N + 1], [0; W])));
+        let p = FilterParams::FREESPACE;
+        let mut fa = defmt::unwrap!(TemporalFilter::new(N, p, &mut fa[..]));
+        let mut fb = defmt::unwrap!(TemporalFilter::new(N, p, &mut fb[..]));
+        let mut sa = defmt::unwrap!(StaticLayer::new(C, R, 6, 4, &mut sa[..]));
+        let mut sb = defmt::unwrap!(StaticLayer::new(C, R, 6, 4, &mut sb[..]));
+        let mut aa = defmt::unwrap!(OccupancyMap::new(C, R, &mut aa[..]));
+        let mut ab = defmt::unwrap!(OccupancyMap::new(C, R, &mut ab[..]));
+        let mut up = defmt::unwrap!(ActiveUpdate::new(C, R, &mut words[..]));
+        let mut seed = 0x9e37_79b9u32;
+        let mut rnd = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let mut base = [0u8; N];
+        for (i, b) in base.iter_mut().enumerate() {
+            *b = match rnd() % 50 {
+                0..=4 => Cell::Unknown as u8,
+                5 if i % 7 == 0 => Cell::Occupied as u8,
+                _ => Cell::Free as u8,
+            };
+        }
+        let mut skipped = 0;
+        for frame in 0..48u32 {
+            let mut map = defmt::unwrap!(OccupancyMap::new(C, R, &mut cells[..]));
+            let m = map.cells_mut();
+            m.copy_from_slice(&base);
+            let x = (frame * 3 % C) as usize;
+            for r in 0..2 {
+                for c in x..(x + 5).min(C as usize) {
+                    m[r * C as usize + c] = Cell::Occupied as u8;
+                }
+            }
+            if frame < 24 {
+                for _ in 0..5 {
+                    m[rnd() as usize % N] = (rnd() % 3) as u8;
+                }
+            }
+            let trusted = !(16..19).contains(&frame);
+            if frame == 30 {
+                sa.pin_static();
+                sb.pin_static();
+            }
+            let rep = defmt::unwrap!(up.update(&map, &mut fb, &mut sb, &mut ab, trusted));
+            if trusted {
+                defmt::unwrap!(fa.update(&map, &mut aa));
+                let ra = defmt::unwrap!(sa.update(&aa));
+                defmt::assert_eq!(ra, rep.statics);
+            } else {
+                defmt::unwrap!(fa.update_free_only(&map, &mut aa));
+            }
+            defmt::assert!(fa.log_odds() == fb.log_odds());
+            defmt::assert!(aa == ab);
+            defmt::assert!((0..N)
+                .all(|i| sa.is_static(i) == sb.is_static(i) && sa.is_pinned(i) == sb.is_pinned(i)));
+            if frame >= 40 {
+                skipped += rep.skipped;
+            }
+        }
+        defmt::assert!(sa.static_count() > 0);
+        defmt::assert!(skipped > 0);
     }
 }
