@@ -23,7 +23,7 @@
 //! `pin_static`), or the frame is not trusted, every word is processed again. Use one
 //! [`ActiveUpdate`] with one filter and one static layer.
 
-use super::filter::{TemporalFilter, NEVER_SEEN};
+use super::filter::{FilterParams, TemporalFilter, NEVER_SEEN};
 use super::statics::{StaticLayer, StaticReport, COUNT, PINNED, STATIC};
 use crate::map::{Cell, OccupancyMap};
 
@@ -213,6 +213,22 @@ struct Consts {
     threshold: i8,
     sf: u16,
     rf: u16,
+}
+
+impl Consts {
+    /// The filter's parameters `p` with the static layer's frames `sf` (to become static)
+    /// and `rf` (to be released).
+    fn new(p: &FilterParams, sf: u16, rf: u16) -> Consts {
+        Consts {
+            miss: p.miss,
+            hit: p.hit,
+            clamp_min: p.clamp_min,
+            clamp_max: p.clamp_max,
+            threshold: p.threshold,
+            sf,
+            rf,
+        }
+    }
 }
 
 /// One cell after one frame.
@@ -434,15 +450,7 @@ impl<W: AsRef<[u64]> + AsMut<[u64]>> ActiveUpdate<W> {
         let valid = self.seen == Some((filter.generation(), statics.generation()));
         let p = filter.params();
         let (sf, rf) = statics.frames();
-        let k = Consts {
-            miss: p.miss,
-            hit: p.hit,
-            clamp_min: p.clamp_min,
-            clamp_max: p.clamp_max,
-            threshold: p.threshold,
-            sf,
-            rf,
-        };
+        let k = Consts::new(&p, sf, rf);
         let words = self.words.as_mut();
         let (prev_free, rest) = words.split_at_mut(n);
         let (prev_occ, rest) = rest.split_at_mut(n);
@@ -608,15 +616,7 @@ mod tests {
         let mut taken = 0;
         for p in params {
             for (sf, rf) in [(1u16, 1u16), (6, 4), (100, 50)] {
-                let k = Consts {
-                    miss: p.miss,
-                    hit: p.hit,
-                    clamp_min: p.clamp_min,
-                    clamp_max: p.clamp_max,
-                    threshold: p.threshold,
-                    sf,
-                    rf,
-                };
+                let k = Consts::new(&p, sf, rf);
                 let words = [
                     0,
                     1,
