@@ -360,9 +360,28 @@ impl Blocks {
     }
 }
 
-/// `dst[i] = Cell::from_byte(src[i])` over the shorter of the two: four bytes at a time where
-/// all four are cells already (0, 1 or 2, as every kernel map's are), byte by byte elsewhere.
+/// `dst[i] = Cell::from_byte(src[i])` over the shorter of the two.
 fn copy_cells(src: &[u8], dst: &mut [u8]) {
+    // x86-64 vectorises the plain loop, 16 bytes an instruction; a core without vector units
+    // goes faster four bytes at a time.
+    #[cfg(target_arch = "x86_64")]
+    copy_cells_each(src, dst);
+    #[cfg(not(target_arch = "x86_64"))]
+    copy_cells_words(src, dst);
+}
+
+/// [`copy_cells`] byte by byte: `from_byte` is `min(b, 2)`.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn copy_cells_each(src: &[u8], dst: &mut [u8]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = s.min(Cell::Unknown as u8);
+    }
+}
+
+/// [`copy_cells`] four bytes at a time where all four are cells already (0, 1 or 2, as every
+/// kernel map's are), byte by byte elsewhere.
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+fn copy_cells_words(src: &[u8], dst: &mut [u8]) {
     const HIGH: u32 = 0xFCFC_FCFC;
     const LOW: u32 = 0x0101_0101;
     let n = src.len().min(dst.len());
@@ -389,23 +408,25 @@ fn copy_cells(src: &[u8], dst: &mut [u8]) {
 mod tests {
     use super::*;
 
-    /// The word-at-a-time copy of factor 1 is `Cell::from_byte` on every byte: every byte
-    /// value, in every position of every length.
+    /// Both copies of factor 1 are `Cell::from_byte` on every byte: every byte value, in
+    /// every position of every length.
     #[test]
     fn copy_cells_is_from_byte() {
         for v in 0..=255u8 {
             let src: [u8; 23] =
                 core::array::from_fn(|i| if i % 7 == 3 { v } else { (i % 3) as u8 });
             for n in 0..=src.len() {
-                let mut dst = [0xAAu8; 23];
-                copy_cells(&src[..n], &mut dst);
-                for i in 0..23 {
-                    let want = if i < n {
-                        Cell::from_byte(src[i]) as u8
-                    } else {
-                        0xAA
-                    };
-                    assert_eq!(dst[i], want, "{v} {n} {i}");
+                for copy in [copy_cells, copy_cells_each, copy_cells_words] {
+                    let mut dst = [0xAAu8; 23];
+                    copy(&src[..n], &mut dst);
+                    for i in 0..23 {
+                        let want = if i < n {
+                            Cell::from_byte(src[i]) as u8
+                        } else {
+                            0xAA
+                        };
+                        assert_eq!(dst[i], want, "{v} {n} {i}");
+                    }
                 }
             }
         }
