@@ -54,3 +54,15 @@ pub mod height;
 pub mod obstacles;
 pub mod statics;
 pub mod tracking;
+
+/// The random sequences of the layers' tests: xorshift64 (shifts 13, 7, 17) from `seed`
+/// (not zero).
+#[cfg(test)]
+pub(crate) fn xorshift(mut seed: u64) -> impl FnMut() -> u64 {
+    move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    }
+}

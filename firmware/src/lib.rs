@@ -26,8 +26,19 @@ pub const CAMERAS: usize = 4;
 pub const WIDTH: usize = 320;
 /// Image height of the small node's cameras.
 pub const HEIGHT: usize = 240;
+/// Map columns of the small node.
+pub const COLS: u32 = 160;
+/// Map rows of the small node.
+pub const ROWS: u32 = 120;
 /// Map cells of the small node (160 x 120).
-pub const CELLS: usize = 160 * 120;
+pub const CELLS: usize = (COLS * ROWS) as usize;
+
+/// Every camera's background as a slice of [`BACKGROUNDS`]; empty where the data is short,
+/// which the kernel's checks against the LUT then reject.
+pub fn backgrounds() -> [&'static [u8]; CAMERAS] {
+    let n = WIDTH * HEIGHT;
+    core::array::from_fn(|c| BACKGROUNDS.get(c * n..(c + 1) * n).unwrap_or(&[]))
+}
 
 /// Ends the emulation with success.
 pub fn exit_success() -> ! {

@@ -18,8 +18,8 @@ use freespace_core::capture::{next_map, Finished, ReplayCapture};
 use freespace_core::stream::StreamKernel;
 use freespace_core::wire::{self, FrameMeta};
 use freespace_firmware::{
-    command_line, exit_failure, exit_success, paint_stack, stack_peak, HostFile, BACKGROUNDS,
-    CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
+    backgrounds, command_line, exit_failure, exit_success, paint_stack, stack_peak, HostFile,
+    BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
 };
 use freespace_luts::Lut;
 
@@ -59,12 +59,7 @@ fn main() -> ! {
         );
         exit_failure()
     }
-    let mut backgrounds: [&[u8]; CAMERAS] = [&[]; CAMERAS];
-    for (c, bg) in backgrounds.iter_mut().enumerate() {
-        *bg = BACKGROUNDS
-            .get(c * WIDTH * HEIGHT..(c + 1) * WIDTH * HEIGHT)
-            .unwrap_or(&[]);
-    }
+    let backgrounds = backgrounds();
     // The map being built, the map published, and the outgoing frame: statics, no heap.
     let (Some(build), Some(front), Some(frame)) = (
         cortex_m::singleton!(: [u8; CELLS + 1] = [0; CELLS + 1]),

@@ -19,17 +19,15 @@ use freespace_core::layers::tracking::{TrackParams, Tracker};
 use freespace_core::map::{Cell, Grid, OccupancyMap};
 use freespace_core::stream::StreamKernel;
 use freespace_core::wire::{self, Deframer, FrameMeta, WireError};
-use freespace_firmware::{BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH};
+use freespace_firmware::{
+    backgrounds, BACKGROUNDS, CAMERAS, CELLS, COLS, HEIGHT, LUT, ROWS, WIDTH,
+};
 use freespace_luts::{Lut, LutError};
 
 const PIXELS: usize = WIDTH * HEIGHT;
 
 fn lut() -> Lut<'static> {
     defmt::unwrap!(Lut::parse(LUT))
-}
-
-fn backgrounds() -> [&'static [u8]; CAMERAS] {
-    core::array::from_fn(|c| &BACKGROUNDS[c * PIXELS..(c + 1) * PIXELS])
 }
 
 /// Live images: the backgrounds with a dark box in every camera (a different place each).
@@ -48,8 +46,8 @@ fn live() -> &'static mut [u8; CAMERAS * PIXELS] {
 }
 
 /// Kernel map of the layers test: 160 x 120 cells of 12.5 mm, layer cells of 4 x 4 of them.
-const KC: u32 = 160;
-const KR: u32 = 120;
+const KC: u32 = COLS;
+const KR: u32 = ROWS;
 const LC: u32 = KC / 4;
 const LR: u32 = KR / 4;
 const LCELLS: usize = (LC * LR) as usize;
@@ -101,7 +99,7 @@ mod tests {
         let (want, build, front) = defmt::unwrap!(cortex_m::singleton!(:
             ([u8; CELLS + 1], [u8; CELLS + 1], [u8; CELLS + 1]) =
             ([0; CELLS + 1], [0; CELLS + 1], [0; CELLS + 1])));
-        let mut want = defmt::unwrap!(OccupancyMap::new(160, 120, &mut want[..]));
+        let mut want = defmt::unwrap!(OccupancyMap::new(COLS, ROWS, &mut want[..]));
         defmt::unwrap!(compute(&frames, Variant::ImageSentinel, &mut want));
         defmt::assert!(want.count(Cell::Occupied) > 0);
         let mut k: StreamKernel<'_, &mut [u8], CAMERAS> =
@@ -127,7 +125,7 @@ mod tests {
             defmt::unwrap!(one.add_camera(&lut, c, l[c], bg[c]));
             defmt::unwrap!(fused.merge(&one));
         }
-        let mut check = defmt::unwrap!(OccupancyMap::new(160, 120, [0u8; CELLS + 1]));
+        let mut check = defmt::unwrap!(OccupancyMap::new(COLS, ROWS, [0u8; CELLS + 1]));
         defmt::unwrap!(fused.write_map(&mut check));
         defmt::assert!(check == want);
     }

@@ -8,15 +8,16 @@
 //! of the obstacle mask (occupied in the frame and not static, what
 //! [`super::obstacles::ObstacleSet::extract_mask`] reads).
 //!
-//! A cell's next state (log-odds, static word) depends only on its state and on what the
-//! frame says about it (free, occupied, unknown). After a group is updated, it is quiet when
-//! every cell is at a fixed point: one more frame saying the same leaves it unchanged. A free cell at the free clamp, a furniture
-//! cell static at the occupied clamp and a cell no pixel views are fixed points; a person's
-//! cells counting towards static are not. Each frame the free and occupied masks of a word
-//! are taken from the map (eight cells at a time); a quiet group whose masks equal the last
-//! frame's is skipped, nothing in it can change, and its active cells and obstacle bits stay
-//! as they are (a word with no group to update costs a few operations). This is exact: the layers equal those of [`TemporalFilter::update`] followed
-//! by [`StaticLayer::update`] (tested on random sequences).
+//! A cell's next state (log-odds, static word) depends only on its state and on what the frame says
+//! about it (free, occupied, unknown). After a group is updated, it is quiet when every cell is at
+//! a fixed point: one more frame saying the same leaves it unchanged. A free cell at the free
+//! clamp, a furniture cell static at the occupied clamp and a cell no pixel views are fixed points;
+//! a person's cells counting towards static are not. Each frame the free and occupied masks of a
+//! word are taken from the map (sixteen cells at a time with SSE2, four elsewhere); a quiet group
+//! whose masks equal the last frame's is skipped, nothing in it can change, and its active cells
+//! and obstacle bits stay as they are (a word with no group to update costs a few operations). This
+//! is exact: the layers equal those of [`TemporalFilter::update`] followed by
+//! [`StaticLayer::update`] (tested on random sequences).
 //!
 //! The filter and static layer are each remembered by a change counter: when either was
 //! changed by anything else since the last update (its own `update`, `load`, `clear`,
@@ -256,14 +257,14 @@ struct Tally {
 }
 
 /// The filter ([`super::filter`]) and static ([`super::statics`]) update of one cell: the
-/// same results as the two separate updates (tested). A cell is fixed when its log-odds sit at the clamp the frame pushes
-/// towards (or the frame says unknown) and its static run counter would neither count nor
-/// reset to a new value.
+/// same results as the two separate updates (tested). A cell is fixed when its log-odds sit
+/// at the clamp the frame pushes towards (or the frame says unknown) and its static run
+/// counter would neither count nor reset to a new value.
 #[inline(always)]
 fn cell(l: i8, s: u16, c: u8, k: &Consts) -> CellUpdate {
-    // Without vector units the selects cost some seventy instructions a cell; most cells of a
-    // group that must be updated are resting, and take a few.
-    #[cfg(not(target_arch = "x86_64"))]
+    // On a 32-bit core, without vector units, the selects cost some seventy instructions a
+    // cell; most cells of a group that must be updated are resting, and take a few.
+    #[cfg(target_pointer_width = "32")]
     if let Some(r) = resting(l, s, c, k) {
         return r;
     }
@@ -275,7 +276,8 @@ fn cell(l: i8, s: u16, c: u8, k: &Consts) -> CellUpdate {
 /// under checked parameters (miss < 0, clamp_min above NEVER_SEEN and below the threshold,
 /// static frames >= 1; tested on every such cell). `None` for any other cell.
 #[inline(always)]
-#[cfg_attr(target_arch = "x86_64", allow(dead_code))] // x86-64 keeps the vectorised selects
+// Unused on 64-bit cores, which vectorise the selects (measured on x86-64).
+#[cfg_attr(not(target_pointer_width = "32"), allow(dead_code))]
 fn resting(l: i8, s: u16, c: u8, k: &Consts) -> Option<CellUpdate> {
     (c == Cell::Free as u8 && l == k.clamp_min && s == 0).then_some(CellUpdate {
         log_odds: l,
@@ -289,7 +291,8 @@ fn resting(l: i8, s: u16, c: u8, k: &Consts) -> Option<CellUpdate> {
     })
 }
 
-/// [`cell`] as selects only, so that a word's loop is vectorised on x86-64.
+/// [`cell`] as selects only, so that a word's loop is vectorised on 64-bit cores (measured
+/// on x86-64).
 #[inline(always)]
 fn cell_selects(l: i8, s: u16, c: u8, k: &Consts) -> CellUpdate {
     let is_free = c == Cell::Free as u8;
@@ -669,13 +672,7 @@ mod tests {
     /// and most words are skipped once the scene settles.
     #[test]
     fn equals_separate_updates() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut rnd = crate::layers::xorshift(0x9e37_79b9_7f4a_7c15);
         for (cols, rows) in [(200u32, 30u32), (64, 8), (37, 5)] {
             let n = (cols * rows) as usize;
             let base: Vec<u8> = (0..n)

@@ -14,12 +14,12 @@
 //! - **free** otherwise, when at least one kernel cell of the block is free;
 //! - **unknown** when no kernel cell of the block is viewed.
 //!
-//! At 100 % ([`BlockRule::for_cell_size`]) this is the paper's rule (eq. 5) for the block as
-//! one cell: free when a pixel viewing any part of it sees the floor, occupied only when every
-//! viewed cell is; a speckle among free cells leaves its block free. Lower shares call a block
-//! occupied when part of it is. With `factor` 1 the layer map is the kernel's map. Blocks at the right and bottom edges
-//! may be short; they count the cells they have. [`Blocks::reduce`] is exact for any factor
-//! (tested against a cell-by-cell reference); factor 4 on x86-64 takes 16 cells a row at a
+//! At 100 % ([`BlockRule::for_cell_size`]) this is the paper's rule (eq. 5) for the block as one
+//! cell: free when a pixel viewing any part of it sees the floor, occupied only when every viewed
+//! cell is; a speckle among free cells leaves its block free. Lower shares call a block occupied
+//! when part of it is. With `factor` 1 the layer map is the kernel's map. Blocks at the right and
+//! bottom edges may be short; they count the cells they have. [`Blocks::reduce`] is exact for any
+//! factor (tested against a cell-by-cell reference); factor 4 on x86-64 takes 16 cells a row at a
 //! time.
 
 use crate::map::{Cell, Grid, OccupancyMap};
@@ -362,16 +362,16 @@ impl Blocks {
 
 /// `dst[i] = Cell::from_byte(src[i])` over the shorter of the two.
 fn copy_cells(src: &[u8], dst: &mut [u8]) {
-    // x86-64 vectorises the plain loop, 16 bytes an instruction; a core without vector units
-    // goes faster four bytes at a time.
-    #[cfg(target_arch = "x86_64")]
+    // 64-bit cores vectorise the plain loop, 16 bytes an instruction; a 32-bit core without
+    // vector units goes faster four bytes at a time.
+    #[cfg(not(target_pointer_width = "32"))]
     copy_cells_each(src, dst);
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(target_pointer_width = "32")]
     copy_cells_words(src, dst);
 }
 
 /// [`copy_cells`] byte by byte: `from_byte` is `min(b, 2)`.
-#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+#[cfg_attr(target_pointer_width = "32", allow(dead_code))]
 fn copy_cells_each(src: &[u8], dst: &mut [u8]) {
     for (d, &s) in dst.iter_mut().zip(src) {
         *d = s.min(Cell::Unknown as u8);
@@ -380,7 +380,7 @@ fn copy_cells_each(src: &[u8], dst: &mut [u8]) {
 
 /// [`copy_cells`] four bytes at a time where all four are cells already (0, 1 or 2, as every
 /// kernel map's are), byte by byte elsewhere.
-#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[cfg_attr(not(target_pointer_width = "32"), allow(dead_code))]
 fn copy_cells_words(src: &[u8], dst: &mut [u8]) {
     const HIGH: u32 = 0xFCFC_FCFC;
     const LOW: u32 = 0x0101_0101;
@@ -394,14 +394,10 @@ fn copy_cells_words(src: &[u8], dst: &mut [u8]) {
         if w & HIGH == 0 && w & (w >> 1) & LOW == 0 {
             d.copy_from_slice(s);
         } else {
-            for (d, &s) in d.iter_mut().zip(s) {
-                *d = Cell::from_byte(s) as u8;
-            }
+            copy_cells_each(s, d);
         }
     }
-    for (d, &s) in d4.into_remainder().iter_mut().zip(s4.remainder()) {
-        *d = Cell::from_byte(s) as u8;
-    }
+    copy_cells_each(s4.remainder(), d4.into_remainder());
 }
 
 #[cfg(test)]
@@ -459,12 +455,10 @@ mod tests {
     }
 
     fn random_map(cols: u32, rows: u32, seed: u64) -> OccupancyMap<Vec<u8>> {
-        let mut s = seed | 1;
+        let mut rnd = crate::layers::xorshift(seed | 1);
         let bytes: Vec<u8> = (0..cols * rows + 1)
             .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
+                let s = rnd();
                 // Mostly cell values, some stray bytes (unknown).
                 match s % 16 {
                     0..=6 => 0,

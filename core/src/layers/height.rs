@@ -100,8 +100,8 @@ pub fn check(
     Ok(())
 }
 
-/// The state of plane cell `cell`: `None` when fewer than two cameras cross it, `Some(true)` when every
-/// pixel crossing it differs from its background (occupied), `Some(false)` when one sees the
+/// The state of plane cell `cell`: `None` when fewer than two cameras cross it, `Some(true)` when
+/// every pixel crossing it differs from its background (occupied), `Some(false)` when one sees the
 /// floor. Mappings spilled beyond `K` are not consulted: build plane LUTs with `K` at least the
 /// largest pixel count of a cell (the host does) to make this exact.
 pub fn plane_cell_occupied(lut: &Lut<'_>, images: &Images<'_>, cell: usize) -> Option<bool> {
@@ -165,9 +165,9 @@ pub fn plane_square_occupied(lut: &Lut<'_>, images: &Images<'_>, sq: Square) -> 
     (cameras.count_ones() >= 2).then_some(true)
 }
 
-/// The height of an obstacle whose footprint is `cells` (squares of kernel cells, one per
-/// layer cell, [`super::blocks::Blocks::square_of`]; side 1 for single cells), from `planes` (checked with [`check`]): see the module
-/// documentation. `None` when the footprint is empty.
+/// The height of an obstacle whose footprint is `cells` (squares of kernel cells, one per layer
+/// cell, [`super::blocks::Blocks::square_of`]; side 1 for single cells), from `planes` (checked
+/// with [`check`]): see the module documentation. `None` when the footprint is empty.
 pub fn estimate(
     planes: &[Plane<'_>],
     images: &Images<'_>,

@@ -2,14 +2,14 @@
 //! record with its centroid, axis-aligned and oriented boxes, area and cell count (issue 7
 //! item 2; the footprints of the temporary cuboids `M_temp` of the second paper, section 3.1).
 //!
-//! Labelling works on runs: each row's maximal runs of occupied cells are found (eight bytes
-//! at a time over free space in a map, or by bit scanning in a cell mask,
-//! [`ObstacleSet::extract_mask`]), runs touching a run of the row before are united
-//! (union-find with path halving, the previous row's runs visited with a moving window, so
-//! the cost is linear in the runs), and the moments of each component are summed from its
-//! runs in closed form. The oriented box takes its axes from the second moments (principal axes) and its
-//! extent from the corners of the runs projected on them. Capacities are in the type: `R`
-//! runs, `N` obstacles; what does not fit is counted in [`ExtractReport`], never a panic.
+//! Labelling works on runs: each row's maximal runs of occupied cells are found (eight bytes at a
+//! time over free space in a map, or by bit scanning in a cell mask,
+//! [`ObstacleSet::extract_mask`]), runs touching a run of the row before are united (union-find
+//! with path halving, the previous row's runs visited with a moving window, so the cost is linear
+//! in the runs), and the moments of each component are summed from its runs in closed form. The
+//! oriented box takes its axes from the second moments (principal axes) and its extent from the
+//! corners of the runs projected on them. Capacities are in the type: `R` runs, `N` obstacles; what
+//! does not fit is counted in [`ExtractReport`], never a panic.
 
 use crate::map::{Cell, Grid, OccupancyMap};
 use heapless::Vec;
@@ -673,13 +673,7 @@ mod tests {
     fn mask_extraction_equals_map_extraction() {
         // Random maps of widths around the 64-cell word, runs across word boundaries, rows
         // full of occupied cells; bits past the row's end are set and must be ignored.
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut rnd = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            seed
-        };
+        let mut rnd = crate::layers::xorshift(0x2545_f491_4f6c_dd1d);
         for (cols, rows) in [(1u32, 5u32), (63, 7), (64, 9), (65, 4), (130, 11), (200, 3)] {
             for density in [2u64, 5, 8, 10] {
                 let n = (cols * rows) as usize;

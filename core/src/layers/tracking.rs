@@ -593,13 +593,8 @@ mod tests {
     #[test]
     fn sorted_association_equals_greedy() {
         // Crowded random scenes, tracks and obstacles close enough to gate many pairs.
-        let mut s = 7u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s % 1000) as f32
-        };
+        let mut next = crate::layers::xorshift(7);
+        let mut rnd = move || (next() % 1000) as f32;
         let mut a = Tracker::<32>::new(params());
         for _ in 0..40 {
             let n = (rnd() as usize) % 20;

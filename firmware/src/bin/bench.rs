@@ -43,18 +43,21 @@ use freespace_core::layers::tracking::{TrackParams, Tracker};
 use freespace_core::map::{Cell, Grid, OccupancyMap};
 use freespace_core::stream::StreamKernel;
 use freespace_firmware::{
-    exit_failure, exit_success, HostFile, BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
+    backgrounds, exit_failure, exit_success, HostFile, CAMERAS, CELLS, COLS, HEIGHT, LUT, ROWS,
+    WIDTH,
 };
 use freespace_luts::Lut;
 
 const PIXELS: usize = WIDTH * HEIGHT;
-const COLS: u32 = 160;
-const ROWS: u32 = 120;
 /// The small node's cells, mm (`luts/small/site.toml`).
 const CELL_MM: f64 = 50.0;
 const WORDS: usize = ActiveUpdate::<[u64; 0]>::storage_len(COLS, ROWS);
 /// Layer cells of the 4 x 4 comparison.
 const COARSE: usize = (COLS as usize / 4) * (ROWS as usize / 4);
+/// Frames occupied before a cell is static: 10 s at 10 frames a second, the host's default.
+const STATIC_FRAMES: u16 = 100;
+/// Frames free before a static cell is released: 5 s, the host's default.
+const RELEASE_FRAMES: u16 = 50;
 /// Smallest obstacle, cells: 0.01 m^2, as the host's default.
 const MIN_CELLS: u32 = 4;
 /// Passes over the replay; the first is not counted.
@@ -72,6 +75,18 @@ const STAGES: [&str; 6] = [
     "tracking",
     "blocks 4 x 4",
 ];
+
+/// The value of `$e`, its ticks written to `$slot`. A macro, not a function taking a
+/// closure: the code measured stays where it is, compiled as it would be without the
+/// measurement (a closure made the layer update measure 17% more).
+macro_rules! timed {
+    ($slot:expr, $e:expr) => {{
+        let t = Ticks::now();
+        let r = $e;
+        *$slot = Ticks::since(t);
+        r
+    }};
+}
 
 /// SysTick as a free-running 24-bit down-counter.
 struct Ticks(SYST);
@@ -117,10 +132,7 @@ fn main() -> ! {
     );
     let _ticks = Ticks::new(cp.SYST);
     let lut = must!(Lut::parse(LUT), "bad LUT");
-    let mut backgrounds: [&[u8]; CAMERAS] = [&[]; CAMERAS];
-    for (c, bg) in backgrounds.iter_mut().enumerate() {
-        *bg = BACKGROUNDS.get(c * PIXELS..(c + 1) * PIXELS).unwrap_or(&[]);
-    }
+    let backgrounds = backgrounds();
     let (build, front, images, present, adapted, layer, active, filt, stat, words, coarse) = must!(
         cortex_m::singleton!(:
         ([u8; CELLS + 1], [u8; CELLS + 1], [u8; CAMERAS * PIXELS], [bool; CAMERAS * HEIGHT],
@@ -189,7 +201,7 @@ fn main() -> ! {
         "filter size"
     );
     let mut statics = must!(
-        StaticLayer::new(COLS, ROWS, 100, 50, &mut stat[..]),
+        StaticLayer::new(COLS, ROWS, STATIC_FRAMES, RELEASE_FRAMES, &mut stat[..]),
         "static layer size"
     );
     let mut update = must!(
@@ -248,46 +260,41 @@ fn main() -> ! {
                 continue;
             }
             let mut t_frame = [0u32; 1 + STAGES.len()];
+            let [t_kernel, t_bg, t_blocks, t_active, t_obst, t_track, t_coarse] = &mut t_frame;
             // The kernel: the frame's lines, rows in order, cameras interleaved.
-            let t = Ticks::now();
-            kernel.begin_frame();
-            for r in 0..HEIGHT {
-                for c in 0..CAMERAS {
-                    let at = c * PIXELS + r * WIDTH;
-                    if let (Some(true), Some(line)) =
-                        (present.get(c * HEIGHT + r), images.get(at..at + WIDTH))
-                    {
-                        let _ = kernel.push_line(c, r, line);
+            timed!(t_kernel, {
+                kernel.begin_frame();
+                for r in 0..HEIGHT {
+                    for c in 0..CAMERAS {
+                        let at = c * PIXELS + r * WIDTH;
+                        if let (Some(true), Some(line)) =
+                            (present.get(c * HEIGHT + r), images.get(at..at + WIDTH))
+                        {
+                            let _ = kernel.push_line(c, r, line);
+                        }
                     }
                 }
-            }
-            let _ = kernel.finish_frame();
-            t_frame[0] = Ticks::since(t);
-
-            let t = Ticks::now();
-            for ((bg, live), &tau) in bgs.iter_mut().zip(images.chunks_exact(PIXELS)).zip(&tau) {
-                let _ = bg.update(live, tau);
-            }
-            t_frame[1] = Ticks::since(t);
+                kernel.finish_frame()
+            });
+            timed!(t_bg, {
+                for ((bg, live), &tau) in bgs.iter_mut().zip(images.chunks_exact(PIXELS)).zip(&tau)
+                {
+                    let _ = bg.update(live, tau);
+                }
+            });
             let map = kernel.map();
-            let t = Ticks::now();
-            let ok = blocks.reduce(map, &mut layer).is_ok();
-            t_frame[2] = Ticks::since(t);
-            let t = Ticks::now();
-            let ok = ok
-                && update
-                    .update(&layer, &mut filter, &mut statics, &mut active, true)
-                    .is_ok();
-            t_frame[3] = Ticks::since(t);
-            let t = Ticks::now();
-            obstacles.extract_mask(update.obstacle_mask(), COLS, &grid, MIN_CELLS);
-            t_frame[4] = Ticks::since(t);
-            let t = Ticks::now();
-            tracker.update(obstacles.obstacles());
-            t_frame[5] = Ticks::since(t);
-            let t = Ticks::now();
-            let ok = ok && coarse_blocks.reduce(map, &mut coarse).is_ok();
-            t_frame[6] = Ticks::since(t);
+            let ok = timed!(t_blocks, blocks.reduce(map, &mut layer)).is_ok()
+                && timed!(
+                    t_active,
+                    update.update(&layer, &mut filter, &mut statics, &mut active, true)
+                )
+                .is_ok();
+            timed!(
+                t_obst,
+                obstacles.extract_mask(update.obstacle_mask(), COLS, &grid, MIN_CELLS)
+            );
+            timed!(t_track, tracker.update(obstacles.obstacles()));
+            let ok = ok && timed!(t_coarse, coarse_blocks.reduce(map, &mut coarse)).is_ok();
             if !ok {
                 defmt::error!("a layer rejected its maps");
                 exit_failure()
@@ -335,8 +342,9 @@ fn main() -> ! {
     // Hundredths of a percent of the kernel's median (or mean), printed as a percentage.
     let pct = |t: u64, of: u64| (t * 10_000 / of.max(1)) as u32;
     defmt::info!(
-        "medians (means) per frame over {} frames, passes 2 and 3 (SysTick under -icount: instruction counts up to one factor)",
-        rec.len()
+        "medians (means) per frame over {} frames, passes 2 to {} (SysTick under -icount: instruction counts up to one factor)",
+        rec.len(),
+        PASSES
     );
     defmt::info!("kernel: {} ticks ({})", kernel, kernel_mean);
     for (k, name) in STAGES.iter().enumerate() {
