@@ -37,13 +37,12 @@ if command -v rustup >/dev/null 2>&1; then
 fi
 
 # Debian packages, installed only when missing: libclang-dev (bindgen for the v4l crate),
-# chromium (the live page test), qemu-system-arm (firmware), and for the vivid VM
-# qemu-system-x86, busybox-static, cpio, kmod.
+# chromium (the live page test), and for the vivid VM busybox-static, cpio, kmod. QEMU for
+# the firmware and the VM comes from tests/qemu.sh (apt, or Debian's packages unpacked into
+# the build directory when apt cannot install them beside the machine's own).
 need=()
 ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1 || need+=(libclang-dev)
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
-command -v qemu-system-arm >/dev/null 2>&1 || need+=(qemu-system-arm)
-command -v qemu-system-x86_64 >/dev/null 2>&1 || need+=(qemu-system-x86)
 [ -x /bin/busybox ] || need+=(busybox-static)
 command -v cpio >/dev/null 2>&1 || need+=(cpio)
 command -v depmod >/dev/null 2>&1 || need+=(kmod)
@@ -54,6 +53,12 @@ if [ ${#need[@]} -gt 0 ]; then
     $SUDO apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
 fi
+
+# shellcheck source=tests/qemu.sh
+source tests/qemu.sh
+step "QEMU (qemu-system-arm, qemu-system-x86_64)"
+ensure_qemu
+command -v qemu-system-arm qemu-system-x86_64
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -77,7 +82,7 @@ step "no_std crates build for $TARGET"
 cargo build -p freespace-luts -p freespace-core --target "$TARGET"
 cargo clippy -p freespace-luts -p freespace-core --target "$TARGET" -- -D warnings
 
-# ---- firmware (issue 5): the Cortex-M4F binary in QEMU against the host ----
+# ---- firmware: the Cortex-M4F binary in QEMU against the host ----
 # Needs defmt-print (cargo install, about 1.5 minutes to build once), installed when missing.
 if ! command -v defmt-print >/dev/null 2>&1; then
     step "installing defmt-print (decodes the firmware's defmt log)"
@@ -113,7 +118,7 @@ FW_TARGET="${CARGO_TARGET_DIR:-firmware/target}"
 cargo run -q -p freespace-host -- budget \
     "$FW_TARGET/thumbv7em-none-eabihf/release/freespace-firmware" --data firmware/data
 
-# ---- real cameras (issue 6): vivid, the kernel's virtual V4L2 driver, in a VM ----
+# ---- real cameras: vivid, the kernel's virtual V4L2 driver, in a VM ----
 step "capture test on vivid (4 virtual cameras) in a QEMU VM"
 tests/vivid/run.sh
 

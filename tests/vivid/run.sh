@@ -5,8 +5,8 @@
 # formats, takes backgrounds, detects movement, groups frames, runs the live loop with its
 # page on loopback and unplugs a camera mid-run. Called by tests/run.sh; runs alone too.
 #
-# Installs when missing: qemu-system-x86, busybox-static, cpio, kmod, libclang-dev (apt) and
-# downloads the Debian kernel image package once into target/vivid-cache/.
+# Installs when missing: QEMU (tests/qemu.sh), busybox-static, cpio, kmod, libclang-dev (apt),
+# and downloads the Debian kernel image package once into target/vivid-cache/.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
@@ -15,7 +15,6 @@ say() { printf '  vivid: %s\n' "$*"; }
 SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
 need=()
-command -v qemu-system-x86_64 >/dev/null 2>&1 || need+=(qemu-system-x86)
 [ -x /bin/busybox ] || need+=(busybox-static)
 command -v cpio >/dev/null 2>&1 || need+=(cpio)
 command -v depmod >/dev/null 2>&1 || need+=(kmod)
@@ -25,6 +24,9 @@ if [ ${#need[@]} -gt 0 ]; then
     $SUDO apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
 fi
+# shellcheck source=tests/qemu.sh
+source tests/qemu.sh
+ensure_qemu
 
 # vivid and what it needs, in load order.
 MODULES="rc-core cec mc videodev videobuf2-common videobuf2-v4l2 videobuf2-memops \
