@@ -3,11 +3,11 @@
 
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::OccupancyMap;
-use freespace_host::demo::{self, truth_of};
-use freespace_host::lutgen;
-use freespace_host::score;
-use freespace_host::site::Site;
-use freespace_host::synth::{self, CameraView, Scene};
+use freespace_host::setup::lutgen;
+use freespace_host::setup::site::Site;
+use freespace_host::sim::demo::{self, truth_of};
+use freespace_host::sim::scene::{self, CameraView, Scene};
+use freespace_host::sim::score;
 use freespace_luts::Lut;
 use indicatif::ProgressBar;
 

@@ -1,27 +1,33 @@
-//! Host tools for freespace: calibration files, the site description, LUT generation,
-//! synthetic scenes, scoring, pictures and the demo. The `freespace` binary is a thin CLI over
-//! this library.
+//! Host tools for freespace, as a library: the `freespace` binary (`src/main.rs` and `src/cli/`)
+//! is a thin command-line layer over it. Nothing here writes to the terminal: long steps take
+//! a progress callback ([`Progress`]) and results are returned as values.
+//!
+//! | module | what lives there | may use |
+//! |---|---|---|
+//! | [`setup`] | site files, camera calibration files, LUT generation, the site check picture | `calibrate`, `io` |
+//! | [`calibrate`] | Tsai's method, Zhang's checkerboard method, OpenCV and Tsai XML import, the reference figures | `setup::camera_file`, `io` |
+//! | [`io`] | frames from image files, PGM, recordings, luminance, pictures, ROS map_server files | core, luts |
+//! | [`capture`] | V4L2 cameras (feature `v4l`), grouping frames by timestamp, background acquisition | `io`, `setup` |
+//! | [`live`] | the live mapping loop, its frame sources and its page on loopback | `capture`, `io`, `setup` |
+//! | [`longterm`] | the long-term layered map over host storage, its outputs, evaluation and cost | `sim`, `io`, `setup` |
+//! | [`sim`] | rendered scenes with ground truth, scoring, the demo | `io`, `setup`, `longterm` |
+//! | [`bench`] | the kernel benchmark | `sim`, `setup` |
+//! | [`firmware`] | the firmware's data export, map frame comparison, flash and RAM budget | `sim`, `setup`, `io` |
+//! | [`reference_data`] | where the reference data sets beside a checkout are | std |
 #![warn(missing_docs)]
 
-pub mod background;
 pub mod bench;
-pub mod budget;
-pub mod calib;
 pub mod calibrate;
-#[cfg(feature = "v4l")]
 pub mod capture;
-pub mod demo;
-pub mod firmware_data;
-pub mod frames;
-pub mod grouping;
+pub mod check;
+pub mod firmware;
+pub mod io;
 pub mod live;
 pub mod longterm;
-pub mod luma;
-pub mod lutgen;
-pub mod picture;
-pub mod preview;
-pub mod record;
-pub mod score;
-pub mod shared;
-pub mod site;
-pub mod synth;
+pub mod progress;
+pub mod reference_data;
+pub mod setup;
+pub mod sim;
+
+pub use check::CheckFailed;
+pub use progress::Progress;

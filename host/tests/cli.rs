@@ -81,8 +81,8 @@ fn corrupt_lut_is_refused_with_its_name() {
 
 #[test]
 fn map_from_image_files() {
-    use freespace_host::site::Site;
-    use freespace_host::synth::{CameraView, Scene};
+    use freespace_host::setup::site::Site;
+    use freespace_host::sim::scene::{CameraView, Scene};
     let site = Site::load(&demo_site()).unwrap();
     let scene = Scene::demo();
     let dir = tempfile::tempdir().unwrap();
@@ -116,11 +116,11 @@ fn map_from_image_files() {
     // Some cells free (white) and some occupied (dark): the obstacles of frame 7 are on it.
     let dark = map
         .pixels()
-        .filter(|p| p.0 == freespace_host::picture::OCCUPIED.0)
+        .filter(|p| p.0 == freespace_host::io::picture::OCCUPIED.0)
         .count();
     let free = map
         .pixels()
-        .filter(|p| p.0 == freespace_host::picture::FREE.0)
+        .filter(|p| p.0 == freespace_host::io::picture::FREE.0)
         .count();
     assert!(dark > 0 && free > dark, "dark {dark}, free {free}");
     // A missing camera image is named.
@@ -145,8 +145,8 @@ fn map_from_image_files() {
 
 #[test]
 fn background_from_frames_with_people_walking_through() {
-    use freespace_host::site::Site;
-    use freespace_host::synth::{CameraView, Scene};
+    use freespace_host::setup::site::Site;
+    use freespace_host::sim::scene::{CameraView, Scene};
     let site = Site::load(&demo_site()).unwrap();
     let scene = Scene::demo();
     let dir = tempfile::tempdir().unwrap();

@@ -5,10 +5,10 @@
 
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
+use freespace_host::io::recording::{render_demo, Replay};
 use freespace_host::live::{self, LiveOptions, SourceSpec};
-use freespace_host::record::{render_demo, Replay};
-use freespace_host::site::Site;
-use freespace_host::{demo, lutgen, picture};
+use freespace_host::setup::site::Site;
+use freespace_host::{io::picture, setup::lutgen, sim::demo};
 use freespace_luts::Lut;
 use indicatif::ProgressBar;
 use std::io::{Read, Write};
@@ -86,7 +86,7 @@ fn replayed_maps_equal_the_kernel_and_a_missing_frame_is_a_dropped_camera() {
         .cameras
         .iter()
         .map(|c| {
-            freespace_host::frames::load_gray(
+            freespace_host::io::frames::load_gray(
                 &rec.join(format!("{}_background.png", c.name)),
                 c.width,
                 c.height,
@@ -175,7 +175,7 @@ fn bad_sources_are_clear_errors() {
     {
         o.source = SourceSpec::Devices {
             paths: vec![PathBuf::from("/dev/freespace-no-such-camera"); 4],
-            formats: freespace_host::luma::PixelFormat::ALL.to_vec(),
+            formats: freespace_host::io::luma::PixelFormat::ALL.to_vec(),
             fps: 10,
         };
         let e = run_err(&o);

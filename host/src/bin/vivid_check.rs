@@ -15,11 +15,13 @@
 //!
 //! Every check prints one line; the last line is `VIVID-CHECK PASS` or `VIVID-CHECK FAIL`.
 
-use freespace_host::background;
-use freespace_host::capture::{set_control, Camera, CameraRequest, CaptureError, Rig, RigEvent};
-use freespace_host::grouping::{Group, Grouper};
+use freespace_host::capture::background;
+use freespace_host::capture::grouping::{Group, Grouper};
+use freespace_host::capture::v4l2::{
+    set_control, Camera, CameraRequest, CaptureError, Rig, RigEvent,
+};
+use freespace_host::io::luma::PixelFormat;
 use freespace_host::live::{self, LiveOptions, SourceSpec};
-use freespace_host::luma::PixelFormat;
 use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
@@ -357,7 +359,7 @@ fn main() {
         page.contains("200 OK") && page.contains("freespace live") && page.contains("cam3"),
         format!("page {} B, status {} B", page.len(), status.len()),
     );
-    let replay = freespace_host::record::Replay::open(&out.join("record"));
+    let replay = freespace_host::io::recording::Replay::open(&out.join("record"));
     ck.that(
         "recording",
         replay.as_ref().is_ok_and(|r| r.group_count() == 15),

@@ -729,11 +729,11 @@ pub fn checkerboard_figures(dir: &Path) -> Result<String, CalibrateError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::shared;
+    use crate::reference_data;
 
     #[test]
     fn willson_coplanar_meets_the_tolerances() {
-        let Some(dir) = shared::data_dir("tsai-willson-cc-regenerated") else {
+        let Some(dir) = reference_data::data_dir("tsai-willson-cc-regenerated") else {
             return;
         };
         let fig = willson_coplanar(&dir).unwrap();
@@ -758,7 +758,7 @@ mod tests {
     /// and over realisations of the same noise `f` scatters by about 5%.
     #[test]
     fn willson_coplanar_f_is_placed_by_the_data() {
-        let Some(dir) = shared::data_dir("tsai-willson-cc-regenerated") else {
+        let Some(dir) = reference_data::data_dir("tsai-willson-cc-regenerated") else {
             return;
         };
         let fig = willson_coplanar(&dir).unwrap();
@@ -838,7 +838,7 @@ mod tests {
     /// squares the RMS falls under 1 px and the alternation is gone.
     #[test]
     fn real_coplanar_set_residuals() {
-        let Some(dir) = shared::data_dir("tsai-real-coplanar-simonwan") else {
+        let Some(dir) = reference_data::data_dir("tsai-real-coplanar-simonwan") else {
             return;
         };
         let pts = simonwan_points(&dir).unwrap();
@@ -944,7 +944,7 @@ mod tests {
 
     #[test]
     fn checkerboard_views_against_opencv() {
-        let Some(dir) = shared::data_dir("opencv-chessboard") else {
+        let Some(dir) = reference_data::data_dir("opencv-chessboard") else {
             return;
         };
         let text = checkerboard_figures(&dir).unwrap();

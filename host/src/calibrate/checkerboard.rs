@@ -620,7 +620,7 @@ mod tests {
 
     #[test]
     fn opencv_sample_views() {
-        let Some(dir) = crate::shared::data_dir("opencv-chessboard") else {
+        let Some(dir) = crate::reference_data::data_dir("opencv-chessboard") else {
             return;
         };
         let pattern = Pattern {

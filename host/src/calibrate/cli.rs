@@ -11,7 +11,7 @@ use super::checkerboard::{self, Pattern};
 use super::opencv::{self, ImportOptions};
 use super::tsai::{self, Method, Setup};
 use super::{check, points, report, zhang, Correspondence};
-use crate::calib::{self, TsaiXml};
+use crate::setup::camera_file::{self, TsaiXml};
 
 /// `freespace calibrate`: calibrate a camera.
 #[derive(Debug, Args)]
@@ -176,7 +176,7 @@ pub fn run_calibrate(args: CalibrateArgs) -> Result<()> {
         CalibrateCommand::Points(a) => run_points(&a),
         CalibrateCommand::Checkerboard(a) => run_checkerboard(&a),
         CalibrateCommand::Check { data } => {
-            let dir = data.unwrap_or_else(|| crate::shared::root().join("data"));
+            let dir = data.unwrap_or_else(|| crate::reference_data::root().join("data"));
             let shared = dir.is_dir().then_some(dir.as_path());
             if shared.is_none() {
                 eprintln!(
@@ -277,8 +277,8 @@ fn run_points(a: &PointsArgs) -> Result<()> {
     let toml_path = with_suffix(&prefix, ".toml");
     let xml_path = with_suffix(&prefix, ".xml");
     let png_path = with_suffix(&prefix, ".residuals.png");
-    calib::write_toml(&toml_path, &CameraParams::Tsai(cal.params), Some(&name))?;
-    calib::write_tsai_xml(
+    camera_file::write_toml(&toml_path, &CameraParams::Tsai(cal.params), Some(&name))?;
+    camera_file::write_tsai_xml(
         &xml_path,
         &TsaiXml {
             name,
@@ -383,7 +383,7 @@ fn run_checkerboard(a: &CheckerboardArgs) -> Result<()> {
     let toml_path = with_suffix(&a.out, ".toml");
     let png_path = with_suffix(&a.out, ".residuals.png");
     let name = format!("{} (pose of {})", a.out.display(), views[a.view].name);
-    calib::write_toml(&toml_path, &CameraParams::Brown(params), Some(&name))?;
+    camera_file::write_toml(&toml_path, &CameraParams::Brown(params), Some(&name))?;
     let pts = views[a.view].correspondences();
     let res = report::residuals(&cam, &pts);
     let scale = report::plot_scale(&res, size);
@@ -415,7 +415,7 @@ pub fn run_import(a: ImportArgs) -> Result<()> {
                 first.display()
             );
         }
-        let xml = calib::read_tsai_xml(first)?;
+        let xml = camera_file::read_tsai_xml(first)?;
         (
             CameraParams::Tsai(xml.params),
             Some((xml.width, xml.height)),
@@ -430,7 +430,7 @@ pub fn run_import(a: ImportArgs) -> Result<()> {
         )?;
         (CameraParams::Brown(imp.params), imp.image_size)
     };
-    calib::write_toml(&a.out, &params, Some(&name))?;
+    camera_file::write_toml(&a.out, &params, Some(&name))?;
     print!("{}", report::params_text(&params));
     println!(
         "wrote {}{}",
@@ -477,8 +477,8 @@ mod tests {
             name: None,
         };
         run_points(&args).unwrap();
-        let toml = calib::load_camera(&d.path().join("cc.toml")).unwrap();
-        let xml = calib::load_camera(&d.path().join("cc.xml")).unwrap();
+        let toml = camera_file::load_camera(&d.path().join("cc.toml")).unwrap();
+        let xml = camera_file::load_camera(&d.path().join("cc.xml")).unwrap();
         assert_eq!(toml.params, xml.params);
         assert_eq!(xml.image_size, Some((576, 384)));
         assert!(d.path().join("cc.residuals.png").is_file());
@@ -546,7 +546,7 @@ mod tests {
         let mut images = boards.clone();
         images.insert(2, blank);
         run_checkerboard(&args(images)).unwrap();
-        let cam = calib::load_camera(&d.path().join("cb.toml")).unwrap();
+        let cam = camera_file::load_camera(&d.path().join("cb.toml")).unwrap();
         let CameraParams::Brown(k) = cam.params else {
             panic!("a Brown camera: {cam:?}")
         };
@@ -593,10 +593,10 @@ mod tests {
             "name = \"cv\"\n[grid]\norigin_x = -50.0\norigin_y = -50.0\ncell_size = 5.0\ncols = 60\nrows = 40\n\n[[camera]]\nname = \"cv\"\ncalibration = \"cv.toml\"\nwidth = 640\nheight = 480\n",
         )
         .unwrap();
-        let site = crate::site::Site::load(&site_path).unwrap();
+        let site = crate::setup::site::Site::load(&site_path).unwrap();
         assert_eq!(site.cameras[0].camera.model_name(), "brown");
         let pb = indicatif::ProgressBar::hidden();
-        let (enc, report) = crate::lutgen::generate(&site, None, &pb).unwrap();
+        let (enc, report) = crate::setup::lutgen::generate(&site, None, &pb).unwrap();
         assert!(!enc.bytes.is_empty());
         assert!(report.cameras[0].mapped > 100_000, "{report:?}");
     }

@@ -123,7 +123,7 @@ pub enum CalibrateError {
     },
     /// A calibration file of the project could not be read or written.
     #[error(transparent)]
-    Calib(#[from] crate::calib::CalibError),
+    Calib(#[from] crate::setup::camera_file::CalibError),
 }
 
 /// One world <-> image correspondence: a world point (mm) and where it is seen (pixels,

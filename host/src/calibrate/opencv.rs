@@ -728,7 +728,7 @@ mod tests {
 
     #[test]
     fn yaml_of_opencv_sample_parses() {
-        let Some(dir) = crate::shared::data_dir("opencv-chessboard") else {
+        let Some(dir) = crate::reference_data::data_dir("opencv-chessboard") else {
             return;
         };
         let s = read_file(&dir.join("left_intrinsics.yml")).unwrap();

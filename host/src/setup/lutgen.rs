@@ -6,7 +6,7 @@
 //! the sentinel. The map-based table `L_M` keeps `K` pixel slots per cell with `K` chosen so
 //! that at least 95% of all mappings fit (section 4.2); the rest are spilled.
 
-use crate::site::{Site, SiteCamera};
+use crate::setup::site::{Site, SiteCamera};
 use freespace_core::camera::CameraModel;
 use freespace_core::map::Grid;
 use freespace_luts::{encode, CameraTable, EncodeError, Encoded, NO_CELL};

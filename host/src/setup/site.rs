@@ -35,7 +35,7 @@
 //! * `[grid]`: the map grid [`Grid`]: `origin_x`, `origin_y` (finite), `cell_size` (finite,
 //!   `> 0`), `cols`, `rows` (`> 0`, `cols * rows < 2^31`).
 //! * `[[camera]]`, one table per camera, 1 to 255 of them, names unique and non-empty:
-//!   * `calibration`: the camera's calibration file (see [`crate::calib`]), relative to the
+//!   * `calibration`: the camera's calibration file (see [`crate::setup::camera_file`]), relative to the
 //!     directory of the site file unless absolute. A Tsai XML file states the image size; it
 //!     must equal `width` x `height`.
 //!   * `width`, `height`: the image size in pixels, `> 0`.
@@ -58,7 +58,7 @@ use freespace_core::camera::{Camera, CameraParams};
 use freespace_core::map::Grid;
 use serde::Deserialize;
 
-use crate::calib::{self, CalibError};
+use crate::setup::camera_file::{self, CalibError};
 
 /// The threshold used when a camera does not set one (the paper's useful range is 15 to 35).
 pub const DEFAULT_THRESHOLD: u8 = 25;
@@ -305,7 +305,7 @@ impl Site {
     pub fn parse(text: &str, path: &Path) -> Result<Site, SiteError> {
         let raw: RawSite = toml::from_str(text).map_err(|e| SiteError::Toml {
             file: path.to_path_buf(),
-            message: calib::toml_error_line(text, &e),
+            message: camera_file::toml_error_line(text, &e),
         })?;
         let invalid = |field: String, reason: String| SiteError::Invalid {
             file: path.to_path_buf(),
@@ -408,12 +408,13 @@ impl Site {
             };
 
             let calibration_path = base.join(&cam.calibration);
-            let loaded =
-                calib::load_camera(&calibration_path).map_err(|e| SiteError::Calibration {
+            let loaded = camera_file::load_camera(&calibration_path).map_err(|e| {
+                SiteError::Calibration {
                     file: path.to_path_buf(),
                     camera: cam.name.clone(),
                     source: Box::new(e),
-                })?;
+                }
+            })?;
             if let Some((w, h)) = loaded.image_size {
                 if (w, h) != (cam.width, cam.height) {
                     return Err(invalid(

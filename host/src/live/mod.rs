@@ -1,7 +1,7 @@
 //! The live mapping loop (issue 6, item 6): capture, map, show.
 //!
 //! `freespace live <site.toml>` takes frame groups from the site's V4L2 cameras (grouped by
-//! timestamp, [`crate::grouping`]) or from a recording ([`crate::record`]), maps each group
+//! timestamp, [`crate::capture::grouping`]) or from a recording ([`crate::io::recording`]), maps each group
 //! with the line-buffered [`StreamKernel`] (a camera that missed the group gives no free
 //! evidence: the cells only it sees are unknown, never stale free), and
 //!
@@ -14,18 +14,18 @@
 //!
 //! Backgrounds come from `<camera>_background.png|pgm` in the backgrounds folder (the site's
 //! folder by default); when one is missing (or `--take-background` is given) the loop first
-//! takes them as the per-pixel median of the first frames ([`crate::background`]), with the
+//! takes them as the per-pixel median of the first frames ([`crate::capture::background`]), with the
 //! floor empty, writes them to `<out>/backgrounds/` and warns when the frames varied.
 //!
 //! A camera that is lost mid-run (unplugged) is reported and the loop goes on with the others.
 //! Stop with Ctrl-C (or `--frames N`): the recording is flushed and a summary printed.
 
-use crate::background;
-use crate::grouping::Group;
-use crate::lutgen;
-use crate::picture;
-use crate::record::{Pacer, RecordedCamera, Recorder, Replay};
-use crate::site::Site;
+use crate::capture::background;
+use crate::capture::grouping::Group;
+use crate::io::picture;
+use crate::io::recording::{Pacer, RecordedCamera, Recorder, Replay};
+use crate::setup::lutgen;
+use crate::setup::site::Site;
 use anyhow::{bail, Context, Result};
 use freespace_core::map::Cell;
 use freespace_core::stream::StreamKernel;
@@ -51,7 +51,7 @@ pub enum SourceSpec {
         /// Device path per camera.
         paths: Vec<PathBuf>,
         /// Acceptable pixel formats, most preferred first.
-        formats: Vec<crate::luma::PixelFormat>,
+        formats: Vec<crate::io::luma::PixelFormat>,
         /// Frames per second to ask the cameras for.
         fps: u32,
     },
@@ -222,8 +222,8 @@ impl Source for ReplaySource {
 
 #[cfg(feature = "v4l")]
 struct RigSource {
-    rig: crate::capture::Rig,
-    grouper: crate::grouping::Grouper<Vec<u8>>,
+    rig: crate::capture::v4l2::Rig,
+    grouper: crate::capture::grouping::Grouper<Vec<u8>>,
     ready: std::collections::VecDeque<Group<Vec<u8>>>,
     alive: Vec<bool>,
     fps: f64,
@@ -232,8 +232,8 @@ struct RigSource {
 #[cfg(feature = "v4l")]
 impl RigSource {
     /// Hands one event to the grouper; a lost camera is returned.
-    fn take(&mut self, ev: crate::capture::RigEvent) -> Option<Next> {
-        use crate::capture::RigEvent;
+    fn take(&mut self, ev: crate::capture::v4l2::RigEvent) -> Option<Next> {
+        use crate::capture::v4l2::RigEvent;
         match ev {
             RigEvent::Frame(f) => match self.grouper.push(f) {
                 Ok(groups) => {
@@ -332,7 +332,7 @@ fn open_source(site: &Site, spec: &SourceSpec) -> Result<Box<dyn Source>> {
             formats,
             fps,
         } => {
-            use crate::capture::{Camera, CameraRequest, Rig};
+            use crate::capture::v4l2::{Camera, CameraRequest, Rig};
             let mut cams = Vec::new();
             for (cam, path) in site.cameras.iter().zip(paths) {
                 let c = Camera::open(&CameraRequest {
@@ -354,7 +354,7 @@ fn open_source(site: &Site, spec: &SourceSpec) -> Result<Box<dyn Source>> {
             let n = cams.len();
             Ok(Box::new(RigSource {
                 rig: Rig::start(cams),
-                grouper: crate::grouping::Grouper::for_frame_rate(n, rate),
+                grouper: crate::capture::grouping::Grouper::for_frame_rate(n, rate),
                 ready: Default::default(),
                 alive: vec![true; n],
                 fps: rate,
@@ -382,10 +382,10 @@ fn names(c: &[(String, u32, u32)]) -> String {
 fn load_backgrounds(site: &Site, dir: &Path) -> Result<Option<Vec<Vec<u8>>>> {
     let mut out = Vec::new();
     for cam in &site.cameras {
-        let Some(p) = crate::frames::background_file(dir, &cam.name) else {
+        let Some(p) = crate::io::frames::background_file(dir, &cam.name) else {
             return Ok(None);
         };
-        out.push(crate::frames::load_gray(&p, cam.width, cam.height)?.pixels);
+        out.push(crate::io::frames::load_gray(&p, cam.width, cam.height)?.pixels);
     }
     Ok(Some(out))
 }
@@ -723,7 +723,8 @@ fn take_backgrounds(
             log(&format!("warning: {w}"));
             summary.warnings.push(w);
         }
-        let p = crate::frames::save_background(&dir, &cam.name, cam.width, cam.height, &bg.pixels)?;
+        let p =
+            crate::io::frames::save_background(&dir, &cam.name, cam.width, cam.height, &bg.pixels)?;
         log(&format!(
             "{}: background from {} frames, {:.2}% unstable pixels -> {}",
             cam.name,
@@ -990,7 +991,7 @@ impl LiveArgs {
                     .formats
                     .iter()
                     .map(|f| {
-                        crate::luma::PixelFormat::parse(f).with_context(|| {
+                        crate::io::luma::PixelFormat::parse(f).with_context(|| {
                             format!("--formats: unknown pixel format `{f}` (GREY, NV12, YUYV)")
                         })
                     })

@@ -13,9 +13,9 @@
 //! if the mask is right the tint stops where the floor does. It also writes `coverage.png`,
 //! cameras per cell over the map ([`picture::coverage_image`]).
 
-use crate::lutgen;
-use crate::picture;
-use crate::site::{Site, SiteCamera};
+use crate::io::picture;
+use crate::setup::lutgen;
+use crate::setup::site::{Site, SiteCamera};
 use anyhow::{Context, Result};
 use freespace_core::camera::CameraModel;
 use freespace_core::map::Grid;
@@ -161,9 +161,9 @@ pub fn run(args: &PreviewArgs, log: &mut dyn FnMut(&str)) -> Result<Vec<PathBuf>
         .with_context(|| format!("{}: cannot create folder", args.out.display()))?;
     let mut written = Vec::new();
     for (c, cam) in site.cameras.iter().enumerate() {
-        let found = crate::frames::background_file(&bg_dir, &cam.name);
+        let found = crate::io::frames::background_file(&bg_dir, &cam.name);
         let bg = match &found {
-            Some(p) => Some(crate::frames::load_gray(p, cam.width, cam.height)?.pixels),
+            Some(p) => Some(crate::io::frames::load_gray(p, cam.width, cam.height)?.pixels),
             None => None,
         };
         let img = camera_preview(cam, c, &site.grid, &lut, bg.as_deref(), args.grid_every);

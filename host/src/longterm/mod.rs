@@ -15,10 +15,10 @@
 //! layers with track ids and heights ([`layers_image`]).
 
 use crate::bench::{self, Config};
-use crate::lutgen;
-use crate::picture;
-use crate::site::Site;
-use crate::synth::{self, CameraView, Coverage, Obstacle as SynthObstacle, Scene};
+use crate::io::picture;
+use crate::setup::lutgen;
+use crate::setup::site::Site;
+use crate::sim::scene::{self, CameraView, Coverage, Obstacle as SynthObstacle, Scene};
 use anyhow::{bail, Context, Result};
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::layers::active::ActiveUpdate;
@@ -1130,7 +1130,7 @@ fn refs(v: &[Vec<u8>]) -> Vec<&[u8]> {
 }
 
 /// Gap between two boxes' footprints (0 when they overlap), mm.
-fn gap(a: &synth::Aabb, b: &synth::Aabb) -> f64 {
+fn gap(a: &scene::Aabb, b: &scene::Aabb) -> f64 {
     let dx = (a.min[0] - b.max[0]).max(b.min[0] - a.max[0]).max(0.0);
     let dy = (a.min[1] - b.max[1]).max(b.min[1] - a.max[1]).max(0.0);
     dx.hypot(dy)
@@ -1207,7 +1207,7 @@ pub fn evaluate(opts: &EvalOptions) -> Result<Figures> {
                 obstacles: vec![placed_object()],
                 ..rig.scene.clone()
             };
-            let t = synth::ground_truth(&grid, &only_placed, f);
+            let t = scene::ground_truth(&grid, &only_placed, f);
             let full: Vec<usize> = (0..grid.cell_count())
                 .filter(|&i| t.coverage[i] == Coverage::Full)
                 .collect();

@@ -745,7 +745,7 @@ mod tests {
     use freespace_core::camera::{CameraModel, TsaiCamera};
 
     fn pets_dir() -> Option<PathBuf> {
-        crate::shared::data_dir("pets2009-tsai-calib")
+        crate::reference_data::data_dir("pets2009-tsai-calib")
     }
 
     fn pets_files(dir: &Path) -> Vec<PathBuf> {

@@ -17,9 +17,9 @@
 //! `freespace check-frames firmware/data/expected.bin firmware/data/device.bin` decodes both
 //! streams and fails unless they are identical byte for byte.
 
-use crate::lutgen;
-use crate::site::Site;
-use crate::synth::{CameraView, Scene, DEMO_CAMERAS, DEMO_WIDTH};
+use crate::setup::lutgen;
+use crate::setup::site::Site;
+use crate::sim::scene::{CameraView, Scene, DEMO_CAMERAS, DEMO_WIDTH};
 use anyhow::{bail, ensure, Context, Result};
 #[cfg(test)]
 use freespace_core::camera::CameraParams;
@@ -336,7 +336,7 @@ mod tests {
     }
 
     /// Writes the small-node site's camera files from [`small_cameras`]. Run:
-    /// `FREESPACE_WRITE_SMALL=1 cargo test -p freespace-host --lib firmware_data -- --ignored`.
+    /// `FREESPACE_WRITE_SMALL=1 cargo test -p freespace-host --lib firmware::export -- --ignored`.
     #[test]
     #[ignore]
     fn generate_small_site_files() {
@@ -345,8 +345,12 @@ mod tests {
         }
         for (name, p) in small_cameras() {
             let p = CameraParams::from(p);
-            crate::calib::write_toml(&small_dir().join(format!("{name}.toml")), &p, Some(name))
-                .unwrap();
+            crate::setup::camera_file::write_toml(
+                &small_dir().join(format!("{name}.toml")),
+                &p,
+                Some(name),
+            )
+            .unwrap();
         }
     }
 
@@ -357,7 +361,9 @@ mod tests {
         for ((name, want), cam) in small_cameras().iter().zip(&site.cameras) {
             assert_eq!(&cam.name, name);
             assert_eq!((cam.width, cam.height), (SMALL_WIDTH, SMALL_HEIGHT));
-            let got = crate::calib::read_toml(&small_dir().join(format!("{name}.toml"))).unwrap();
+            let got =
+                crate::setup::camera_file::read_toml(&small_dir().join(format!("{name}.toml")))
+                    .unwrap();
             assert_eq!(
                 got,
                 CameraParams::from(*want),

@@ -1,11 +1,11 @@
 //! The demo: the bundled 4-camera site, a rendered sequence of obstacles moving, a map per
 //! frame, scored against ground truth, written as pictures.
 
-use crate::lutgen::{self, LutReport};
-use crate::picture;
-use crate::score::{self, FrameScore, Truth};
-use crate::site::Site;
-use crate::synth::{self, CameraView, Coverage, Scene};
+use crate::io::picture;
+use crate::setup::lutgen::{self, LutReport};
+use crate::setup::site::Site;
+use crate::sim::scene::{self, CameraView, Coverage, Scene};
+use crate::sim::score::{self, FrameScore, Truth};
 use anyhow::{Context, Result};
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::OccupancyMap;
@@ -153,7 +153,7 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
         .map(|_| OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; cells + 1]))
         .collect::<Result<_, _>>()?;
     for frame in 0..opts.frames {
-        let rendered: Vec<synth::Rendered> =
+        let rendered: Vec<scene::Rendered> =
             views.par_iter().map(|v| v.render(&scene, frame)).collect();
         let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
         let frames = FrameSet::new(&lut, &live, &bg_refs)?;
@@ -163,7 +163,7 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
             kernel_time[i] += t.elapsed().as_secs_f64();
         }
         agree &= maps.iter().all(|m| *m == maps[0]);
-        let truth = truth_of(&synth::ground_truth(&site.grid, &scene, frame).coverage);
+        let truth = truth_of(&scene::ground_truth(&site.grid, &scene, frame).coverage);
         let floor: Vec<&[bool]> = rendered.iter().map(|r| r.sees_floor.as_slice()).collect();
         let seen = score::floor_seen(&lut, &floor);
         let s = score::score(&maps[0], &truth, &seen);

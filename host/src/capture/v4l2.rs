@@ -5,15 +5,15 @@
 //! preference) and the frame rate. Anything it cannot get is a [`CaptureError`] naming the
 //! device and what it offers instead. [`Rig::start`] streams every camera (mmap buffers) on a
 //! thread of its own and converts each frame to 8-bit luminance at once; frames reach the
-//! caller as [`RigEvent`]s with the driver's timestamps, ready for [`crate::grouping`].
+//! caller as [`RigEvent`]s with the driver's timestamps, ready for [`crate::capture::grouping`].
 //!
 //! Timestamps: V4L2 drivers stamp buffers from `CLOCK_MONOTONIC` (vivid and uvcvideo do), one
 //! clock for every camera of the machine, so frames of different cameras can be grouped by
 //! time. A camera that fails mid-run (unplugged, `ENODEV`) sends [`RigEvent::Lost`] and its
 //! thread ends; the others go on.
 
-use crate::grouping::TimedFrame;
-use crate::luma::{to_luma, LumaError, PixelFormat};
+use crate::capture::grouping::TimedFrame;
+use crate::io::luma::{to_luma, LumaError, PixelFormat};
 use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};

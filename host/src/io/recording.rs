@@ -19,7 +19,7 @@
 //! goes on. [`Pacer`] replays at the recorded speed; without it groups come as fast as the
 //! caller takes them. Either way the kernel sees the same groups as in the live run.
 
-use crate::grouping::Group;
+use crate::capture::grouping::Group;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
@@ -40,7 +40,7 @@ pub struct RecordedCamera {
 
 impl RecordedCamera {
     /// The cameras of `site`, in site order.
-    pub fn of_site(site: &crate::site::Site) -> Vec<RecordedCamera> {
+    pub fn of_site(site: &crate::setup::site::Site) -> Vec<RecordedCamera> {
         site.cameras
             .iter()
             .map(|c| RecordedCamera {
@@ -363,18 +363,23 @@ impl Pacer {
     }
 }
 
-/// Renders `frames` frames of the demo scene ([`crate::synth::Scene::demo`]) as seen by the
+/// Renders `frames` frames of the demo scene ([`crate::sim::scene::Scene::demo`]) as seen by the
 /// cameras of `site` into a new recording in `dir`, stamped at `fps`, and writes each camera's
 /// empty-room background beside it as `<camera>_background.png`. This gives `freespace live
 /// --replay` something to show on a machine without cameras.
-pub fn render_demo(site: &crate::site::Site, dir: &Path, frames: u32, fps: f64) -> Result<()> {
-    use crate::synth::{CameraView, Scene};
+pub fn render_demo(
+    site: &crate::setup::site::Site,
+    dir: &Path,
+    frames: u32,
+    fps: f64,
+) -> Result<()> {
+    use crate::sim::scene::{CameraView, Scene};
     use rayon::prelude::*;
     let scene = Scene::demo();
     let views = CameraView::for_site(site, &scene);
     let mut rec = Recorder::create(dir, fps, RecordedCamera::of_site(site))?;
     for (cam, v) in site.cameras.iter().zip(&views) {
-        crate::frames::save_background(dir, &cam.name, cam.width, cam.height, &v.background())?;
+        crate::io::frames::save_background(dir, &cam.name, cam.width, cam.height, &v.background())?;
     }
     let period = (1e6 / fps.max(1e-3)) as u64;
     for f in 0..frames {

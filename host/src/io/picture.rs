@@ -1,6 +1,6 @@
 //! Pictures: maps, camera views and montages as images, animated GIFs.
 
-use crate::score::Truth;
+use crate::sim::score::Truth;
 use freespace_core::map::{Cell, OccupancyMap};
 use image::{codecs::gif, Delay, Frame, GrayImage, Rgb, RgbImage, RgbaImage};
 use std::path::Path;

@@ -7,9 +7,9 @@
 //! parallel decompositions on every core. Machines are noisy: only ratios within one run mean
 //! something, never the absolute figures of another day.
 
-use crate::lutgen;
-use crate::site::Site;
-use crate::synth::{self, CameraView, DemoCamera, Room, Scene};
+use crate::setup::lutgen;
+use crate::setup::site::Site;
+use crate::sim::scene::{self, CameraView, DemoCamera, Room, Scene};
 use anyhow::{Context, Result};
 use freespace_core::camera::{Sensor, TsaiParams};
 use freespace_core::kernel::{self, compute, FrameSet, Variant};
@@ -119,7 +119,7 @@ pub fn configs() -> Vec<Config> {
 /// Camera poses of a configuration: the demo's four corners, plus four mid-wall cameras for
 /// eight, in a room of the map's aspect.
 fn poses(cfg: &Config) -> (Room, Vec<DemoCamera>) {
-    let corners = synth::DEMO_CAMERAS;
+    let corners = scene::DEMO_CAMERAS;
     if cfg.cameras <= 4 {
         let room = Scene::demo().room;
         return (room, corners[..cfg.cameras].to_vec());

@@ -1,0 +1,73 @@
+//! `freespace lutgen`: the LUTs of a site and their figures.
+
+use super::progress::bar;
+use anyhow::{bail, Context, Result};
+use freespace_host::io::picture;
+use freespace_host::setup::{lutgen, site::Site};
+use freespace_luts::LutStack;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `freespace lutgen`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The site file (TOML).
+    site: PathBuf,
+    /// Output LUT file [default: the site name with .lut, in the site's folder].
+    #[arg(short, long)]
+    out: Option<PathBuf>,
+    /// Pixel slots per cell of L_M [default: the smallest holding 95% of the mappings].
+    #[arg(long)]
+    k: Option<u16>,
+    /// Also write the records of horizontal planes at these heights above the floor, mm,
+    /// increasing (for heights in the long-term map), e.g. `500,1000,1500,2000`.
+    #[arg(long, value_delimiter = ',')]
+    planes: Vec<i32>,
+}
+
+/// Generates and writes the LUT and its coverage picture, prints the figures.
+pub fn run(a: Args) -> Result<()> {
+    let site = Site::load(&a.site)?;
+    let out = a
+        .out
+        .unwrap_or_else(|| site.dir().join(format!("{}.lut", site.name)));
+    let planes = &a.planes;
+    if planes.len() > freespace_luts::MAX_PLANES
+        || planes.first().is_some_and(|&z| z <= 0)
+        || planes.windows(2).any(|w| w[1] <= w[0])
+    {
+        bail!(
+            "--planes: at most {} heights above 0 mm, increasing (got {planes:?})",
+            freespace_luts::MAX_PLANES
+        );
+    }
+    let pb = bar(0, "pixels");
+    let t = Instant::now();
+    let (bytes, report) = lutgen::generate_stack(&site, a.k, planes, &pb)
+        .with_context(|| format!("{}: cannot encode the LUT", a.site.display()))?;
+    pb.finish_and_clear();
+    let secs = t.elapsed().as_secs_f64();
+    std::fs::write(&out, &bytes).with_context(|| format!("{}: cannot write", out.display()))?;
+    let stack = LutStack::parse(&bytes).context("the generated LUT does not parse")?;
+    let lut = stack.floor();
+    let cov = picture::coverage_image(&lut);
+    let cov_path = out.with_extension("coverage.png");
+    cov.save(&cov_path)
+        .with_context(|| format!("{}: cannot write", cov_path.display()))?;
+    print!("{}", report.to_text());
+    for p in stack.planes() {
+        println!(
+            "plane z = {} mm: K = {}, {} cells seen",
+            p.plane_z_mm(),
+            p.slots_per_cell(),
+            p.coverage().iter().filter(|&&c| c > 0).count()
+        );
+    }
+    println!(
+        "generated in {:.0} ms; wrote {} and {} (cameras per cell)",
+        secs * 1e3,
+        out.display(),
+        cov_path.display()
+    );
+    Ok(())
+}

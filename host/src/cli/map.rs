@@ -1,0 +1,110 @@
+//! `freespace map`: occupancy maps from image files.
+
+use super::progress::bar;
+use anyhow::{Context, Result};
+use clap::builder::PossibleValue;
+use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::map::{Cell, OccupancyMap};
+use freespace_host::io::{frames, picture};
+use freespace_host::setup::{lutgen, site::Site};
+use freespace_luts::LutStack;
+use std::path::PathBuf;
+use std::sync::LazyLock;
+use std::time::Instant;
+
+/// A kernel variant as the command line names it: every [`Variant::ALL`], by [`Variant::name`].
+#[derive(Clone, Copy)]
+pub struct VariantArg(pub Variant);
+
+static VARIANTS: LazyLock<Vec<VariantArg>> =
+    LazyLock::new(|| Variant::ALL.iter().map(|&v| VariantArg(v)).collect());
+
+impl clap::ValueEnum for VariantArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &VARIANTS
+    }
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.0.name()))
+    }
+}
+
+/// Arguments of `freespace map`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The site file (TOML).
+    site: PathBuf,
+    /// Folder with the background and live images.
+    #[arg(long)]
+    frames: PathBuf,
+    /// A LUT from `freespace lutgen` [default: generated from the site].
+    #[arg(long)]
+    lut: Option<PathBuf>,
+    /// Output folder [default: maps, inside the frames folder].
+    #[arg(short, long)]
+    out: Option<PathBuf>,
+    /// Kernel variant (all give the same map).
+    #[arg(long, value_enum, default_value = "fast")]
+    variant: VariantArg,
+}
+
+/// Maps every frame of the folder and writes the pictures.
+pub fn run(a: Args) -> Result<()> {
+    let variant = a.variant.0;
+    let site = Site::load(&a.site)?;
+    let pb = bar(0, "LUTs");
+    let bytes = lutgen::site_lut(&site, a.lut.as_deref(), &pb)?;
+    pb.finish_and_clear();
+    let lut = LutStack::parse(&bytes)
+        .context("the LUT was checked when it was loaded")?
+        .floor();
+    let dir = &a.frames;
+    let names: Vec<&str> = site.cameras.iter().map(|c| c.name.as_str()).collect();
+    let files = frames::find(dir, &names)?;
+    let backgrounds = files
+        .backgrounds
+        .iter()
+        .zip(&site.cameras)
+        .map(|(p, c)| frames::load_gray(p, c.width, c.height).map(|g| g.pixels))
+        .collect::<Result<Vec<_>>>()?;
+    let bg: Vec<&[u8]> = backgrounds.iter().map(|b| b.as_slice()).collect();
+    let out = a.out.unwrap_or_else(|| dir.join("maps"));
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("{}: cannot create the folder", out.display()))?;
+    let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
+    let pb = bar(files.frames.len() as u64, "maps");
+    let mut kernel = 0.0;
+    for (n, paths) in &files.frames {
+        let live = paths
+            .iter()
+            .zip(&site.cameras)
+            .map(|(p, c)| frames::load_gray(p, c.width, c.height).map(|g| g.pixels))
+            .collect::<Result<Vec<_>>>()?;
+        let l: Vec<&[u8]> = live.iter().map(|b| b.as_slice()).collect();
+        let set = FrameSet::new(&lut, &l, &bg).with_context(|| format!("frame {n}"))?;
+        let t = Instant::now();
+        compute(&set, variant, &mut map)?;
+        kernel += t.elapsed().as_secs_f64();
+        let p = out.join(format!("map_{n:04}.png"));
+        picture::map_image(&map, 4)
+            .save(&p)
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+        pb.suspend(|| {
+            println!(
+                "frame {n}: {} free, {} occupied, {} unknown",
+                map.count(Cell::Free),
+                map.count(Cell::Occupied),
+                map.count(Cell::Unknown)
+            )
+        });
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    println!(
+        "{} maps ({}) written to {}; kernel {:.0} maps/s",
+        files.frames.len(),
+        variant.name(),
+        out.display(),
+        files.frames.len() as f64 / kernel.max(1e-9)
+    );
+    Ok(())
+}

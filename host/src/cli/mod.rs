@@ -1,0 +1,91 @@
+//! The `freespace` command line: one file per subcommand, each with its `Args` (clap) and its
+//! `run`. This layer parses, draws progress bars and prints; the work is done by the library
+//! (`freespace_host`), which never writes to the terminal.
+//!
+//! Subcommands are declared in the order a user meets them: the demo, calibration and site
+//! set-up, mapping image files, live mapping, the long-term map, the benchmark, the firmware.
+
+use clap::Subcommand;
+
+pub mod background;
+pub mod bench;
+pub mod calibrate;
+pub mod demo;
+pub mod firmware;
+pub mod import_calib;
+pub mod live;
+pub mod longterm;
+pub mod lutgen;
+pub mod map;
+pub mod preview;
+pub mod progress;
+pub mod record_demo;
+
+/// Every subcommand, in workflow order.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Run the demo on the bundled 4-camera site: render obstacles moving, map every frame,
+    /// print accuracy against ground truth and speed, write pictures.
+    Demo(demo::Args),
+    /// Calibrate a camera: Tsai's method from world <-> image points, or a checkerboard with
+    /// Zhang's method; `calibrate check` prints the calibration figures.
+    Calibrate(calibrate::Args),
+    /// Convert an OpenCV (FileStorage XML/YAML) or Tsai XML calibration to the native TOML.
+    ImportCalib(import_calib::Args),
+    /// Generate the LUTs of a site (image->map L_I, map->image L_M, coverage) and print their
+    /// figures; also writes a coverage picture (cameras per cell) beside the LUT.
+    Lutgen(lutgen::Args),
+    /// Check a site: per camera, the background with the floor mask, the projected map grid
+    /// and the cell coverage overlaid; plus the coverage map (cameras per cell).
+    Preview(preview::Args),
+    /// Take every camera's background while the floor is empty: the per-pixel median of its
+    /// frames in FRAMES (`<camera>_<number>.pgm|png`, the first COUNT numbers), written as
+    /// `<camera>_background.png`; warns when something moved during the frames.
+    Background(background::Args),
+    /// Compute occupancy maps from image files: in FRAMES, `<camera>_background.pgm|png` and
+    /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`.
+    Map(map::Args),
+    /// Capture from the site's V4L2 cameras (or replay a recording), map every frame group,
+    /// write the maps and serve a live page on loopback; Ctrl-C stops.
+    Live(live::Args),
+    /// Render the demo scene into a recording (with backgrounds) for `freespace live --replay`
+    /// on a machine without cameras.
+    RecordDemo(record_demo::Args),
+    /// The long-term map: tracking, heights, static layer, background adaptation on rendered
+    /// sequences; prints every accuracy figure and writes layers, tracks and a ROS map.
+    Longterm(longterm::Args),
+    /// Measure the kernel: maps per second of every variant and decomposition for the paper's
+    /// and other configurations, as ratios against the paper's literal loop and a plain read
+    /// of the bytes touched; writes bench.json and tau.png. Use a release build.
+    Bench(bench::Args),
+    /// Write the firmware's data (small-node LUT, backgrounds, a replayed capture session and
+    /// the map frames the device must send for it) into DIR (see `firmware/README.md`).
+    ExportFirmware(firmware::ExportArgs),
+    /// Compare the device's map frames with the host's, byte for byte (decodes both streams).
+    CheckFrames(firmware::CheckArgs),
+    /// Print the firmware's flash and static RAM from its ELF, the LUT and background bytes
+    /// per camera, and the inner loop's instructions per pixel from the disassembly.
+    Budget(firmware::BudgetArgs),
+}
+
+impl Command {
+    /// Runs the subcommand.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Command::Demo(a) => demo::run(a),
+            Command::Calibrate(a) => calibrate::run(a),
+            Command::ImportCalib(a) => import_calib::run(a),
+            Command::Lutgen(a) => lutgen::run(a),
+            Command::Preview(a) => preview::run(a),
+            Command::Background(a) => background::run(a),
+            Command::Map(a) => map::run(a),
+            Command::Live(a) => live::run(a),
+            Command::RecordDemo(a) => record_demo::run(a),
+            Command::Longterm(a) => longterm::run(a),
+            Command::Bench(a) => bench::run(a),
+            Command::ExportFirmware(a) => firmware::run_export(a),
+            Command::CheckFrames(a) => firmware::run_check(a),
+            Command::Budget(a) => firmware::run_budget(a),
+        }
+    }
+}
