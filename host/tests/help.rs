@@ -118,7 +118,12 @@ fn subcommands_are_listed_in_workflow_order() {
         "budget",
     ];
     for w in order.windows(2) {
-        assert!(pos(w[0]) < pos(w[1]), "{} listed after {}: {subs:?}", w[0], w[1]);
+        assert!(
+            pos(w[0]) < pos(w[1]),
+            "{} listed after {}: {subs:?}",
+            w[0],
+            w[1]
+        );
     }
 }
 
@@ -132,7 +137,10 @@ fn error_messages_match_their_expected_files_and_exit_with_2() {
     std::fs::write(&not_a_lut, b"not a LUT at all").unwrap();
     let site = Path::new(env!("CARGO_MANIFEST_DIR")).join("../luts/demo/site.toml");
     let cases: Vec<(&str, Vec<String>)> = vec![
-        ("lutgen-missing-site", vec!["lutgen".into(), "/nope.toml".into()]),
+        (
+            "lutgen-missing-site",
+            vec!["lutgen".into(), "/nope.toml".into()],
+        ),
         (
             "lutgen-bad-toml",
             vec!["lutgen".into(), bad_toml.display().to_string()],

@@ -90,6 +90,17 @@ fn collect(
     (groups, lost)
 }
 
+/// Drops the frames already waiting in the rig's queue; returns the camera losses among them.
+fn drain(rig: &Rig) -> Lost {
+    let mut lost = Vec::new();
+    while let Some(event) = rig.try_next() {
+        if let RigEvent::Lost { camera, reason } = event {
+            lost.push((camera, reason));
+        }
+    }
+    lost
+}
+
 /// Share of pixels differing from `bg` by more than the threshold.
 fn changed(frame: &[u8], bg: &[u8]) -> f64 {
     let n = frame
@@ -245,6 +256,9 @@ fn main() {
 
     // 3. Moving pattern: changed pixels detected on every camera.
     set_all(&mut ck, &paths, "Horizontal Movement", 5);
+    // Frames captured before the change wait in the rig's queue (up to 64 when this slow VM
+    // falls behind the cameras): drop them, then the groups the driver's own buffers held.
+    let stale = drain(&rig);
     let (_, _) = collect(&rig, &mut grouper, 4, Duration::from_secs(20));
     let (mut moving, lost) = collect(&rig, &mut grouper, 6, Duration::from_secs(20));
     for (c, bg) in backgrounds.iter().enumerate() {
@@ -256,7 +270,7 @@ fn main() {
         let least = shares.iter().copied().fold(1.0, f64::min);
         ck.that(
             "moving pattern detected",
-            shares.len() >= 5 && least > 0.01 && lost.is_empty(),
+            shares.len() >= 5 && least > 0.01 && lost.is_empty() && stale.is_empty(),
             format!(
                 "camera {c}: {} frames, at least {:.2}% pixels changed",
                 shares.len(),
