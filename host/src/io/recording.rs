@@ -20,6 +20,7 @@
 //! caller takes them. Either way the kernel sees the same groups as in the live run.
 
 use crate::capture::grouping::Group;
+use crate::io::pgm;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
@@ -127,8 +128,7 @@ impl Recorder {
             let name = format!("frames/g{g:06}_{}.pgm", cam.name);
             let path = self.dir.join(&name);
             let tmp = self.dir.join(format!("{name}.part"));
-            write_pgm(&tmp, cam.width, cam.height, pixels)
-                .with_context(|| format!("{}: cannot write", tmp.display()))?;
+            pgm::write(&tmp, cam.width, cam.height, pixels)?;
             fs::rename(&tmp, &path).with_context(|| format!("{}: cannot write", path.display()))?;
             writeln!(self.index, "{g},{c},{ts},{name}")?;
         }
@@ -145,53 +145,50 @@ impl Recorder {
     }
 }
 
-fn write_pgm(path: &Path, w: u32, h: u32, pixels: &[u8]) -> std::io::Result<()> {
-    let mut f = BufWriter::new(File::create(path)?);
-    write!(f, "P5\n{w} {h}\n255\n")?;
-    f.write_all(pixels)?;
-    f.flush()
+/// Why a recorded frame cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+enum FrameFault {
+    /// The file cannot be read or is not a PGM.
+    #[error(transparent)]
+    Pgm(#[from] pgm::PgmError),
+    /// The frame is not its camera's size.
+    #[error("{}: is {width}x{height}, the recording says {want_width}x{want_height}", path.display())]
+    Size {
+        path: PathBuf,
+        width: u32,
+        height: u32,
+        want_width: u32,
+        want_height: u32,
+    },
 }
 
-/// Reads a binary PGM of exactly `w x h` 8-bit pixels.
-fn read_pgm(path: &Path, w: u32, h: u32) -> std::result::Result<Vec<u8>, String> {
-    let bytes = fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-    let mut fields = Vec::new();
-    let mut i = 0;
-    while fields.len() < 4 {
-        while i < bytes.len() && bytes[i].is_ascii_whitespace() {
-            i += 1;
+impl FrameFault {
+    /// The fault and its causes, for a warning.
+    fn text(&self) -> String {
+        let mut s = self.to_string();
+        let mut cause = std::error::Error::source(self);
+        while let Some(c) = cause {
+            s += ": ";
+            s += &c.to_string();
+            cause = c.source();
         }
-        if i < bytes.len() && bytes[i] == b'#' {
-            while i < bytes.len() && bytes[i] != b'\n' {
-                i += 1;
-            }
-            continue;
-        }
-        let start = i;
-        while i < bytes.len() && !bytes[i].is_ascii_whitespace() {
-            i += 1;
-        }
-        if start == i {
-            return Err("truncated header".into());
-        }
-        fields.push(String::from_utf8_lossy(&bytes[start..i]).into_owned());
+        s
     }
-    i += 1; // the one whitespace byte after maxval
-    if fields[0] != "P5" || fields[3] != "255" {
-        return Err("not an 8-bit binary PGM".into());
+}
+
+/// Reads the frame at `path` of a camera `w x h`.
+fn read_frame(path: &Path, w: u32, h: u32) -> std::result::Result<Vec<u8>, FrameFault> {
+    let frame = pgm::read(path)?;
+    if (frame.width, frame.height) != (w, h) {
+        return Err(FrameFault::Size {
+            path: path.to_path_buf(),
+            width: frame.width,
+            height: frame.height,
+            want_width: w,
+            want_height: h,
+        });
     }
-    if fields[1] != w.to_string() || fields[2] != h.to_string() {
-        return Err(format!(
-            "is {}x{}, the recording says {w}x{h}",
-            fields[1], fields[2]
-        ));
-    }
-    let need = w as usize * h as usize;
-    let data = bytes.get(i..).unwrap_or(&[]);
-    if data.len() < need {
-        return Err(format!("truncated: {} of {need} pixel bytes", data.len()));
-    }
-    Ok(data[..need].to_vec())
+    Ok(frame.pixels)
 }
 
 /// One index line.
@@ -299,11 +296,11 @@ impl Replay {
             self.next += 1;
             let cam = &self.info.camera[e.camera];
             let path = self.dir.join(&e.file);
-            match read_pgm(&path, cam.width, cam.height) {
+            match read_frame(&path, cam.width, cam.height) {
                 Ok(px) => frames[e.camera] = Some((e.timestamp_us, px)),
                 Err(why) => self.warnings.push(format!(
-                    "{}: {why}; camera `{}` misses group {g}",
-                    path.display(),
+                    "{}; camera `{}` misses group {g}",
+                    why.text(),
                     cam.name
                 )),
             }
