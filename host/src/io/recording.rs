@@ -1,11 +1,11 @@
-//! Recording and replay of camera frame groups (issue 6, item 3).
+//! Recording and replay of camera frame groups.
 //!
 //! A recording is a folder:
 //!
 //! ```text
 //! record.toml                 cameras (name, width, height) and the nominal frame rate
 //! index.csv                   group,camera,timestamp_us,file   one line per recorded frame
-//! frames/g000000_cam0.pgm     8-bit luminance, one binary PGM per camera frame
+//! frames/g000000_cam0.pgm     8-bit luminance, one binary PGM per camera frame (io::pgm)
 //! ```
 //!
 //! [`Recorder`] writes each frame to a temporary name and renames it into place before its
