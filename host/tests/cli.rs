@@ -336,3 +336,37 @@ fn lutgen_writes_planes_into_the_one_lut_file() {
     assert!(!bad.status.success());
     assert!(stderr_line(&bad).contains("increasing"));
 }
+
+#[test]
+fn longterm_json_is_one_document_and_missed_targets_exit_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lt");
+    // 20 frames are too few for the placed object to become static: a target is missed.
+    let o = freespace(&[
+        "longterm",
+        "-o",
+        out.to_str().unwrap(),
+        "--frames",
+        "20",
+        "--width",
+        "160",
+        "--cols",
+        "80",
+        "--no-cost",
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON document");
+    assert_eq!(v["run"], "evaluation");
+    assert_eq!(v["figures"]["frames"], 20);
+    let missed = v["missed"].as_array().unwrap();
+    assert!(missed.iter().any(|m| m == "static latency"), "{v}");
+    // The prose went to stderr, the failed check last.
+    assert!(stderr.contains("track continuity:"), "{stderr}");
+    let last = stderr.trim_end().lines().last().unwrap_or("");
+    assert!(last.starts_with("error: ") && last.contains("static latency"), "{stderr}");
+    for f in ["figures.json", "tracks.jsonl", "static_map.pgm", "static_map.yaml", "layers.gif"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+}
