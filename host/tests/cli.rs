@@ -365,8 +365,17 @@ fn longterm_json_is_one_document_and_missed_targets_exit_1() {
     // The prose went to stderr, the failed check last.
     assert!(stderr.contains("track continuity:"), "{stderr}");
     let last = stderr.trim_end().lines().last().unwrap_or("");
-    assert!(last.starts_with("error: ") && last.contains("static latency"), "{stderr}");
-    for f in ["figures.json", "tracks.jsonl", "static_map.pgm", "static_map.yaml", "layers.gif"] {
+    assert!(
+        last.starts_with("error: ") && last.contains("static latency"),
+        "{stderr}"
+    );
+    for f in [
+        "figures.json",
+        "tracks.jsonl",
+        "static_map.pgm",
+        "static_map.yaml",
+        "layers.gif",
+    ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
 }

@@ -47,14 +47,14 @@ pub enum Report {
     /// The scenarios ran: every figure, the targets missed, and where the outputs are.
     Evaluation {
         /// Every figure (also in `figures.json`).
-        figures: Figures,
+        figures: Box<Figures>,
         /// Names of the accuracy targets missed (empty when all are met).
         missed: Vec<&'static str>,
         /// The outputs folder.
         out: PathBuf,
     },
     /// Only the per-frame cost was measured.
-    Cost(CostFigures),
+    Cost(Box<CostFigures>),
 }
 
 impl Report {
@@ -81,7 +81,7 @@ impl Report {
 pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
     if opts.cost == CostMode::Only {
         progress.set_length(COST_STEPS);
-        return Ok(Report::Cost(cost::costs(opts.seed, progress)?));
+        return Ok(Report::Cost(Box::new(cost::costs(opts.seed, progress)?)));
     }
     let figures = evaluate(
         &EvalOptions {
@@ -99,7 +99,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
         .with_context(|| format!("{}: cannot write", p.display()))?;
     Ok(Report::Evaluation {
         missed: figures.missed(),
-        figures,
+        figures: Box::new(figures),
         out: opts.out.clone(),
     })
 }

@@ -201,7 +201,7 @@ impl Sequence {
     pub(crate) fn push(&mut self, p: &Pipeline<'_>, frame: u32) {
         self.jsonl += &frame_json(p);
         self.jsonl.push('\n');
-        if frame % self.every == 0 {
+        if frame.is_multiple_of(self.every) {
             self.pictures.push(layers_image(p, self.scale));
         }
     }
