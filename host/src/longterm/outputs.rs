@@ -3,7 +3,7 @@
 //! static layer as a ROS `map_server` map ([`write_static_map`]), and the folder of outputs of
 //! a sequence (`tracks.jsonl`, `layers.png`, `layers.gif`, `static_map.pgm` + `.yaml`).
 //!
-//! Uses [`super::pipeline`], [`super::font`], [`crate::io::picture`] and [`crate::io::ros`].
+//! Uses [`super::pipeline`], `font`, [`crate::io::picture`] and [`crate::io::ros`].
 
 use super::font::draw_text;
 use super::pipeline::{plane_luts, Pipeline, PipelineOptions};
