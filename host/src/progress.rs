@@ -2,12 +2,16 @@
 //! library callers pass [`Progress::none`].
 
 /// A progress callback: `set_length(n)` announces the number of steps (once known), `advance(n)`
-/// reports `n` more steps done. Cheap to call from the step loop; must not block.
+/// reports `n` more steps done, `set_message(msg)` names a new stage of a job with several.
+/// Cheap to call from the step loop; must not block.
 pub trait Progress: Sync {
     /// The number of steps of the current task (replaces an earlier length).
     fn set_length(&self, len: u64);
     /// `n` more steps are done.
     fn advance(&self, n: u64);
+    /// A new stage named `msg` begins: its steps count from zero, and its length follows with
+    /// [`Progress::set_length`] when known. Watchers that show no names may ignore it.
+    fn set_message(&self, _msg: &str) {}
 }
 
 /// Progress that nobody watches.

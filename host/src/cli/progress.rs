@@ -24,6 +24,10 @@ impl freespace_host::Progress for Bar {
     fn advance(&self, n: u64) {
         self.0.inc(n);
     }
+    fn set_message(&self, msg: &str) {
+        self.0.reset();
+        self.0.set_message(msg.to_string());
+    }
 }
 
 impl std::ops::Deref for Bar {

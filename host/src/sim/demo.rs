@@ -2,15 +2,17 @@
 //! frame, scored against ground truth, written as pictures.
 
 use crate::io::picture;
+use crate::progress::Progress;
 use crate::setup::lutgen::{self, LutReport};
 use crate::setup::site::Site;
-use crate::sim::scene::{self, CameraView, Coverage, Scene};
+use crate::sim::render::{CameraView, Rendered};
+use crate::sim::scene::Scene;
 use crate::sim::score::{self, FrameScore, Truth};
+use crate::sim::truth::{ground_truth, Coverage};
 use anyhow::{Context, Result};
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::OccupancyMap;
-use freespace_luts::Lut;
-use indicatif::{ProgressBar, ProgressStyle};
+use freespace_luts::{Encoded, Lut};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -31,10 +33,9 @@ pub struct DemoOptions {
     pub frames: u32,
     /// Seed of the scene's noise.
     pub seed: u64,
-    /// Write pictures (per-frame PNGs, montage, GIF); tests switch this off.
+    /// Write pictures (per-frame PNGs, montage, GIF), the summary files and the long-term
+    /// outputs; tests switch this off.
     pub pictures: bool,
-    /// Show progress bars.
-    pub progress: bool,
 }
 
 /// Speed of one kernel variant over the demo frames.
@@ -96,20 +97,6 @@ impl DemoSummary {
     }
 }
 
-fn bar(len: u64, msg: &str, show: bool) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let pb = ProgressBar::new(len);
-    pb.set_style(
-        ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {elapsed}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    pb.set_message(msg.to_string());
-    pb
-}
-
 /// Converts the renderer's coverage to the scoring's truth.
 pub fn truth_of(coverage: &[Coverage]) -> Vec<Truth> {
     coverage
@@ -122,65 +109,123 @@ pub fn truth_of(coverage: &[Coverage]) -> Vec<Truth> {
         .collect()
 }
 
+/// The LUT of the demo site.
+///
+/// The one place the demo calls LUT generation; `progress` is meant for it once
+/// [`lutgen::generate`] reports to a [`Progress`].
+fn generate_lut(site: &Site, _progress: &dyn Progress) -> Result<(Encoded, LutReport)> {
+    Ok(lutgen::generate(
+        site,
+        None,
+        &indicatif::ProgressBar::hidden(),
+    )?)
+}
+
 /// Runs the demo: LUTs for the site, the demo scene rendered for every camera, a map per
 /// frame with every variant (checked equal), scores, and (if asked) pictures in `out`.
-pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
+///
+/// `progress` sees the stages by name (`LUTs`, `frames`, `GIF`, `long-term`), the frames one
+/// step each; `on_frame` receives every frame's score as soon as it is known.
+pub fn run(
+    opts: &DemoOptions,
+    progress: &dyn Progress,
+    on_frame: &mut dyn FnMut(u32, &FrameScore),
+) -> Result<DemoSummary> {
     let site = Site::load(&opts.site)?;
-    let pb = bar(0, "LUTs", opts.progress);
-    let (encoded, report) = lutgen::generate(&site, None, &pb)
+    progress.set_message("LUTs");
+    let (encoded, report) = generate_lut(&site, progress)
         .with_context(|| format!("{}: generating LUTs", opts.site.display()))?;
-    pb.finish_and_clear();
     let lut = Lut::parse(&encoded.bytes).context("generated LUT does not parse")?;
 
     let mut scene = Scene::demo();
     scene.seed = opts.seed;
-    let views = CameraView::for_site(&site, &scene);
-    let backgrounds: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
-    let bg_refs: Vec<&[u8]> = backgrounds.iter().map(|b| b.as_slice()).collect();
-
     if opts.pictures {
         std::fs::create_dir_all(opts.out.join("maps"))
             .with_context(|| format!("{}: cannot create output folder", opts.out.display()))?;
     }
-    let pb = bar(opts.frames as u64, "frames", opts.progress);
-    let mut scores = Vec::new();
-    let mut montages = Vec::new();
-    let mut agree = true;
-    let mut kernel_time = [0f64; Variant::ALL.len()];
+    progress.set_message("frames");
+    progress.set_length(opts.frames as u64);
+    let mapped = map_frames(opts, &site, &lut, &scene, progress, on_frame)?;
+
+    let scores = mapped.scores;
+    let n = scores.len().max(1) as f64;
+    let summary = DemoSummary {
+        site: site.name.clone(),
+        min_recall: scores.iter().map(|s| s.recall()).fold(1.0, f64::min),
+        mean_recall: scores.iter().map(|s| s.recall()).sum::<f64>() / n,
+        mean_precision: scores.iter().map(|s| s.precision()).sum::<f64>() / n,
+        mean_precision_plain: scores.iter().map(|s| s.precision_plain()).sum::<f64>() / n,
+        variants_agree: mapped.agree,
+        speed: Variant::ALL
+            .iter()
+            .zip(mapped.kernel_time)
+            .map(|(v, t)| VariantSpeed {
+                variant: v.name(),
+                maps_per_second: if t > 0.0 { opts.frames as f64 / t } else { 0.0 },
+            })
+            .collect(),
+        frames: scores,
+        lut: report,
+    };
+    if opts.pictures {
+        write_pictures(opts, &mapped.montages, &summary, progress)?;
+        write_longterm(opts, &site, progress)?;
+    }
+    Ok(summary)
+}
+
+/// What mapping the demo frames gave.
+struct Mapped {
+    /// Per frame, the score of the first variant's map.
+    scores: Vec<FrameScore>,
+    /// Per frame, the camera views beside the map with the truth (empty without pictures).
+    montages: Vec<image::RgbImage>,
+    /// Every variant gave the same map on every frame.
+    agree: bool,
+    /// Seconds in the kernel, per variant of [`Variant::ALL`].
+    kernel_time: [f64; Variant::ALL.len()],
+}
+
+/// Renders every frame for every camera, maps it with every variant, scores it and (if asked)
+/// writes its map picture.
+fn map_frames(
+    opts: &DemoOptions,
+    site: &Site,
+    lut: &Lut<'_>,
+    scene: &Scene,
+    progress: &dyn Progress,
+    on_frame: &mut dyn FnMut(u32, &FrameScore),
+) -> Result<Mapped> {
+    let views = CameraView::for_site(site, scene);
+    let backgrounds: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
+    let bg_refs: Vec<&[u8]> = backgrounds.iter().map(|b| b.as_slice()).collect();
+    let mut out = Mapped {
+        scores: Vec::new(),
+        montages: Vec::new(),
+        agree: true,
+        kernel_time: [0f64; Variant::ALL.len()],
+    };
     let cells = lut.cell_count();
     let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL
         .iter()
         .map(|_| OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; cells + 1]))
         .collect::<Result<_, _>>()?;
     for frame in 0..opts.frames {
-        let rendered: Vec<scene::Rendered> =
-            views.par_iter().map(|v| v.render(&scene, frame)).collect();
+        let rendered: Vec<Rendered> = views.par_iter().map(|v| v.render(scene, frame)).collect();
         let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
-        let frames = FrameSet::new(&lut, &live, &bg_refs)?;
+        let frames = FrameSet::new(lut, &live, &bg_refs)?;
         for (i, v) in Variant::ALL.into_iter().enumerate() {
             let t = Instant::now();
             compute(&frames, v, &mut maps[i])?;
-            kernel_time[i] += t.elapsed().as_secs_f64();
+            out.kernel_time[i] += t.elapsed().as_secs_f64();
         }
-        agree &= maps.iter().all(|m| *m == maps[0]);
-        let truth = truth_of(&scene::ground_truth(&site.grid, &scene, frame).coverage);
+        out.agree &= maps.iter().all(|m| *m == maps[0]);
+        let truth = truth_of(&ground_truth(&site.grid, scene, frame).coverage);
         let floor: Vec<&[bool]> = rendered.iter().map(|r| r.sees_floor.as_slice()).collect();
-        let seen = score::floor_seen(&lut, &floor);
+        let seen = score::floor_seen(lut, &floor);
         let s = score::score(&maps[0], &truth, &seen);
-        if opts.progress {
-            // Printed above the bar, and also when output is not a terminal (no bar then).
-            pb.suspend(|| {
-                println!(
-                    "frame {frame:3}: recall {:.4}  precision {:.4}  plain precision {:.4}  ({} obstacle cells, {} occupied)",
-                    s.recall(),
-                    s.precision(),
-                    s.precision_plain(),
-                    s.obstacle_cells,
-                    s.occupied
-                )
-            });
-        }
-        scores.push(s);
+        on_frame(frame, &s);
+        out.scores.push(s);
         if opts.pictures {
             let map_img = picture::map_image(&maps[0], 4);
             let p = opts.out.join("maps").join(format!("map_{frame:04}.png"));
@@ -193,51 +238,30 @@ pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
                 .zip(&site.cameras)
                 .filter_map(|(r, c)| picture::gray_image(&r.pixels, c.width, c.height))
                 .collect();
-            montages.push(picture::montage(&cams, &truth_img, 320));
+            out.montages.push(picture::montage(&cams, &truth_img, 320));
         }
-        pb.inc(1);
+        progress.advance(1);
     }
-    pb.finish_and_clear();
-
-    let n = scores.len().max(1) as f64;
-    let summary = DemoSummary {
-        site: site.name.clone(),
-        min_recall: scores.iter().map(|s| s.recall()).fold(1.0, f64::min),
-        mean_recall: scores.iter().map(|s| s.recall()).sum::<f64>() / n,
-        mean_precision: scores.iter().map(|s| s.precision()).sum::<f64>() / n,
-        mean_precision_plain: scores.iter().map(|s| s.precision_plain()).sum::<f64>() / n,
-        variants_agree: agree,
-        speed: Variant::ALL
-            .iter()
-            .zip(kernel_time)
-            .map(|(v, t)| VariantSpeed {
-                variant: v.name(),
-                maps_per_second: if t > 0.0 { opts.frames as f64 / t } else { 0.0 },
-            })
-            .collect(),
-        frames: scores,
-        lut: report,
-    };
-    if opts.pictures {
-        write_pictures(opts, &montages, &summary)?;
-        write_longterm(opts, &site)?;
-    }
-    Ok(summary)
+    Ok(out)
 }
 
-/// The long-term map of the same sequence, with an object placed and left (issue 7):
+/// The long-term map of the same sequence, with an object placed and left on the floor:
 /// `longterm/layers.gif`, `layers.png`, `tracks.jsonl` and the static layer as a ROS map.
-fn write_longterm(opts: &DemoOptions, site: &Site) -> Result<()> {
-    let pb = bar(1, "long-term", opts.progress);
+fn write_longterm(opts: &DemoOptions, site: &Site, progress: &dyn Progress) -> Result<()> {
+    progress.set_message("long-term");
+    progress.set_length(1);
     crate::longterm::demo_outputs(site, opts.seed, opts.frames, &opts.out)?;
-    pb.finish_and_clear();
+    progress.advance(1);
     Ok(())
 }
 
+/// The middle frame's montage, the montage of every frame as a GIF, and the summary as JSON
+/// and text.
 fn write_pictures(
     opts: &DemoOptions,
     montages: &[image::RgbImage],
     summary: &DemoSummary,
+    progress: &dyn Progress,
 ) -> Result<()> {
     let out = &opts.out;
     if let Some(m) = montages.get(montages.len() / 2) {
@@ -245,7 +269,8 @@ fn write_pictures(
         m.save(&p)
             .with_context(|| format!("{}: cannot write", p.display()))?;
     }
-    let pb = bar(1, "GIF", opts.progress);
+    progress.set_message("GIF");
+    progress.set_length(1);
     let small: Vec<image::RgbImage> = montages
         .iter()
         .map(|m| {
@@ -260,7 +285,7 @@ fn write_pictures(
     let p = out.join("montage.gif");
     picture::write_gif(&p, &small, 100)
         .with_context(|| format!("{}: cannot write", p.display()))?;
-    pb.finish_and_clear();
+    progress.advance(1);
     let p = out.join("summary.json");
     std::fs::write(&p, serde_json::to_string_pretty(summary)?)
         .with_context(|| format!("{}: cannot write", p.display()))?;
