@@ -336,3 +336,103 @@ fn lutgen_writes_planes_into_the_one_lut_file() {
     assert!(!bad.status.success());
     assert!(stderr_line(&bad).contains("increasing"));
 }
+
+#[test]
+fn demo_json_is_the_summary_on_stdout_and_a_low_recall_fails_the_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let o = freespace(&[
+        "demo",
+        "--frames",
+        "2",
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON document");
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary, file);
+    assert!(summary["min_recall"].as_f64().unwrap() >= 0.99, "{summary}");
+    assert!(stderr.contains("frame   1: recall"), "{stderr}");
+    assert!(
+        stderr.contains("variants agree on every frame: true"),
+        "{stderr}"
+    );
+
+    // A threshold above every obstacle's contrast: nothing is occupied, the check fails (1)
+    // and the summary is still the one document on stdout.
+    let site_dir = dir.path().join("site");
+    std::fs::create_dir(&site_dir).unwrap();
+    let demo_dir = demo_site().parent().unwrap().to_path_buf();
+    for cam in ["cam0", "cam1", "cam2", "cam3"] {
+        let name = format!("{cam}.toml");
+        std::fs::copy(demo_dir.join(&name), site_dir.join(&name)).unwrap();
+    }
+    let text = std::fs::read_to_string(demo_site()).unwrap();
+    assert!(text.contains("threshold = 25"));
+    std::fs::write(
+        site_dir.join("site.toml"),
+        text.replace("threshold = 25", "threshold = 250"),
+    )
+    .unwrap();
+    let site = site_dir.join("site.toml");
+    let o = freespace(&[
+        "demo",
+        "--frames",
+        "1",
+        "--site",
+        site.to_str().unwrap(),
+        "-o",
+        dir.path().join("blind").to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON document");
+    assert!(summary["min_recall"].as_f64().unwrap() < 0.99, "{summary}");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let last = stderr.trim().lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("error: recall") && last.contains("below 0.99"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn bench_json_is_the_report_on_stdout() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let o = freespace(&[
+        "bench",
+        "--only",
+        "b",
+        "--budget-ms",
+        "5",
+        "--no-sweep",
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON document");
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    assert_eq!(report, file);
+    let configs = report["configs"].as_array().unwrap();
+    assert_eq!(configs.len(), 1);
+    assert_eq!(configs[0]["config"]["name"], "b");
+    assert!(report["tau_sweep"].is_null());
+    assert!(stderr.contains("(b) 4 cameras 320x240"), "{stderr}");
+    assert!(
+        stderr.contains("LUT generation for (a) on one core"),
+        "{stderr}"
+    );
+}

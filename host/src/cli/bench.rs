@@ -1,8 +1,10 @@
 //! `freespace bench`: the kernel benchmark.
 
+use super::progress::Bar;
 use anyhow::Result;
-use freespace_host::bench;
+use freespace_host::bench::{self, Event};
 use std::path::PathBuf;
+use std::time::Duration;
 
 /// Arguments of `freespace bench`.
 #[derive(clap::Args)]
@@ -22,19 +24,66 @@ pub struct Args {
     /// Skip the threshold sweep.
     #[arg(long)]
     no_sweep: bool,
+    /// Print the report (as in bench.json) as one JSON document on standard output; the
+    /// figures as text go to standard error.
+    #[arg(long)]
+    json: bool,
 }
 
-/// Runs the benchmark and prints its figures.
+/// Runs the benchmark and prints its figures as they are measured.
 pub fn run(a: Args) -> Result<()> {
+    if cfg!(debug_assertions) {
+        eprintln!("warning: this is a debug build; run `cargo run --release -p freespace-host -- bench` for real figures");
+    }
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    bench::run(&bench::BenchOptions {
+    let opts = bench::BenchOptions {
         out: a.out,
-        budget: std::time::Duration::from_millis(a.budget_ms),
+        budget: Duration::from_millis(a.budget_ms),
         threads,
         only: a.only,
         no_sweep: a.no_sweep,
-    })?;
+    };
+    // Prose goes to standard output, or to standard error when that carries the JSON.
+    let json = a.json;
+    let say = |text: &str| {
+        if json {
+            eprint!("{text}");
+        } else {
+            print!("{text}");
+        }
+    };
+    let spinner = indicatif::ProgressBar::new_spinner();
+    spinner.enable_steady_tick(Duration::from_millis(120));
+    let pb = Bar(spinner);
+    let report = bench::run(&opts, &pb, &mut |e| pb.suspend(|| say(&event_text(e))))?;
+    pb.finish_and_clear();
+    say(&format!(
+        "wrote {}\n",
+        opts.out.join("bench.json").display()
+    ));
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
     Ok(())
+}
+
+/// The lines printed for a figure of the benchmark.
+fn event_text(e: Event<'_>) -> String {
+    match e {
+        Event::Start { cpu, threads } => {
+            format!("cpu: {cpu}; {threads} worker threads for the parallel runs\n")
+        }
+        Event::Config(r) => r.to_text(),
+        Event::LutGeneration { seconds } => format!(
+            "LUT generation for (a) on one core: {:.0} ms (target < 200 ms)\n",
+            seconds * 1e3
+        ),
+        Event::Sweep { sweep, plot } => format!(
+            "maps per second against tau (config a), plotted in {}:\n{}",
+            plot.display(),
+            sweep.to_text()
+        ),
+    }
 }

@@ -1,0 +1,238 @@
+//! Measuring one configuration: maps per second of every kernel variant on one core against
+//! the memory limit, and of every parallel decomposition on every core; LUT generation time.
+//!
+//! May use the benchmark's other files, [`crate::setup`] and [`crate::progress`].
+
+use super::config::{generate_lut, make_site, Config};
+use super::frames::{frame_sets, make_frames, views};
+use super::memory::{read_bytes, touched};
+use super::team::{speedup_of, Decomposition};
+use super::timing::time_interleaved;
+use crate::progress::Progress;
+use anyhow::Result;
+use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::map::OccupancyMap;
+use freespace_luts::Lut;
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+/// Figures of one configuration.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ConfigResult {
+    /// The configuration.
+    pub config: Config,
+    /// LUT size in bytes and its `L_I` index width.
+    pub lut_bytes: usize,
+    /// Bytes per `L_I` entry.
+    pub index_bytes: usize,
+    /// Maps per second, one core, per variant name.
+    pub maps_per_second: Vec<(String, f64)>,
+    /// Bytes the paper's loop reads per map (live + background + `L_I`, every pixel).
+    pub bytes_full: usize,
+    /// Bytes the fast kernel reads per map (the same, inside the row spans only).
+    pub bytes_fast: usize,
+    /// Seconds for a plain read of `bytes_full`.
+    pub read_full_s: f64,
+    /// Seconds for a plain read of `bytes_fast`.
+    pub read_fast_s: f64,
+    /// Fast kernel time over the literal loop's (speedup of the fast kernel).
+    pub fast_vs_literal: f64,
+    /// Fast kernel time over the plain read of the bytes it touches (target <= 1.6).
+    pub fast_vs_read: f64,
+    /// Literal loop time over the plain read of the bytes it touches.
+    pub literal_vs_read: f64,
+    /// Worker threads of the parallel runs.
+    pub threads: usize,
+    /// Maps per second of each decomposition on all cores.
+    pub parallel_maps_per_second: Vec<(String, f64)>,
+    /// Speedup of each decomposition over its sequential kernel (fast for image- and
+    /// pixel-level, map-based for map-level).
+    pub parallel_speedup: Vec<(String, f64)>,
+    /// Frames in the live pool, and its size in bytes.
+    pub pool_frames: usize,
+    /// Bytes of the live pool.
+    pub pool_bytes: usize,
+}
+
+/// One-core figures of a configuration, measured interleaved.
+struct OneCore {
+    /// Seconds per map of each variant of [`Variant::ALL`].
+    secs: Vec<f64>,
+    /// Seconds for a plain read of every pixel's bytes.
+    read_full_s: f64,
+    /// Seconds for a plain read of the bytes inside the row spans.
+    read_fast_s: f64,
+    /// Bytes per map of every pixel.
+    bytes_full: usize,
+    /// Bytes per map inside the row spans.
+    bytes_fast: usize,
+}
+
+/// Every variant and both plain reads, timed interleaved round after round, so that a change
+/// in the machine's load hits both sides of a ratio alike.
+fn one_core(
+    lut: &Lut<'_>,
+    sets: &[Vec<&[u8]>],
+    bg: &[&[u8]],
+    frame_sets: &[FrameSet<'_>],
+    map: &OccupancyMap<Vec<u8>>,
+    budget: Duration,
+) -> OneCore {
+    let full: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(lut, l, bg, false)).collect();
+    let fast: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(lut, l, bg, true)).collect();
+    let bytes = |t: &Vec<&[u8]>| t.iter().map(|s| s.len()).sum::<usize>();
+    let n_sets = frame_sets.len();
+    let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL.iter().map(|_| map.clone()).collect();
+    let mut jobs: Vec<Box<dyn FnMut() + '_>> = Vec::new();
+    for (v, m) in Variant::ALL.into_iter().zip(maps.iter_mut()) {
+        let mut i = 0usize;
+        jobs.push(Box::new(move || {
+            compute(&frame_sets[i % n_sets], v, m).ok();
+            i += 1;
+            black_box(&*m);
+        }));
+    }
+    for slices in [&full, &fast] {
+        let mut i = 0usize;
+        jobs.push(Box::new(move || {
+            black_box(read_bytes(&slices[i % slices.len()]));
+            i += 1;
+        }));
+    }
+    let t = time_interleaved(budget * 3, &mut jobs);
+    drop(jobs);
+    let n = Variant::ALL.len();
+    OneCore {
+        secs: t[..n].to_vec(),
+        read_full_s: t[n],
+        read_fast_s: t[n + 1],
+        bytes_full: bytes(&full[0]),
+        bytes_fast: bytes(&fast[0]),
+    }
+}
+
+/// Measures one configuration; `progress` sees each step's name.
+pub fn run_config(
+    cfg: &Config,
+    budget: Duration,
+    threads: usize,
+    progress: &dyn Progress,
+) -> Result<ConfigResult> {
+    let dir = tempfile::tempdir()?;
+    let (site, scene) = make_site(cfg, dir.path())?;
+    progress.set_message(&format!("({}) LUTs", cfg.name));
+    let (enc, _) = generate_lut(&site)?;
+    let lut = Lut::parse(&enc.bytes)?;
+    progress.set_message(&format!("({}) frames", cfg.name));
+    let distinct = if cfg.cameras > 4 { 2 } else { 4 };
+    let fr = make_frames(cfg, &site, &scene, distinct);
+    let (bg, sets) = views(&fr);
+    let frame_sets = frame_sets(&lut, &sets, &bg)?;
+    let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
+
+    progress.set_message(&format!("({}) variants and memory limit", cfg.name));
+    let one = one_core(&lut, &sets, &bg, &frame_sets, &map, budget);
+    let secs_of = |v: Variant| one.secs[Variant::ALL.iter().position(|&w| w == v).unwrap_or(0)];
+    let mps = Variant::ALL
+        .iter()
+        .zip(&one.secs)
+        .map(|(v, &ti)| (v.name().to_string(), 1.0 / ti))
+        .collect();
+
+    let mut pmps = Vec::new();
+    let mut speedup = Vec::new();
+    for d in Decomposition::ALL {
+        progress.set_message(&format!("({}) {}", cfg.name, d.name()));
+        let seq_variant = match d {
+            Decomposition::MapLevel => Variant::MapBased,
+            _ => Variant::Fast,
+        };
+        let (par_s, ratio) = speedup_of(budget, threads, &frame_sets, seq_variant, d, &mut map);
+        pmps.push((d.name().to_string(), 1.0 / par_s));
+        speedup.push((d.name().to_string(), ratio));
+    }
+    let fast_s = secs_of(Variant::Fast);
+    let literal_s = secs_of(Variant::ImageSentinel);
+    Ok(ConfigResult {
+        config: cfg.clone(),
+        lut_bytes: enc.bytes.len(),
+        index_bytes: lut.cell_index_width().bytes(),
+        maps_per_second: mps,
+        bytes_full: one.bytes_full,
+        bytes_fast: one.bytes_fast,
+        read_full_s: one.read_full_s,
+        read_fast_s: one.read_fast_s,
+        fast_vs_literal: literal_s / fast_s,
+        fast_vs_read: fast_s / one.read_fast_s,
+        literal_vs_read: literal_s / one.read_full_s,
+        threads,
+        parallel_maps_per_second: pmps,
+        parallel_speedup: speedup,
+        pool_frames: fr.live.len(),
+        pool_bytes: fr.live.iter().flatten().map(|x| x.len()).sum(),
+    })
+}
+
+impl ConfigResult {
+    /// The figures as text.
+    pub fn to_text(&self) -> String {
+        let c = &self.config;
+        let mut s = format!("({}) {}\n", c.name, c.title);
+        s += &format!(
+            "    LUT {:.1} MB, L_I entries {} bytes; live pool {} frame sets ({:.0} MB)\n",
+            self.lut_bytes as f64 / 1e6,
+            self.index_bytes,
+            self.pool_frames,
+            self.pool_bytes as f64 / 1e6
+        );
+        for (v, m) in &self.maps_per_second {
+            s += &format!("    {v:<15} {m:>9.0} maps/s (one core)\n");
+        }
+        s += &format!(
+            "    memory limit: plain read of {:.2} MB (every pixel) {:.0}/s, of {:.2} MB (inside spans, what fast reads) {:.0}/s\n",
+            self.bytes_full as f64 / 1e6,
+            1.0 / self.read_full_s,
+            self.bytes_fast as f64 / 1e6,
+            1.0 / self.read_fast_s
+        );
+        s += &format!(
+            "    ratios: fast is {:.2}x the literal loop; fast takes {:.2}x the read of its bytes (target <= 1.6); literal takes {:.2}x the read of its bytes\n",
+            self.fast_vs_literal, self.fast_vs_read, self.literal_vs_read
+        );
+        for ((d, m), (_, sp)) in self
+            .parallel_maps_per_second
+            .iter()
+            .zip(&self.parallel_speedup)
+        {
+            s += &format!(
+                "    {d:<15} {m:>9.0} maps/s on {} threads, speedup {sp:.2}x\n",
+                self.threads
+            );
+        }
+        if let Some((d, sp)) = self
+            .parallel_speedup
+            .iter()
+            .zip(&self.parallel_maps_per_second)
+            .max_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
+            .map(|(s, _)| s)
+        {
+            s += &format!("    fastest decomposition: {d} (speedup {sp:.2}x)\n");
+        }
+        s
+    }
+}
+
+/// LUT generation for configuration `cfg` on one core: seconds (the best of three).
+pub fn lutgen_seconds(cfg: &Config) -> Result<f64> {
+    let dir = tempfile::tempdir()?;
+    let (site, _) = make_site(cfg, dir.path())?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        let r = pool.install(|| generate_lut(&site));
+        r?;
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    Ok(best)
+}

@@ -1,0 +1,63 @@
+//! The memory limit: a plain read of the bytes the kernel touches, the figure the kernel's
+//! time is compared with.
+//!
+//! May use the LUT format only.
+
+use freespace_luts::Lut;
+
+/// The memory limit: reads every byte of `slices` once (wide loads, folded so the reads
+/// cannot be optimised away).
+pub fn read_bytes(slices: &[&[u8]]) -> u64 {
+    let mut acc = 0u64;
+    for s in slices {
+        let mut words = s.chunks_exact(8);
+        for w in &mut words {
+            acc ^= u64::from_le_bytes([w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]]);
+        }
+        for &b in words.remainder() {
+            acc ^= b as u64;
+        }
+    }
+    acc
+}
+
+/// The slices the kernel reads: live, background and `L_I` of every pixel (`spans = false`,
+/// the paper's loop) or only of the pixels inside the row spans (`spans = true`, the fast
+/// kernel).
+pub(super) fn touched<'a>(
+    lut: &Lut<'a>,
+    live: &[&'a [u8]],
+    bg: &[&'a [u8]],
+    spans: bool,
+) -> Vec<&'a [u8]> {
+    let mut out = Vec::new();
+    for c in 0..lut.camera_count() {
+        let (Some(cam), Some(t)) = (lut.camera(c), lut.image_table(c)) else {
+            continue;
+        };
+        let eb = t.width().bytes();
+        if !spans {
+            out.extend([live[c], bg[c], t.as_bytes()]);
+            continue;
+        }
+        let w = cam.width as usize;
+        for (row, (s, e)) in lut.row_spans(c).enumerate() {
+            let (a, b) = (row * w + s as usize, row * w + e as usize);
+            out.extend([&live[c][a..b], &bg[c][a..b], &t.as_bytes()[a * eb..b * eb]]);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn read_bytes_reads_everything() {
+        let a = [1u8, 2, 3, 4, 5, 6, 7, 8, 9];
+        let b = [0x10u8; 3];
+        let want = u64::from_le_bytes([1, 2, 3, 4, 5, 6, 7, 8]) ^ 9 ^ 0x10;
+        assert_eq!(read_bytes(&[&a, &b]), want);
+    }
+}
