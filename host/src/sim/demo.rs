@@ -1,5 +1,9 @@
 //! The demo: the bundled 4-camera site, a rendered sequence of obstacles moving, a map per
 //! frame, scored against ground truth, written as pictures.
+//!
+//! Prints nothing: progress goes to a [`Progress`], each frame's score to a callback, and the
+//! figures come back as a [`DemoSummary`]. May use the rest of [`crate::sim`], [`crate::io`],
+//! [`crate::setup`] and [`crate::longterm`].
 
 use crate::io::picture;
 use crate::progress::Progress;
