@@ -378,7 +378,9 @@ fn longterm_json_is_one_document_and_missed_targets_exit_1() {
     ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
+}
 
+#[test]
 fn demo_json_is_the_summary_on_stdout_and_a_low_recall_fails_the_check() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
