@@ -123,6 +123,50 @@ fn map_from_image_files() {
         .filter(|p| p.0 == freespace_host::io::picture::FREE.0)
         .count();
     assert!(dark > 0 && free > dark, "dark {dark}, free {free}");
+    // Every kernel variant writes the same map, as PNG, ROS map_server and wire frames.
+    let mut streams = Vec::new();
+    for variant in ["image-sentinel", "image-masked", "map-based", "fast"] {
+        let out = dir.path().join(variant);
+        let o = freespace(&[
+            "map",
+            demo_site().to_str().unwrap(),
+            "--frames",
+            dir.path().to_str().unwrap(),
+            "--variant",
+            variant,
+            "--format",
+            "png,ros,wire",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(out.join("map_0007.png").exists());
+        streams.push(std::fs::read(out.join("maps.bin")).unwrap());
+        let yaml = std::fs::read_to_string(out.join("map_0007.yaml")).unwrap();
+        let meta = freespace_host::io::ros::parse_yaml(&yaml).unwrap();
+        assert_eq!(meta.image, "map_0007.pgm");
+        assert!((meta.resolution - site.grid.cell_size / 1000.0).abs() < 1e-12);
+        let pgm = freespace_host::io::pgm::read(&out.join("map_0007.pgm")).unwrap();
+        assert_eq!((pgm.width, pgm.height), (site.grid.cols, site.grid.rows));
+        let occupied = pgm.pixels.iter().filter(|&&p| p == 0).count();
+        // The PNG draws each cell as 4 x 4 pixels.
+        assert_eq!(occupied * 16, dark, "{variant}");
+    }
+    assert!(streams.windows(2).all(|w| w[0] == w[1]));
+    // One frame, delimited by its trailing zero.
+    let mut bytes = streams[0].clone();
+    assert_eq!(bytes.iter().filter(|&&b| b == 0).count(), 1);
+    let end = bytes.len() - 1;
+    let frame = freespace_core::wire::MapFrame::decode(&mut bytes[..end]).expect("a wire frame");
+    assert_eq!(frame.header().meta.seq, 7);
+    assert_eq!(
+        frame
+            .cells()
+            .filter(|&c| c == freespace_core::map::Cell::Occupied)
+            .count()
+            * 16,
+        dark
+    );
     // A missing camera image is named.
     std::fs::remove_file(
         dir.path()

@@ -5,9 +5,12 @@ use anyhow::{Context, Result};
 use clap::builder::PossibleValue;
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
-use freespace_host::io::{frames, picture};
+use freespace_core::wire;
+use freespace_host::firmware::export;
+use freespace_host::io::{frames, picture, ros};
 use freespace_host::setup::{lutgen, site::Site};
 use freespace_luts::LutStack;
+use std::io::Write;
 use std::path::PathBuf;
 use std::sync::LazyLock;
 use std::time::Instant;
@@ -28,6 +31,19 @@ impl clap::ValueEnum for VariantArg {
     }
 }
 
+/// What `freespace map` writes per frame.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// `map_NNNN.png`: free white, occupied dark grey, unknown blue-grey.
+    Png,
+    /// `map_NNNN.pgm` + `map_NNNN.yaml`: a ROS map_server map (occupied 0, free 254, unknown
+    /// 205; resolution and origin from the site's grid, in metres).
+    Ros,
+    /// `maps.bin`: every frame's map as a wire frame (COBS-framed, one after another), with
+    /// the LUT's CRC-32 as site id and the frame number as sequence number.
+    Wire,
+}
+
 /// Arguments of `freespace map`.
 #[derive(clap::Args)]
 pub struct Args {
@@ -45,6 +61,9 @@ pub struct Args {
     /// Kernel variant (all give the same map).
     #[arg(long, value_enum, default_value = "fast")]
     variant: VariantArg,
+    /// Outputs, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "png")]
+    format: Vec<Format>,
 }
 
 /// Maps every frame of the folder and writes the pictures.
@@ -71,6 +90,16 @@ pub fn run(a: Args) -> Result<()> {
     std::fs::create_dir_all(&out)
         .with_context(|| format!("{}: cannot create the folder", out.display()))?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
+    let site_id = export::site_id(&bytes);
+    let wire_path = out.join("maps.bin");
+    let mut wire_out = if a.format.contains(&Format::Wire) {
+        let f = std::fs::File::create(&wire_path)
+            .with_context(|| format!("{}: cannot create", wire_path.display()))?;
+        Some(std::io::BufWriter::new(f))
+    } else {
+        None
+    };
+    let mut frame = vec![0u8; wire::max_frame_len(lut.cell_count())];
     let pb = bar(files.frames.len() as u64, "maps");
     let mut kernel = 0.0;
     for (n, paths) in &files.frames {
@@ -84,10 +113,25 @@ pub fn run(a: Args) -> Result<()> {
         let t = Instant::now();
         compute(&set, variant, &mut map)?;
         kernel += t.elapsed().as_secs_f64();
-        let p = out.join(format!("map_{n:04}.png"));
-        picture::map_image(&map, 4)
-            .save(&p)
-            .with_context(|| format!("{}: cannot write", p.display()))?;
+        if a.format.contains(&Format::Png) {
+            let p = out.join(format!("map_{n:04}.png"));
+            picture::map_image(&map, 4)
+                .save(&p)
+                .with_context(|| format!("{}: cannot write", p.display()))?;
+        }
+        if a.format.contains(&Format::Ros) {
+            ros::write_occupancy(&out.join(format!("map_{n:04}")), &site.grid, &map)?;
+        }
+        if let Some(w) = wire_out.as_mut() {
+            let meta = wire::FrameMeta {
+                site_id,
+                seq: *n as u32,
+                timestamp_us: 0,
+            };
+            let len = wire::encode_frame(&meta, &map, &mut frame)?;
+            w.write_all(&frame[..len])
+                .with_context(|| format!("{}: cannot write", wire_path.display()))?;
+        }
         pb.suspend(|| {
             println!(
                 "frame {n}: {} free, {} occupied, {} unknown",
@@ -99,6 +143,10 @@ pub fn run(a: Args) -> Result<()> {
         pb.inc(1);
     }
     pb.finish_and_clear();
+    if let Some(mut w) = wire_out {
+        w.flush()
+            .with_context(|| format!("{}: cannot write", wire_path.display()))?;
+    }
     println!(
         "{} maps ({}) written to {}; kernel {:.0} maps/s",
         files.frames.len(),
