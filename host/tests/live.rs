@@ -10,7 +10,6 @@ use freespace_host::live::{self, LiveOptions, SourceSpec};
 use freespace_host::setup::site::Site;
 use freespace_host::{io::picture, setup::lutgen, sim::demo};
 use freespace_luts::Lut;
-use indicatif::ProgressBar;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
@@ -42,7 +41,7 @@ fn options(site: &Path, rec: &Path, out: &Path, lut: &Path) -> LiveOptions {
 /// The demo site, its LUT written to `dir`, and a recording of `frames` demo frames.
 fn setup(dir: &Path, frames: u32, fps: f64) -> (Site, PathBuf, PathBuf, Vec<u8>) {
     let site = Site::load(&demo::default_site()).unwrap();
-    let lut = lutgen::generate(&site, None, &ProgressBar::hidden())
+    let lut = lutgen::generate(&site, None, <dyn freespace_host::Progress>::none())
         .unwrap()
         .0
         .bytes;

@@ -744,7 +744,7 @@ pub fn run_config(
     let dir = tempfile::tempdir()?;
     let (site, scene) = make_site(cfg, dir.path())?;
     progress.set_message(format!("({}) LUTs", cfg.name));
-    let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden())?;
+    let (enc, _) = lutgen::generate(&site, None, <dyn crate::Progress>::none())?;
     let lut = Lut::parse(&enc.bytes)?;
     progress.set_message(format!("({}) frames", cfg.name));
     let distinct = if cfg.cameras > 4 { 2 } else { 4 };
@@ -889,7 +889,7 @@ pub fn tau_sweep(
 ) -> Result<TauSweep> {
     let dir = tempfile::tempdir()?;
     let (site, scene) = make_site(cfg, dir.path())?;
-    let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden())?;
+    let (enc, _) = lutgen::generate(&site, None, <dyn crate::Progress>::none())?;
     let lut = Lut::parse(&enc.bytes)?;
     let fr = make_frames(cfg, &site, &scene, 2);
     let (bg, sets) = views(&fr);
@@ -1024,7 +1024,7 @@ pub fn lutgen_seconds(cfg: &Config) -> Result<f64> {
     let mut best = f64::INFINITY;
     for _ in 0..3 {
         let t = Instant::now();
-        let r = pool.install(|| lutgen::generate(&site, None, &ProgressBar::hidden()));
+        let r = pool.install(|| lutgen::generate(&site, None, <dyn crate::Progress>::none()));
         r?;
         best = best.min(t.elapsed().as_secs_f64());
     }
@@ -1158,7 +1158,7 @@ mod tests {
         let cfg = configs().into_iter().find(|c| c.name == "b").unwrap();
         let dir = tempfile::tempdir().unwrap();
         let (site, scene) = make_site(&cfg, dir.path()).unwrap();
-        let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden()).unwrap();
+        let (enc, _) = lutgen::generate(&site, None, <dyn crate::Progress>::none()).unwrap();
         let lut = Lut::parse(&enc.bytes).unwrap();
         let fr = make_frames(&cfg, &site, &scene, 2);
         let (bg, sets) = views(&fr);

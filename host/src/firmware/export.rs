@@ -29,7 +29,6 @@ use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
 use freespace_core::wire::{self, Deframer, FrameMeta};
 use freespace_luts::Lut;
-use indicatif::ProgressBar;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -127,7 +126,7 @@ pub fn site_id(lut_bytes: &[u8]) -> u32 {
 /// Writes the firmware's data folder (see the module documentation); returns a summary.
 pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<String> {
     let site = Site::load(site_path)?;
-    let (enc, report) = lutgen::generate(&site, None, &ProgressBar::hidden())
+    let (enc, report) = lutgen::generate(&site, None, <dyn crate::Progress>::none())
         .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
     let lut = Lut::parse(&enc.bytes).context("generated LUT does not parse")?;
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;

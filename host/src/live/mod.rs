@@ -31,7 +31,6 @@ use freespace_core::map::Cell;
 use freespace_core::stream::StreamKernel;
 use freespace_luts::LutStack;
 use image::{imageops, GrayImage, ImageFormat};
-use indicatif::ProgressBar;
 use serde::Serialize;
 use std::io::Cursor;
 use std::net::SocketAddr;
@@ -429,7 +428,7 @@ pub fn run(
     if opts.lut.is_none() {
         log("generating the LUT from the site ...");
     }
-    let lut_bytes = lutgen::site_lut(&site, opts.lut.as_deref(), &ProgressBar::hidden())?;
+    let lut_bytes = lutgen::site_lut(&site, opts.lut.as_deref(), <dyn crate::Progress>::none())?;
     let lut = LutStack::parse(&lut_bytes)
         .context("LUT checked by site_lut")?
         .floor();

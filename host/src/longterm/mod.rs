@@ -34,7 +34,6 @@ use freespace_core::layers::tracking::{Track, TrackParams, TrackState, Tracker};
 use freespace_core::map::{Cell, Grid, OccupancyMap};
 use freespace_luts::{Lut, LutStack};
 use image::{Rgb, RgbImage};
-use indicatif::ProgressBar;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -84,7 +83,7 @@ pub fn plane_luts(site: &Site, heights: bool) -> Result<SiteLuts> {
     } else {
         Vec::new()
     };
-    let (bytes, _) = lutgen::generate_stack(site, None, &planes, &ProgressBar::hidden())?;
+    let (bytes, _) = lutgen::generate_stack(site, None, &planes, <dyn crate::Progress>::none())?;
     Ok(SiteLuts { bytes })
 }
 

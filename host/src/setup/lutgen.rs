@@ -5,14 +5,18 @@
 //! point (`z = 0`) inside the grid and lies inside the camera's floor mask; otherwise it gets
 //! the sentinel. The map-based table `L_M` keeps `K` pixel slots per cell with `K` chosen so
 //! that at least 95% of all mappings fit (section 4.2); the rest are spilled.
+//!
+//! May use [`crate::setup::site`] and [`crate::progress`]; long steps report to a
+//! [`Progress`] and nothing here writes to the terminal.
 
+use crate::progress::Progress;
 use crate::setup::site::{Site, SiteCamera};
 use freespace_core::camera::CameraModel;
 use freespace_core::map::Grid;
 use freespace_luts::{encode, CameraTable, EncodeError, Encoded, NO_CELL};
-use indicatif::ProgressBar;
 use nalgebra::Point2;
 use rayon::prelude::*;
+use std::path::{Path, PathBuf};
 
 /// What became of one camera's pixels.
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
@@ -116,7 +120,7 @@ pub fn camera_table(
     cam: &SiteCamera,
     grid: &Grid,
     z: f64,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> (CameraTable, CameraReport) {
     let (w, h) = (cam.width, cam.height);
     let rows: Vec<(Vec<u32>, [u64; 4])> = (0..h)
@@ -151,7 +155,7 @@ pub fn camera_table(
                 };
                 out.push(cell);
             }
-            progress.inc(1);
+            progress.advance(1);
             (out, counts)
         })
         .collect();
@@ -185,7 +189,7 @@ pub fn camera_table(
 }
 
 /// The tables of every camera of a site, before encoding.
-pub fn site_tables(site: &Site, progress: &ProgressBar) -> (Vec<CameraTable>, Vec<CameraReport>) {
+pub fn site_tables(site: &Site, progress: &dyn Progress) -> (Vec<CameraTable>, Vec<CameraReport>) {
     progress.set_length(site.cameras.iter().map(|c| c.height as u64).sum());
     site.cameras
         .iter()
@@ -197,7 +201,7 @@ pub fn site_tables(site: &Site, progress: &ProgressBar) -> (Vec<CameraTable>, Ve
 pub fn generate(
     site: &Site,
     k: Option<u16>,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<(Encoded, LutReport), EncodeError> {
     let (tables, cameras) = site_tables(site, progress);
     let encoded = encode(site.grid.cols, site.grid.rows, &tables, k)?;
@@ -205,55 +209,115 @@ pub fn generate(
     Ok((encoded, report))
 }
 
+/// Why the LUT a tool works with could not be had. `Display` names the LUT file (or the site
+/// file whose LUT was generated); the cause is the `source`.
+#[derive(Debug, thiserror::Error)]
+pub enum SiteLutError {
+    /// The LUT file could not be read.
+    #[error("{}: cannot read", .path.display())]
+    Read {
+        /// The LUT file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The site's LUT could not be encoded.
+    #[error("{}: cannot encode LUT", .site.display())]
+    Encode {
+        /// The site file.
+        site: PathBuf,
+        /// The encoder's error.
+        #[source]
+        source: EncodeError,
+    },
+    /// The bytes are not a LUT file.
+    #[error("{name}: invalid LUT")]
+    Invalid {
+        /// The LUT file (or site file).
+        name: String,
+        /// The parser's error.
+        #[source]
+        source: freespace_luts::LutError,
+    },
+    /// The LUT was made for another grid or another number of cameras.
+    #[error(
+        "{name}: LUT is for a {lut_cols}x{lut_rows} map and {lut_cameras} cameras, the site has \
+         {site_cols}x{site_rows} and {site_cameras}"
+    )]
+    Mismatch {
+        /// The LUT file.
+        name: String,
+        /// The LUT's map columns.
+        lut_cols: u32,
+        /// The LUT's map rows.
+        lut_rows: u32,
+        /// The LUT's cameras.
+        lut_cameras: usize,
+        /// The site's map columns.
+        site_cols: u32,
+        /// The site's map rows.
+        site_rows: u32,
+        /// The site's cameras.
+        site_cameras: usize,
+    },
+}
+
 /// The LUT file a tool works with: `path` if given (a file from `freespace lutgen`, with or
 /// without plane records), else the site's LUT generated now (`progress` shows it). The
 /// floor record is checked to match the site's grid and cameras; errors name the file.
 pub fn site_lut(
     site: &Site,
-    path: Option<&std::path::Path>,
-    progress: &ProgressBar,
-) -> anyhow::Result<Vec<u8>> {
-    use anyhow::Context as _;
+    path: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<Vec<u8>, SiteLutError> {
     let (bytes, name) = match path {
         Some(p) => (
-            std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()))?,
+            std::fs::read(p).map_err(|source| SiteLutError::Read {
+                path: p.to_path_buf(),
+                source,
+            })?,
             p.display().to_string(),
         ),
         None => (
             generate(site, None, progress)
-                .with_context(|| format!("{}: cannot encode LUT", site.path.display()))?
+                .map_err(|source| SiteLutError::Encode {
+                    site: site.path.clone(),
+                    source,
+                })?
                 .0
                 .bytes,
             site.path.display().to_string(),
         ),
     };
-    let lut = freespace_luts::LutStack::parse(&bytes)
-        .with_context(|| format!("{name}: invalid LUT"))?
-        .floor();
+    let lut = match freespace_luts::LutStack::parse(&bytes) {
+        Ok(stack) => stack.floor(),
+        Err(source) => return Err(SiteLutError::Invalid { name, source }),
+    };
     if (lut.cols(), lut.rows()) != (site.grid.cols, site.grid.rows)
         || lut.camera_count() != site.cameras.len()
     {
-        anyhow::bail!(
-            "{name}: LUT is for a {}x{} map and {} cameras, the site has {}x{} and {}",
-            lut.cols(),
-            lut.rows(),
-            lut.camera_count(),
-            site.grid.cols,
-            site.grid.rows,
-            site.cameras.len()
-        );
+        return Err(SiteLutError::Mismatch {
+            name,
+            lut_cols: lut.cols(),
+            lut_rows: lut.rows(),
+            lut_cameras: lut.camera_count(),
+            site_cols: site.grid.cols,
+            site_rows: site.grid.rows,
+            site_cameras: site.cameras.len(),
+        });
     }
     Ok(bytes)
 }
 
-/// The record of the plane `z_mm` above the floor (issue 7 item 3): `K` is the largest pixel
-/// count of a cell, so nothing spills and a plane cell's pixels are all in its `L_M` slots.
+/// The record of the plane `z_mm` above the floor, for the heights of the long-term map: `K` is
+/// the largest pixel count of a cell, so nothing spills and a plane cell's pixels are all in its
+/// `L_M` slots.
 pub fn plane_record(site: &Site, z_mm: i32) -> Result<Encoded, EncodeError> {
-    let hidden = ProgressBar::hidden();
     let tables: Vec<CameraTable> = site
         .cameras
         .iter()
-        .map(|c| camera_table(c, &site.grid, z_mm as f64, &hidden).0)
+        .map(|c| camera_table(c, &site.grid, z_mm as f64, <dyn Progress>::none()).0)
         .collect();
     let mut per_cell = vec![0u32; site.grid.cell_count()];
     for t in &tables {
@@ -279,7 +343,7 @@ pub fn generate_stack(
     site: &Site,
     k: Option<u16>,
     planes_mm: &[i32],
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<(Vec<u8>, LutReport), EncodeError> {
     let (floor, report) = generate(site, k, progress)?;
     let mut bytes = floor.bytes;

@@ -1,4 +1,4 @@
-//! The site check picture (issue 6, item 5): does calibration, floor mask and map agree?
+//! The site check picture: do calibration, floor mask and map agree?
 //!
 //! `freespace preview <site.toml>` writes, per camera, `<camera>_preview.png`: the camera's
 //! background (mid grey when there is none yet) with
@@ -12,8 +12,12 @@
 //! If the calibration is right the projected grid lies on the floor's own lines (tiles, tape);
 //! if the mask is right the tint stops where the floor does. It also writes `coverage.png`,
 //! cameras per cell over the map ([`picture::coverage_image`]).
+//!
+//! May use [`crate::setup`], [`crate::io`] and [`crate::progress`]; it reports each picture
+//! to the caller's callback and never writes to the terminal.
 
 use crate::io::picture;
+use crate::progress::Progress;
 use crate::setup::lutgen;
 use crate::setup::site::{Site, SiteCamera};
 use anyhow::{Context, Result};
@@ -21,7 +25,6 @@ use freespace_core::camera::CameraModel;
 use freespace_core::map::Grid;
 use freespace_luts::Lut;
 use image::{Rgb, RgbImage};
-use indicatif::ProgressBar;
 use nalgebra::Point3;
 use std::path::PathBuf;
 
@@ -126,30 +129,29 @@ fn draw_segment(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), colour: Rgb<u8
     }
 }
 
-/// Arguments of `freespace preview`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct PreviewArgs {
+/// What [`write_previews`] draws and where.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreviewOptions {
     /// The site file (TOML).
     pub site: PathBuf,
-    /// Folder with `<camera>_background.png|pgm` [default: the site's folder].
-    #[arg(long)]
+    /// Folder with `<camera>_background.png|pgm` (`None`: the site's folder).
     pub backgrounds: Option<PathBuf>,
-    /// A LUT from `freespace lutgen` [default: generated from the site].
-    #[arg(long)]
+    /// A LUT from `freespace lutgen` (`None`: generated from the site).
     pub lut: Option<PathBuf>,
     /// Output folder.
-    #[arg(short, long, default_value = "out/preview")]
     pub out: PathBuf,
     /// Draw every N-th grid line.
-    #[arg(long, default_value_t = 10)]
     pub grid_every: u32,
 }
 
-/// Runs `freespace preview`: writes the pictures and returns their paths. `log` gets a line
-/// per picture.
-pub fn run(args: &PreviewArgs, log: &mut dyn FnMut(&str)) -> Result<Vec<PathBuf>> {
+/// Writes the site check pictures (`<camera>_preview.png` per camera and `coverage.png`) and
+/// returns their paths. `log` gets a line per picture.
+pub fn write_previews(
+    args: &PreviewOptions,
+    log: &mut dyn FnMut(&str),
+) -> Result<Vec<PathBuf>> {
     let site = Site::load(&args.site)?;
-    let bytes = lutgen::site_lut(&site, args.lut.as_deref(), &ProgressBar::hidden())?;
+    let bytes = lutgen::site_lut(&site, args.lut.as_deref(), <dyn Progress>::none())?;
     let lut = freespace_luts::LutStack::parse(&bytes)
         .context("LUT checked by site_lut")?
         .floor();
@@ -229,7 +231,7 @@ mask = [[[0.0, 0.0], [79.0, 0.0], [79.0, 119.0], [0.0, 119.0]]]
         let p = base.join("site.toml");
         std::fs::write(&p, text).unwrap();
         let site = Site::load(&p).unwrap();
-        let lut = lutgen::generate(&site, None, &ProgressBar::hidden())
+        let lut = lutgen::generate(&site, None, <dyn Progress>::none())
             .unwrap()
             .0
             .bytes;

@@ -127,7 +127,7 @@ pub fn truth_of(coverage: &[Coverage]) -> Vec<Truth> {
 pub fn run(opts: &DemoOptions) -> Result<DemoSummary> {
     let site = Site::load(&opts.site)?;
     let pb = bar(0, "LUTs", opts.progress);
-    let (encoded, report) = lutgen::generate(&site, None, &pb)
+    let (encoded, report) = lutgen::generate(&site, None, <dyn crate::Progress>::none())
         .with_context(|| format!("{}: generating LUTs", opts.site.display()))?;
     pb.finish_and_clear();
     let lut = Lut::parse(&encoded.bytes).context("generated LUT does not parse")?;
