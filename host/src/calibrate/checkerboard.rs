@@ -437,7 +437,7 @@ pub fn detect_all(
                     pattern.rows
                 )),
             },
-            Err(e) => warn(format!("{e}; image skipped")),
+            Err(e) => warn(format!("{}; image skipped", super::error_chain(&e))),
         }
     }
     Ok(views)
@@ -463,9 +463,9 @@ pub fn load_gray(path: &Path) -> Result<(u32, u32, Vec<u8>), CalibrateError> {
             source,
         })?
         .decode()
-        .map_err(|e| CalibrateError::Image {
+        .map_err(|source| CalibrateError::Image {
             file: path.to_path_buf(),
-            message: e.to_string(),
+            source,
         })?
         .to_luma8();
     Ok((img.width(), img.height(), img.into_raw()))

@@ -13,24 +13,29 @@
 //! * [`checkerboard`]: inner corners of a printed checkerboard, sub-pixel refined.
 //! * [`zhang`]: Zhang's method (homographies, closed-form intrinsics, then refinement of all
 //!   views with Brown-Conrady distortion).
-//! * [`check`]: the figures of issue 3 (accuracy on the reference sets, speed), printed by
-//!   `freespace calibrate check`.
-//! * [`cli`]: the `freespace calibrate` and `freespace import-calib` commands.
+//! * [`check`]: every accuracy and speed figure of the calibration methods on the reference
+//!   sets, with their targets, for `freespace calibrate check`.
+//! * [`workflow`]: from point files or board images to written calibration files, and the
+//!   import of other formats: the steps behind `freespace calibrate` and
+//!   `freespace import-calib`, as values for the command line to print.
 //!
 //! Every failure is a [`CalibrateError`] whose `Display` is one line naming the file (and line)
-//! or the condition at fault.
+//! or the condition at fault; a wrapped cause (an I/O error, a decoder's error) is its `source`.
+//!
+//! May use [`crate::setup::camera_file`] (the calibration files it writes) and
+//! [`crate::reference_data`]; nothing here writes to the terminal.
 //!
 //! [`BrownParams`]: freespace_core::camera::BrownParams
 
 pub mod check;
 pub mod checkerboard;
-pub mod cli;
 pub mod lm;
 pub mod opencv;
 pub mod points;
 pub mod report;
 pub mod synthetic;
 pub mod tsai;
+pub mod workflow;
 pub mod zhang;
 
 use std::path::PathBuf;
@@ -39,20 +44,31 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrateError {
     /// A file could not be read.
-    #[error("{}: cannot read the file: {source}", .file.display())]
+    #[error("{}: cannot read the file", .file.display())]
     Read {
         /// The file.
         file: PathBuf,
         /// The I/O error.
+        #[source]
         source: std::io::Error,
     },
     /// A file could not be written.
-    #[error("{}: cannot write the file: {message}", .file.display())]
+    #[error("{}: cannot write the file", .file.display())]
     Write {
         /// The file.
         file: PathBuf,
-        /// What went wrong.
-        message: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A picture could not be encoded or written.
+    #[error("{}: cannot write the file", .file.display())]
+    WriteImage {
+        /// The picture file.
+        file: PathBuf,
+        /// The encoder's error.
+        #[source]
+        source: image::ImageError,
     },
     /// A line or field of an input file is malformed (unparsable, NaN, wrong count).
     #[error("{}:{line}: {message}", .file.display())]
@@ -100,12 +116,13 @@ pub enum CalibrateError {
         reason: String,
     },
     /// An image could not be decoded.
-    #[error("{}: cannot decode the image: {message}", .file.display())]
+    #[error("{}: cannot decode the image", .file.display())]
     Image {
         /// The image file.
         file: PathBuf,
-        /// The decoder's message.
-        message: String,
+        /// The decoder's error.
+        #[source]
+        source: image::ImageError,
     },
     /// Not enough checkerboard views were found.
     #[error("checkerboard: {found} of {total} images show the {cols}x{rows} board, at least {needed} are needed")]
@@ -121,9 +138,55 @@ pub enum CalibrateError {
         /// Views needed.
         needed: usize,
     },
+    /// The calibration of the points of a file failed (the cause says why).
+    #[error("{}: calibration failed", .file.display())]
+    Calibration {
+        /// The points file.
+        file: PathBuf,
+        /// Why.
+        #[source]
+        source: Box<CalibrateError>,
+    },
+    /// The checkerboard's description cannot be a board.
+    #[error("the board needs at least 2x2 inner corners and a positive square size")]
+    BadBoard,
+    /// The board images are not all of one size.
+    #[error("{name}: {}x{} pixels, but the first view is {}x{}", .size.0, .size.1, .first.0, .first.1)]
+    ViewSize {
+        /// The image that differs.
+        name: String,
+        /// Its size, pixels.
+        size: (u32, u32),
+        /// The first view's size, pixels.
+        first: (u32, u32),
+    },
+    /// A view was asked for that is not among those found.
+    #[error("view {view}: only {found} views were found")]
+    NoSuchView {
+        /// The view asked for (0-based).
+        view: usize,
+        /// Views found.
+        found: usize,
+    },
+    /// No input file was given.
+    #[error("no calibration file given")]
+    NoInput,
     /// A calibration file of the project could not be read or written.
     #[error(transparent)]
     Calib(#[from] crate::setup::camera_file::CalibError),
+}
+
+/// An error and its causes on one line, `a: b: c`, as the `freespace` binary prints them: for
+/// messages that go on (a warning about a skipped image) and for tests of whole messages.
+pub(crate) fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
 }
 
 /// One world <-> image correspondence: a world point (mm) and where it is seen (pixels,

@@ -63,9 +63,9 @@ pub fn write_willson(path: &Path, points: &[Correspondence]) -> Result<(), Calib
             p.world[0], p.world[1], p.world[2], p.image[0], p.image[1]
         );
     }
-    std::fs::write(path, s).map_err(|e| CalibrateError::Write {
+    std::fs::write(path, s).map_err(|source| CalibrateError::Write {
         file: path.to_path_buf(),
-        message: e.to_string(),
+        source,
     })
 }
 

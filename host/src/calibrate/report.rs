@@ -292,9 +292,9 @@ pub fn write_residual_plot(
 ) -> Result<(), CalibrateError> {
     residual_plot(points, residuals, size, scale)
         .save(path)
-        .map_err(|e| CalibrateError::Write {
+        .map_err(|source| CalibrateError::WriteImage {
             file: path.to_path_buf(),
-            message: e.to_string(),
+            source,
         })
 }
 

@@ -1,8 +1,47 @@
 //! `freespace import-calib`: OpenCV or Tsai XML calibrations to the native TOML.
 
-pub use freespace_host::calibrate::cli::ImportArgs as Args;
+use std::path::PathBuf;
 
-/// Converts the calibration files.
+use freespace_host::calibrate::opencv::ImportOptions;
+use freespace_host::calibrate::{report, workflow};
+
+/// Arguments of `freespace import-calib`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// OpenCV FileStorage files (.yml, .yaml, .xml; intrinsics and extrinsics may be separate
+    /// files) or one Tsai XML file (root element Camera).
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Output native calibration file (.toml).
+    #[arg(short, long)]
+    out: PathBuf,
+    /// Millimetres per world unit of the OpenCV files (10 for cm, 1000 for m).
+    #[arg(long, default_value_t = 1.0)]
+    world_unit_mm: f64,
+    /// Row of `extrinsic_parameters` to use when the files have no rvec/tvec (0-based).
+    #[arg(long)]
+    view: Option<usize>,
+    /// Camera name recorded in the file [default: the output file stem].
+    #[arg(long)]
+    name: Option<String>,
+}
+
+/// Converts the calibration files and prints the parameters.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    freespace_host::calibrate::cli::run_import(a)
+    let opts = ImportOptions {
+        world_unit_mm: a.world_unit_mm,
+        view: a.view,
+    };
+    let imported = workflow::import_calibration(&a.files, &a.out, &opts, a.name.as_deref())?;
+    print!("{}", report::params_text(&imported.params));
+    println!(
+        "wrote {}{}",
+        a.out.display(),
+        imported
+            .image_size
+            .map_or_else(String::new, |(w, h)| format!(
+                " (image {w}x{h}: use it as the site camera's width and height)"
+            ))
+    );
+    Ok(())
 }
