@@ -3,7 +3,8 @@
 use super::progress::bar;
 use anyhow::{bail, Context, Result};
 use freespace_host::io::picture;
-use freespace_host::setup::{lutgen, site::Site};
+use freespace_host::setup::lutgen::{self, LutReport};
+use freespace_host::setup::site::Site;
 use freespace_luts::LutStack;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -23,6 +24,36 @@ pub struct Args {
     /// increasing (for heights in the long-term map), e.g. `500,1000,1500,2000`.
     #[arg(long, value_delimiter = ',')]
     planes: Vec<i32>,
+    /// Print the figures as one JSON document on stdout (the text goes to stderr).
+    #[arg(long)]
+    json: bool,
+}
+
+/// One plane record of the written LUT.
+#[derive(serde::Serialize)]
+struct PlaneFigures {
+    /// Height above the floor, mm.
+    z_mm: i32,
+    /// Pixel slots per cell.
+    k: usize,
+    /// Cells some camera sees on the plane.
+    cells_seen: usize,
+}
+
+/// What `--json` prints: the floor record's report, the planes, the time and the files.
+#[derive(serde::Serialize)]
+struct Figures<'a> {
+    /// The floor record: per camera figures, K, slot coverage, cells by cameras.
+    #[serde(flatten)]
+    report: &'a LutReport,
+    /// The plane records.
+    planes: Vec<PlaneFigures>,
+    /// Time to generate every record, ms.
+    generated_ms: f64,
+    /// The LUT file written.
+    lut: PathBuf,
+    /// The coverage picture written (cameras per cell).
+    coverage_png: PathBuf,
 }
 
 /// Generates and writes the LUT and its coverage picture, prints the figures.
@@ -54,20 +85,39 @@ pub fn run(a: Args) -> Result<()> {
     let cov_path = out.with_extension("coverage.png");
     cov.save(&cov_path)
         .with_context(|| format!("{}: cannot write", cov_path.display()))?;
-    print!("{}", report.to_text());
-    for p in stack.planes() {
-        println!(
-            "plane z = {} mm: K = {}, {} cells seen",
-            p.plane_z_mm(),
-            p.slots_per_cell(),
-            p.coverage().iter().filter(|&&c| c > 0).count()
+    let planes: Vec<PlaneFigures> = stack
+        .planes()
+        .map(|p| PlaneFigures {
+            z_mm: p.plane_z_mm(),
+            k: p.slots_per_cell(),
+            cells_seen: p.coverage().iter().filter(|&&c| c > 0).count(),
+        })
+        .collect();
+    let mut text = report.to_text();
+    for p in &planes {
+        text += &format!(
+            "plane z = {} mm: K = {}, {} cells seen\n",
+            p.z_mm, p.k, p.cells_seen
         );
     }
-    println!(
-        "generated in {:.0} ms; wrote {} and {} (cameras per cell)",
+    text += &format!(
+        "generated in {:.0} ms; wrote {} and {} (cameras per cell)\n",
         secs * 1e3,
         out.display(),
         cov_path.display()
     );
+    if a.json {
+        eprint!("{text}");
+        let figures = Figures {
+            report: &report,
+            planes,
+            generated_ms: secs * 1e3,
+            lut: out,
+            coverage_png: cov_path,
+        };
+        println!("{}", serde_json::to_string_pretty(&figures)?);
+    } else {
+        print!("{text}");
+    }
     Ok(())
 }
