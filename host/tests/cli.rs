@@ -336,3 +336,52 @@ fn lutgen_writes_planes_into_the_one_lut_file() {
     assert!(!bad.status.success());
     assert!(stderr_line(&bad).contains("increasing"));
 }
+
+#[test]
+fn missing_site_says_the_cause_once_and_exits_with_2() {
+    let o = freespace(&["lutgen", "/nope.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr_line(&o);
+    assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
+}
+
+#[test]
+fn lutgen_json_is_one_document_on_stdout() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo.lut");
+    let o = freespace(&[
+        "lutgen",
+        demo_site().to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--planes",
+        "500",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(doc["cameras"].as_array().unwrap().len(), 4);
+    assert!(doc["k"].as_u64().unwrap() > 0);
+    assert_eq!(doc["planes"][0]["z_mm"], 500);
+    assert_eq!(doc["lut"], out.to_str().unwrap());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cells seen by no camera: 0"));
+}
+
+#[test]
+fn calibrate_check_json_is_one_document_on_stdout() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = freespace(&[
+        "calibrate",
+        "check",
+        "--data",
+        dir.path().join("absent").to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(doc["noncoplanar"].as_array().unwrap().len(), 3);
+    assert!(doc["willson_coplanar"].is_null());
+    assert_eq!(doc["failures"], serde_json::json!([]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("not found") && err.contains("== Speed"), "{err}");
+}

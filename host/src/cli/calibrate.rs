@@ -316,7 +316,7 @@ fn run_check(data: Option<PathBuf>, json: bool) -> Result<()> {
     let figures = check::figures(shared)?;
     if json {
         eprint!("{}", figures.to_text());
-        println!("{}", serde_json::to_string_pretty(&figures)?);
+        println!("{}", figures.to_json()?);
     } else {
         print!("{}", figures.to_text());
     }

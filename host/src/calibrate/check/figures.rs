@@ -28,17 +28,39 @@ pub struct Figures {
     pub checkerboard: Option<CheckerboardFigures>,
     /// Time to calibrate 300 points.
     pub speed: SpeedFigures,
-    /// The figures that miss a target they are known to miss, and why (see the text report):
-    /// they do not fail the check.
-    pub known_misses: Vec<String>,
-    /// The figures that miss a target this release meets: the check fails.
-    pub failures: Vec<String>,
 }
 
 impl Figures {
-    /// The figures that miss a target this release meets (empty: the check passes).
-    pub fn failures(&self) -> &[String] {
-        &self.failures
+    /// The figures that miss a target this release meets (empty: the check passes): on
+    /// Willson's set every tolerance but those of `f` and `Tz`, each non-coplanar set, the real
+    /// set under 1 px, and the speed (in release builds; a debug build's time says nothing).
+    pub fn failures(&self) -> Vec<String> {
+        failures(self)
+    }
+
+    /// The figures that miss a target they are known to miss, and why (the text report gives
+    /// the evidence): `f` and `Tz` on Willson's set, which its data determine to about 5%.
+    /// They do not fail the check.
+    pub fn known_misses(&self) -> Vec<String> {
+        known_misses(self)
+    }
+
+    /// Every figure and both verdict lists ([`Figures::failures`], [`Figures::known_misses`])
+    /// as one JSON document.
+    pub fn to_json(&self) -> serde_json::Result<String> {
+        #[derive(Serialize)]
+        struct WithVerdicts<'a> {
+            #[serde(flatten)]
+            figures: &'a Figures,
+            known_misses: Vec<String>,
+            failures: Vec<String>,
+        }
+        let doc = WithVerdicts {
+            figures: self,
+            known_misses: self.known_misses(),
+            failures: self.failures(),
+        };
+        serde_json::to_string_pretty(&doc)
     }
 }
 
@@ -60,6 +82,8 @@ pub struct ProfilePoint {
 pub struct WillsonFigures {
     /// The calibrated parameters.
     pub params: TsaiParams,
+    /// Their standard errors (sensor constants zero), when the Jacobian is not singular.
+    pub std_errors: Option<TsaiParams>,
     /// Against the truth.
     pub vs_truth: TruthComparison,
     /// Every tolerance and `RMS <= true RMS`.
@@ -254,22 +278,17 @@ pub fn figures(shared: Option<&Path>) -> Result<Figures, CalibrateError> {
         pass: cc < 50.0 && ncc < 50.0,
         debug_build: cfg!(debug_assertions),
     };
-    let mut f = Figures {
+    Ok(Figures {
         willson_coplanar: willson,
         noncoplanar,
         real_coplanar: real,
         checkerboard: board,
         speed,
-        known_misses: Vec::new(),
-        failures: Vec::new(),
-    };
-    f.known_misses = known_misses(&f);
-    f.failures = failures(&f);
-    Ok(f)
+    })
 }
 
-/// The figures outside their targets that are known to be: `f` and `Tz` on Willson's set,
-/// which the data determine to about 5% only (when every other tolerance holds).
+/// See [`Figures::known_misses`]: `f` and `Tz` on Willson's set when every other tolerance
+/// holds.
 fn known_misses(f: &Figures) -> Vec<String> {
     let mut out = Vec::new();
     if let Some(w) = &f.willson_coplanar {
@@ -287,8 +306,7 @@ fn known_misses(f: &Figures) -> Vec<String> {
     out
 }
 
-/// The figures that miss a target this release meets: on Willson's set every tolerance but
-/// `f` and `Tz`; each non-coplanar set; the real set under 1 px; the speed (release builds).
+/// See [`Figures::failures`].
 fn failures(f: &Figures) -> Vec<String> {
     let mut out = Vec::new();
     if let Some(w) = &f.willson_coplanar {
@@ -360,6 +378,7 @@ fn willson_figures(dir: &Path) -> Result<WillsonFigures, CalibrateError> {
         && c.rms <= c.true_rms;
     Ok(WillsonFigures {
         params: cal.params,
+        std_errors: cal.std_errors,
         vs_truth: c,
         tolerances_pass: c.parameters_pass() && c.rms <= c.true_rms,
         other_tolerances_pass: others,

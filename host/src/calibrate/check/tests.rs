@@ -248,3 +248,45 @@ fn checkerboard_views_against_opencv() {
     );
     assert!((k.k1 + 0.266).abs() < 0.03, "{k:?}");
 }
+
+/// The verdicts: the documented miss of f and Tz on Willson's set does not fail the check;
+/// a figure that meets its target today fails it when it misses.
+#[test]
+fn verdicts_fail_only_on_figures_that_meet_their_targets() {
+    let shared = reference_data::root().join("data");
+    let mut f = figures(shared.is_dir().then_some(shared.as_path())).unwrap();
+    assert_eq!(f.failures(), Vec::<String>::new(), "{}", f.to_text());
+    if let Some(w) = f.willson_coplanar.clone() {
+        assert!(!w.tolerances_pass && w.other_tolerances_pass, "{w:?}");
+        assert_eq!(f.known_misses().len(), 1, "{:?}", f.known_misses());
+        f.willson_coplanar = Some(WillsonFigures {
+            other_tolerances_pass: false,
+            ..w.clone()
+        });
+        assert_eq!(f.failures().len(), 1);
+        f.willson_coplanar = Some(w);
+    }
+    if let Some(r) = f.real_coplanar.clone() {
+        f.real_coplanar = Some(RealCoplanarFigures {
+            under_1px_pass: false,
+            ..r.clone()
+        });
+        assert!(f.failures()[0].contains("not under 1 px"), "{:?}", f.failures());
+        f.real_coplanar = Some(r);
+    }
+    f.noncoplanar[1].tolerances_pass = false;
+    assert_eq!(f.failures().len(), 1);
+    assert!(f.failures()[0].starts_with(&f.noncoplanar[1].name));
+    f.noncoplanar[1].tolerances_pass = true;
+    // The speed counts in release builds only.
+    f.speed.pass = false;
+    f.speed.debug_build = true;
+    assert!(f.failures().is_empty());
+    f.speed.debug_build = false;
+    assert_eq!(f.failures().len(), 1);
+    // Every figure is in the JSON document, with both verdict lists.
+    let doc: serde_json::Value = serde_json::from_str(&f.to_json().unwrap()).unwrap();
+    assert_eq!(doc["noncoplanar"].as_array().unwrap().len(), 3);
+    assert_eq!(doc["failures"].as_array().unwrap().len(), 1);
+    assert!(doc["speed"]["coplanar_ms"].is_number());
+}
