@@ -257,6 +257,18 @@ fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
 
 /// Grows the lattice from seed `s`; returns `(i, j) -> point index` or `None`.
 fn grow(points: &[[f64; 2]], s: usize, pattern: &Pattern) -> Option<Vec<Vec<usize>>> {
+    let (u, v) = seed_axes(points, s)?;
+    let at = flood(points, s, u, v, 4 * pattern.cols * pattern.rows)?;
+    lattice_grid(&at, pattern)
+}
+
+fn len(v: [f64; 2]) -> f64 {
+    v[0].hypot(v[1])
+}
+
+/// The lattice's two axes at seed `s`: its four nearest neighbours must form two opposite
+/// pairs, roughly perpendicular.
+fn seed_axes(points: &[[f64; 2]], s: usize) -> Option<([f64; 2], [f64; 2])> {
     let p0 = points[s];
     let mut near: Vec<(f64, usize)> = points
         .iter()
@@ -273,7 +285,6 @@ fn grow(points: &[[f64; 2]], s: usize, pattern: &Pattern) -> Option<Vec<Vec<usiz
         .map(|(_, k)| [points[*k][0] - p0[0], points[*k][1] - p0[1]])
         .collect();
     // Pair the four neighbours into two opposite pairs.
-    let len = |v: [f64; 2]| v[0].hypot(v[1]);
     let cos = |a: [f64; 2], b: [f64; 2]| (a[0] * b[0] + a[1] * b[1]) / (len(a) * len(b));
     let opposite = (1..4).min_by(|&a, &b| cos(n4[0], n4[a]).total_cmp(&cos(n4[0], n4[b])))?;
     if cos(n4[0], n4[opposite]) > -0.8 {
@@ -283,15 +294,27 @@ fn grow(points: &[[f64; 2]], s: usize, pattern: &Pattern) -> Option<Vec<Vec<usiz
     if cos(n4[rest[0]], n4[rest[1]]) > -0.8 || cos(n4[0], n4[rest[0]]).abs() > 0.6 {
         return None;
     }
-    let (u, v) = (n4[0], n4[rest[0]]);
+    Some((n4[0], n4[rest[0]]))
+}
 
-    use std::collections::{HashMap, VecDeque};
-    let mut at: HashMap<(i64, i64), usize> = HashMap::new();
+/// Lattice position -> point index.
+type Lattice = std::collections::HashMap<(i64, i64), usize>;
+
+/// Breadth-first from the seed: each free neighbour position is predicted from the lattice
+/// so far and takes the nearest unused point within 30% of a step. `None` when the lattice
+/// grows past `max_nodes` (not a board).
+fn flood(
+    points: &[[f64; 2]],
+    s: usize,
+    u: [f64; 2],
+    v: [f64; 2],
+    max_nodes: usize,
+) -> Option<Lattice> {
+    let mut at = Lattice::new();
     let mut used = vec![false; points.len()];
     at.insert((0, 0), s);
     used[s] = true;
-    let mut queue = VecDeque::from([(0i64, 0i64)]);
-    let max_nodes = 4 * pattern.cols * pattern.rows;
+    let mut queue = std::collections::VecDeque::from([(0i64, 0i64)]);
     while let Some((i, j)) = queue.pop_front() {
         if at.len() > max_nodes {
             return None;
@@ -302,25 +325,7 @@ fn grow(points: &[[f64; 2]], s: usize, pattern: &Pattern) -> Option<Vec<Vec<usiz
             if at.contains_key(&key) {
                 continue;
             }
-            // Step: from the node behind (linear extrapolation), else a neighbour's step
-            // in the same direction, else the seed's vectors.
-            let behind = at.get(&(i - di, j - dj)).map(|&k| points[k]);
-            let step = match behind {
-                Some(b) => [here[0] - b[0], here[1] - b[1]],
-                None => {
-                    let side = [(dj, di), (-dj, -di)].iter().find_map(|(si, sj)| {
-                        let a = at.get(&(i + si, j + sj))?;
-                        let b = at.get(&(i + si + di, j + sj + dj))?;
-                        Some([points[*b][0] - points[*a][0], points[*b][1] - points[*a][1]])
-                    });
-                    side.unwrap_or(match (di, dj) {
-                        (1, 0) => u,
-                        (-1, 0) => [-u[0], -u[1]],
-                        (0, 1) => v,
-                        _ => [-v[0], -v[1]],
-                    })
-                }
-            };
+            let step = lattice_step(points, &at, (i, j), (di, dj), u, v);
             let pred = [here[0] + step[0], here[1] + step[1]];
             let radius2 = (0.3 * len(step)).powi(2);
             let best = points
@@ -337,6 +342,39 @@ fn grow(points: &[[f64; 2]], s: usize, pattern: &Pattern) -> Option<Vec<Vec<usiz
             }
         }
     }
+    Some(at)
+}
+
+/// The step from `(i, j)` in direction `(di, dj)`: from the node behind (linear
+/// extrapolation), else a neighbour's step in the same direction, else the seed's axes.
+fn lattice_step(
+    points: &[[f64; 2]],
+    at: &Lattice,
+    (i, j): (i64, i64),
+    (di, dj): (i64, i64),
+    u: [f64; 2],
+    v: [f64; 2],
+) -> [f64; 2] {
+    let here = points[at[&(i, j)]];
+    if let Some(&k) = at.get(&(i - di, j - dj)) {
+        let b = points[k];
+        return [here[0] - b[0], here[1] - b[1]];
+    }
+    let side = [(dj, di), (-dj, -di)].iter().find_map(|(si, sj)| {
+        let a = at.get(&(i + si, j + sj))?;
+        let b = at.get(&(i + si + di, j + sj + dj))?;
+        Some([points[*b][0] - points[*a][0], points[*b][1] - points[*a][1]])
+    });
+    side.unwrap_or(match (di, dj) {
+        (1, 0) => u,
+        (-1, 0) => [-u[0], -u[1]],
+        (0, 1) => v,
+        _ => [-v[0], -v[1]],
+    })
+}
+
+/// The lattice as rows of point indices when it is exactly the board (either way round).
+fn lattice_grid(at: &Lattice, pattern: &Pattern) -> Option<Vec<Vec<usize>>> {
     let (imin, imax) = at
         .keys()
         .fold((i64::MAX, i64::MIN), |a, k| (a.0.min(k.0), a.1.max(k.0)));

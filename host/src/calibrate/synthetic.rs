@@ -156,6 +156,21 @@ fn stacked(n: usize, step: f64, planes: usize, dz: f64) -> Vec<[f64; 3]> {
         .collect()
 }
 
+/// The points of a calibration box: 10 x 10 points at a 40 mm pitch on each of three
+/// orthogonal faces (the floor, the x-z and the y-z planes).
+fn calibration_box() -> Vec<[f64; 3]> {
+    let mut points = Vec::with_capacity(300);
+    for i in 0..10 {
+        for j in 0..10 {
+            let (a, b) = (20.0 + 40.0 * i as f64, 20.0 + 40.0 * j as f64);
+            points.push([a, b, 0.0]); // floor face
+            points.push([a, 0.0, b]); // x-z face
+            points.push([0.0, a, b]); // y-z face
+        }
+    }
+    points
+}
+
 /// Three synthetic non-coplanar sets (points on several planes) with known truth and
 /// `sigma` pixels of noise: a telephoto Willson-like camera over a stack of planes, a PETS-like
 /// camera (`sx != 1`, `Ncx != Nfx`) and a wide-angle 640x480 camera over a calibration box of
@@ -215,16 +230,12 @@ pub fn noncoplanar_sets(sigma: f64, seed: u64) -> Vec<SyntheticSet> {
         [1100.0, 900.0, 700.0],
         [0.0, 0.0, 100.0],
     );
-    let mut box3 = Vec::new();
-    for i in 0..10 {
-        for j in 0..10 {
-            let (a, b) = (20.0 + 40.0 * i as f64, 20.0 + 40.0 * j as f64);
-            box3.push([a, b, 0.0]); // floor face
-            box3.push([a, 0.0, b]); // x-z face
-            box3.push([0.0, a, b]); // y-z face
-        }
-    }
-    sets.push(("wide-angle 640x480, box of 3 faces", t3, box3, (640, 480)));
+    sets.push((
+        "wide-angle 640x480, box of 3 faces",
+        t3,
+        calibration_box(),
+        (640, 480),
+    ));
 
     sets.into_iter()
         .enumerate()

@@ -292,43 +292,12 @@ pub fn calibrate(
             views.len()
         )));
     }
-    let mut hs = Vec::with_capacity(views.len());
-    for v in views {
-        let c = v.correspondences();
-        let plane: Vec<[f64; 2]> = c.iter().map(|p| [p.world[0], p.world[1]]).collect();
-        let image: Vec<[f64; 2]> = c.iter().map(|p| p.image).collect();
-        hs.push(homography(&plane, &image).ok_or_else(|| {
-            degenerate(format!(
-                "{}: no homography from the target to the image",
-                v.name
-            ))
-        })?);
-    }
-    let (mut fx, mut fy, mut cx, mut cy) = closed_form(&hs)?;
-    let (w, h) = (f64::from(image_size.0), f64::from(image_size.1));
-    if !(cx > 0.0 && cx < w && cy > 0.0 && cy < h) {
-        // An implausible principal point from nearly degenerate views: start at the centre.
-        (cx, cy) = (w / 2.0, h / 2.0);
-    }
-    if opts.fix_aspect_ratio {
-        let f = 0.5 * (fx + fy);
-        (fx, fy) = (f, f);
-    }
-    let kmat = Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0);
-
+    let hs = views
+        .iter()
+        .map(view_homography)
+        .collect::<Result<Vec<_>, _>>()?;
     let problem = Reprojection { views, opts: *opts };
-    let mut x0 = if opts.fix_aspect_ratio {
-        vec![fx, cx, cy]
-    } else {
-        vec![fx, fy, cx, cy]
-    };
-    x0.extend([0.0; 5]);
-    for (v, h) in views.iter().zip(&hs) {
-        let (r, t) = pose(h, &kmat)
-            .ok_or_else(|| degenerate(format!("{}: cannot recover the view's pose", v.name)))?;
-        x0.extend(r);
-        x0.extend(t);
-    }
+    let x0 = start(views, &hs, image_size, &problem)?;
     let min_step: Vec<f64> = (0..x0.len())
         .map(|i| {
             if i < problem.n_intr() {
@@ -353,15 +322,78 @@ pub fn calibrate(
         })
         .collect();
     (intrinsics.rvec, intrinsics.tvec) = extrinsics[0];
+    let (rms, per_view_rms) = reprojection_rms(views, &intrinsics, &extrinsics)?;
+    Ok(Calibration {
+        intrinsics,
+        extrinsics,
+        rms,
+        per_view_rms,
+        evaluations: out.evaluations,
+        converged: out.converged,
+    })
+}
 
-    // Per-view RMS with the camera model itself (domain checked).
+/// The homography from the target plane to the image of one view.
+fn view_homography(v: &View) -> Result<Matrix3<f64>, CalibrateError> {
+    let c = v.correspondences();
+    let plane: Vec<[f64; 2]> = c.iter().map(|p| [p.world[0], p.world[1]]).collect();
+    let image: Vec<[f64; 2]> = c.iter().map(|p| p.image).collect();
+    homography(&plane, &image).ok_or_else(|| {
+        degenerate(format!(
+            "{}: no homography from the target to the image",
+            v.name
+        ))
+    })
+}
+
+/// The refinement's start: the closed-form intrinsics (principal point at the image centre
+/// when implausible), no distortion, and each view's pose from its homography.
+fn start(
+    views: &[View],
+    hs: &[Matrix3<f64>],
+    image_size: (u32, u32),
+    problem: &Reprojection<'_>,
+) -> Result<Vec<f64>, CalibrateError> {
+    let (mut fx, mut fy, mut cx, mut cy) = closed_form(hs)?;
+    let (w, h) = (f64::from(image_size.0), f64::from(image_size.1));
+    if !(cx > 0.0 && cx < w && cy > 0.0 && cy < h) {
+        // An implausible principal point from nearly degenerate views: start at the centre.
+        (cx, cy) = (w / 2.0, h / 2.0);
+    }
+    if problem.opts.fix_aspect_ratio {
+        let f = 0.5 * (fx + fy);
+        (fx, fy) = (f, f);
+    }
+    let kmat = Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0);
+    let mut x0 = if problem.opts.fix_aspect_ratio {
+        vec![fx, cx, cy]
+    } else {
+        vec![fx, fy, cx, cy]
+    };
+    x0.extend([0.0; 5]);
+    for (v, h) in views.iter().zip(hs) {
+        let (r, t) = pose(h, &kmat)
+            .ok_or_else(|| degenerate(format!("{}: cannot recover the view's pose", v.name)))?;
+        x0.extend(r);
+        x0.extend(t);
+    }
+    Ok(x0)
+}
+
+/// The RMS reprojection error over all corners and per view, with the camera model itself
+/// (its domain checked).
+fn reprojection_rms(
+    views: &[View],
+    intrinsics: &BrownParams,
+    extrinsics: &[([f64; 3], [f64; 3])],
+) -> Result<(f64, Vec<f64>), CalibrateError> {
     let mut per_view_rms = Vec::with_capacity(views.len());
     let (mut ss, mut n) = (0.0, 0usize);
-    for (v, (r, t)) in views.iter().zip(&extrinsics) {
+    for (v, (r, t)) in views.iter().zip(extrinsics) {
         let cam = BrownCamera::new(BrownParams {
             rvec: *r,
             tvec: *t,
-            ..intrinsics
+            ..*intrinsics
         })
         .map_err(|e| CalibrateError::Failed {
             method: METHOD,
@@ -384,14 +416,7 @@ pub fn calibrate(
         ss += vs;
         n += v.corners.len();
     }
-    Ok(Calibration {
-        intrinsics,
-        extrinsics,
-        rms: (ss / n.max(1) as f64).sqrt(),
-        per_view_rms,
-        evaluations: out.evaluations,
-        converged: out.converged,
-    })
+    Ok(((ss / n.max(1) as f64).sqrt(), per_view_rms))
 }
 
 #[cfg(test)]

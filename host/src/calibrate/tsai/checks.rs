@@ -101,6 +101,17 @@ pub(super) fn check_geometry(points: &[Correspondence], method: Method) -> Resul
         }
     }
     // The image points must not be collinear either (e.g. a plane seen edge-on).
+    if !image_points_spread(points) {
+        return Err(degenerate(
+            "the image points are (nearly) collinear: the target is seen edge-on".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Whether the image points span two dimensions (not all on one line).
+fn image_points_spread(points: &[Correspondence]) -> bool {
+    let n = points.len() as f64;
     let mi = points.iter().fold([0.0, 0.0], |a, p| {
         [a[0] + p.image[0] / n, a[1] + p.image[1] / n]
     });
@@ -113,11 +124,7 @@ pub(super) fn check_geometry(points: &[Correspondence], method: Method) -> Resul
     }
     let tr = sxx + syy;
     let det = sxx * syy - sxy * sxy;
-    if tr <= 0.0 || det <= 1e-8 * tr * tr {
-        return Err(degenerate(
-            "the image points are (nearly) collinear: the target is seen edge-on".into(),
-        ));
-    }
-    Ok(())
+    let collinear = tr <= 0.0 || det <= 1e-8 * tr * tr;
+    !collinear
 }
 

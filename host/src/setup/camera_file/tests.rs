@@ -265,7 +265,7 @@ fn load_err(dir: &Path, name: &str, text: &str) -> String {
 }
 
 #[test]
-fn xml_errors() {
+fn xml_value_errors() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let d = tmp.path();
 
@@ -297,6 +297,13 @@ fn xml_errors() {
         msg.contains("<Intrinsic> attribute \"sx\": missing"),
         "{msg}"
     );
+
+}
+
+#[test]
+fn xml_structure_errors() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let d = tmp.path();
 
     let no_extrinsic: String = EXAMPLE_01
         .lines()
