@@ -377,11 +377,19 @@ fn calibrate_check_json_is_one_document_on_stdout() {
         dir.path().join("absent").to_str().unwrap(),
         "--json",
     ]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let doc: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(doc["noncoplanar"].as_array().unwrap().len(), 3);
     assert!(doc["willson_coplanar"].is_null());
     assert_eq!(doc["failures"], serde_json::json!([]));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("not found") && err.contains("== Speed"), "{err}");
+    assert!(
+        err.contains("not found") && err.contains("== Speed"),
+        "{err}"
+    );
 }

@@ -104,11 +104,13 @@ pub struct PointsOutcome {
 pub fn calibrate_points(opts: &PointsOptions) -> Result<PointsOutcome, CalibrateError> {
     let pts = opts.input.read()?;
     let source = opts.input.source().to_path_buf();
-    let method = opts.method.unwrap_or(if pts.iter().all(|p| p.world[2] == 0.0) {
-        Method::Coplanar
-    } else {
-        Method::NonCoplanar
-    });
+    let method = opts
+        .method
+        .unwrap_or(if pts.iter().all(|p| p.world[2] == 0.0) {
+            Method::Coplanar
+        } else {
+            Method::NonCoplanar
+        });
     let options = tsai::Options {
         square_target: opts.square_target,
     };
@@ -122,7 +124,10 @@ pub fn calibrate_points(opts: &PointsOptions) -> Result<PointsOutcome, Calibrate
     let cam = Camera::Tsai(tsai_camera(method, cal.params)?);
     let errors = report::errors(&cam, &pts);
 
-    let prefix = opts.out.clone().unwrap_or_else(|| source.with_extension(""));
+    let prefix = opts
+        .out
+        .clone()
+        .unwrap_or_else(|| source.with_extension(""));
     let name = opts.name.clone().unwrap_or_else(|| {
         prefix
             .file_name()

@@ -271,7 +271,10 @@ fn run_checkerboard(a: &CheckerboardArgs) -> Result<()> {
         cal.images,
         a.cols * a.rows
     );
-    print!("{}", report::params_text(&CameraParams::Brown(z.intrinsics)));
+    print!(
+        "{}",
+        report::params_text(&CameraParams::Brown(z.intrinsics))
+    );
     println!("RMS reprojection error {:.4} px", z.rms);
     for (v, r) in cal.views.iter().zip(&z.per_view_rms) {
         println!("  {}: RMS {r:.4} px", v.name);
@@ -289,7 +292,11 @@ fn run_checkerboard(a: &CheckerboardArgs) -> Result<()> {
         }
     }
     if a.view >= cal.views.len() {
-        bail!("--view {}: only {} views were found", a.view, cal.views.len());
+        bail!(
+            "--view {}: only {} views were found",
+            a.view,
+            cal.views.len()
+        );
     }
     let w = workflow::write_checkerboard(&cal, a.view, &a.out)?;
     println!(

@@ -146,10 +146,7 @@ pub struct PreviewOptions {
 
 /// Writes the site check pictures (`<camera>_preview.png` per camera and `coverage.png`) and
 /// returns their paths. `log` gets a line per picture.
-pub fn write_previews(
-    args: &PreviewOptions,
-    log: &mut dyn FnMut(&str),
-) -> Result<Vec<PathBuf>> {
+pub fn write_previews(args: &PreviewOptions, log: &mut dyn FnMut(&str)) -> Result<Vec<PathBuf>> {
     let site = Site::load(&args.site)?;
     let bytes = lutgen::site_lut(&site, args.lut.as_deref(), <dyn Progress>::none())?;
     let lut = freespace_luts::LutStack::parse(&bytes)

@@ -319,7 +319,11 @@ fn failures(f: &Figures) -> Vec<String> {
         }
     }
     for n in f.noncoplanar.iter().filter(|n| !n.tolerances_pass) {
-        out.push(format!("{} outside the tolerances: {}", n.name, n.vs_truth.line()));
+        out.push(format!(
+            "{} outside the tolerances: {}",
+            n.name,
+            n.vs_truth.line()
+        ));
     }
     if let Some(r) = &f.real_coplanar {
         if !r.under_1px_pass {

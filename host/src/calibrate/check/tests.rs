@@ -177,8 +177,7 @@ fn square_target_recovers_known_offsets() {
     let square = tsai::Options {
         square_target: true,
     };
-    let cal =
-        tsai::calibrate_with(&pts, &willson_cc_setup(), Method::Coplanar, &square).unwrap();
+    let cal = tsai::calibrate_with(&pts, &willson_cc_setup(), Method::Coplanar, &square).unwrap();
     let o = cal.square_offsets.unwrap();
     assert!(
         (o.dx - dx).abs() < 1e-4 && (o.dy - dy).abs() < 1e-4,
@@ -271,7 +270,11 @@ fn verdicts_fail_only_on_figures_that_meet_their_targets() {
             under_1px_pass: false,
             ..r.clone()
         });
-        assert!(f.failures()[0].contains("not under 1 px"), "{:?}", f.failures());
+        assert!(
+            f.failures()[0].contains("not under 1 px"),
+            "{:?}",
+            f.failures()
+        );
         f.real_coplanar = Some(r);
     }
     f.noncoplanar[1].tolerances_pass = false;

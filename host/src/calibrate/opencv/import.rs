@@ -43,7 +43,10 @@ impl Default for ImportOptions {
 /// documentation). A key found in several files is taken from the first.
 pub fn import(files: &[PathBuf], opts: &ImportOptions) -> Result<Imported, CalibrateError> {
     let stores = Stores {
-        stores: files.iter().map(|f| read_file(f)).collect::<Result<_, _>>()?,
+        stores: files
+            .iter()
+            .map(|f| read_file(f))
+            .collect::<Result<_, _>>()?,
         names: files
             .iter()
             .map(|f| f.display().to_string())
@@ -154,12 +157,9 @@ impl Stores {
 
     /// `k1 k2 p1 p2 k3` (`k3` zero when only four are given; further ones must be zero).
     fn distortion(&self) -> Result<[f64; 5], CalibrateError> {
-        let Some((s, key, d)) = self.find(&[
-            "distortion_coefficients",
-            "distCoeffs",
-            "dist_coeffs",
-            "D",
-        ]) else {
+        let Some((s, key, d)) =
+            self.find(&["distortion_coefficients", "distCoeffs", "dist_coeffs", "D"])
+        else {
             return Err(self.missing("distortion_coefficients"));
         };
         if d.data.iter().any(|v| !v.is_finite()) {

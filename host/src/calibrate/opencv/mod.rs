@@ -243,7 +243,10 @@ fn matrix_from_fields(m: &[(String, Node)]) -> Result<Mat, ValueError> {
 /// Whitespace-separated numbers; the first word that is not one is the error.
 fn numbers(text: &str) -> Result<Vec<f64>, ValueError> {
     text.split_whitespace()
-        .map(|w| w.parse::<f64>().map_err(|_| ValueError::DataWord(w.to_string())))
+        .map(|w| {
+            w.parse::<f64>()
+                .map_err(|_| ValueError::DataWord(w.to_string()))
+        })
         .collect()
 }
 

@@ -161,7 +161,6 @@ fn split_key(text: &str) -> Option<(&str, &str)> {
     (!k.is_empty() && !k.contains(' ')).then_some((k, r))
 }
 
-
 /// Parses the YAML form; `file` names it in errors.
 pub(super) fn parse_yaml(text: &str, file: &Path) -> Result<Storage, CalibrateError> {
     let mut lines = Vec::new();
@@ -199,4 +198,3 @@ pub(super) fn parse_yaml(text: &str, file: &Path) -> Result<Storage, CalibrateEr
         entries,
     })
 }
-

@@ -39,7 +39,10 @@ pub(super) fn check_setup(setup: &Setup, name: &'static str) -> Result<(), Calib
 
 /// Refuses point sets the method cannot use: collinear points; for the coplanar method points
 /// off `zw = 0`; for the non-coplanar method points in one plane.
-pub(super) fn check_geometry(points: &[Correspondence], method: Method) -> Result<(), CalibrateError> {
+pub(super) fn check_geometry(
+    points: &[Correspondence],
+    method: Method,
+) -> Result<(), CalibrateError> {
     let name = method.name();
     let degenerate = |reason: String| CalibrateError::Degenerate {
         method: name,
@@ -127,4 +130,3 @@ fn image_points_spread(points: &[Correspondence]) -> bool {
     let collinear = tr <= 0.0 || det <= 1e-8 * tr * tr;
     !collinear
 }
-

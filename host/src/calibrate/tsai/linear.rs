@@ -293,4 +293,3 @@ pub(super) fn linear_noncoplanar(
     setup.sx = sx;
     Ok(assemble(&setup, &r, [tx, ty, tz], f, sx))
 }
-

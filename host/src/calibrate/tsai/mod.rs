@@ -53,8 +53,8 @@ mod residuals;
 
 use checks::{check_geometry, check_setup};
 use residuals::{
-    from_vector, grid_pitch, problem, refine, to_vector, CX, CY, F, KAPPA1, NPARAM, OX, OY, RX,
-    RY, RZ, SX, TX, TY, TZ,
+    from_vector, grid_pitch, problem, refine, to_vector, CX, CY, F, KAPPA1, NPARAM, OX, OY, RX, RY,
+    RZ, SX, TX, TY, TZ,
 };
 pub use residuals::{grid_parity, GridError};
 
@@ -404,7 +404,6 @@ pub fn refit(
     }
     (from_vector(&v, &start), out.converged)
 }
-
 
 #[cfg(test)]
 mod tests;

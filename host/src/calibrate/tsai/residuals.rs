@@ -247,4 +247,3 @@ pub(super) fn refine(
     out.x = full;
     out
 }
-

@@ -212,7 +212,6 @@ pub enum CalibError {
     },
 }
 
-
 /// A calibration loaded by [`load_camera`], in either format, validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadedCamera {
@@ -285,7 +284,6 @@ fn file_stem(path: &Path) -> String {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default()
 }
-
 
 #[cfg(test)]
 mod tests;

@@ -155,10 +155,7 @@ fn toml_form_is_the_serde_form() {
     keys.sort_unstable();
     assert_eq!(
         keys,
-        [
-            "cx", "cy", "f", "kappa1", "model", "rx", "ry", "rz", "sensor", "sx", "tx", "ty",
-            "tz"
-        ]
+        ["cx", "cy", "f", "kappa1", "model", "rx", "ry", "rz", "sensor", "sx", "tx", "ty", "tz"]
     );
     assert_eq!(table["model"].as_str(), Some("tsai"));
     let sensor = table["sensor"].as_table().expect("[sensor] table");
@@ -297,7 +294,6 @@ fn xml_value_errors() {
         msg.contains("<Intrinsic> attribute \"sx\": missing"),
         "{msg}"
     );
-
 }
 
 #[test]
@@ -341,9 +337,7 @@ fn xml_structure_errors() {
         &EXAMPLE_01.replace("width=\"768\"", "width=\"-3\""),
     );
     assert!(
-        msg.contains(
-            "<Geometry> attribute \"width\": expected a positive integer, found \"-3\""
-        ),
+        msg.contains("<Geometry> attribute \"width\": expected a positive integer, found \"-3\""),
         "{msg}"
     );
     let msg = load_err(
@@ -398,9 +392,7 @@ fn toml_errors() {
     let wrong_type = good.replacen("cx = ", "cx = \"abc\" #", 1);
     let msg = load_err(d, "type.toml", &wrong_type);
     assert!(
-        msg.contains(
-            "line 11, column 6 (key \"cx\"): invalid type: string \"abc\", expected f64"
-        ),
+        msg.contains("line 11, column 6 (key \"cx\"): invalid type: string \"abc\", expected f64"),
         "{msg}"
     );
 

@@ -74,8 +74,7 @@ fn site_dir() -> tempfile::TempDir {
 }
 
 fn write_mask(path: &Path, w: u32, h: u32) {
-    let img =
-        image::GrayImage::from_fn(w, h, |_, y| image::Luma([if y >= 300 { 255 } else { 0 }]));
+    let img = image::GrayImage::from_fn(w, h, |_, y| image::Luma([if y >= 300 { 255 } else { 0 }]));
     img.save(path).expect("save mask");
 }
 
@@ -120,9 +119,7 @@ fn loads_the_example() {
     assert_eq!(c0.camera.params(), c0.params);
     assert!(matches!(&c0.mask, FloorMask::Polygons(p) if p.len() == 1 && p[0].len() == 4));
     // The polygon through pixel centres includes its boundary rows and columns.
-    assert!(
-        c0.mask.contains(0, 200) && c0.mask.contains(639, 479) && c0.mask.contains(300, 300)
-    );
+    assert!(c0.mask.contains(0, 200) && c0.mask.contains(639, 479) && c0.mask.contains(300, 300));
     assert!(!c0.mask.contains(300, 199));
     let raster = c0.mask.rasterize(640, 480);
     assert_eq!(raster.iter().filter(|&&f| f).count(), 640 * 280);
@@ -330,9 +327,7 @@ fn camera_count_and_name_errors() {
         &site_with_camera(&format!("{CAM0}[[camera]]\n{CAM0}")),
     );
     assert!(
-        msg.contains(
-            "camera \"cam0\" name: duplicate camera name (camera #2 repeats camera #1)"
-        ),
+        msg.contains("camera \"cam0\" name: duplicate camera name (camera #2 repeats camera #1)"),
         "{msg}"
     );
 
@@ -402,9 +397,7 @@ fn camera_field_errors() {
         )),
     );
     assert!(
-        msg.contains(
-            "camera \"cam0\" mask polygon #1 point #2: expected [x, y], found 3 numbers"
-        ),
+        msg.contains("camera \"cam0\" mask polygon #1 point #2: expected [x, y], found 3 numbers"),
         "{msg}"
     );
     let msg = error(
@@ -557,9 +550,16 @@ fn causes_are_said_once() {
     let dir = site_dir();
     let path = dir.path().join("absent.toml");
     let e = Site::load(&path).expect_err("absent");
-    let io = std::fs::read_to_string(&path).expect_err("absent").to_string();
+    let io = std::fs::read_to_string(&path)
+        .expect_err("absent")
+        .to_string();
     assert!(!e.to_string().contains(&io), "{e}");
-    assert_eq!(error_chain(&e).matches(&io).count(), 1, "{}", error_chain(&e));
+    assert_eq!(
+        error_chain(&e).matches(&io).count(),
+        1,
+        "{}",
+        error_chain(&e)
+    );
     let msg = error(
         &dir,
         &site_with_camera(&CAM0.replace("cam0.toml", "absent.toml")),

@@ -45,7 +45,10 @@ pub(super) fn grid(grid: &Grid) -> Result<(), Bad> {
     let field = |key: &str| format!("[grid] {key}");
     for (key, v) in [("origin_x", grid.origin_x), ("origin_y", grid.origin_y)] {
         if !v.is_finite() {
-            return Err(Bad::new(field(key), format!("must be a finite number, found {v}")));
+            return Err(Bad::new(
+                field(key),
+                format!("must be a finite number, found {v}"),
+            ));
         }
     }
     if !(grid.cell_size.is_finite() && grid.cell_size > 0.0) {
