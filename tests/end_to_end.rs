@@ -9,7 +9,6 @@ use freespace_host::sim::demo::{self, truth_of};
 use freespace_host::sim::scene::{self, CameraView, Scene};
 use freespace_host::sim::score;
 use freespace_luts::Lut;
-use indicatif::ProgressBar;
 
 /// Every camera of `site` set up to render `scene`, and its background.
 fn render_setup(site: &Site, scene: &Scene) -> (Vec<CameraView>, Vec<Vec<u8>>) {
@@ -25,7 +24,8 @@ fn render_setup(site: &Site, scene: &Scene) -> (Vec<CameraView>, Vec<Vec<u8>>) {
 #[test]
 fn demo_site_maps_match_ground_truth() {
     let site = Site::load(&demo::default_site()).expect("bundled site loads");
-    let (enc, report) = lutgen::generate(&site, None, &ProgressBar::hidden()).unwrap();
+    let (enc, report) =
+        lutgen::generate(&site, None, <dyn freespace_host::Progress>::none()).unwrap();
     assert!(
         report.slot_coverage >= 0.95,
         "K coverage {}",
@@ -44,7 +44,7 @@ fn demo_site_maps_match_ground_truth() {
         OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
     let mut other = map.clone();
     for frame in [0, 30, 60, 90] {
-        let rendered: Vec<synth::Rendered> =
+        let rendered: Vec<scene::Rendered> =
             views.iter().map(|v| v.render(&scene, frame)).collect();
         let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
         let frames = FrameSet::new(&lut, &live, &bg).unwrap();
@@ -57,7 +57,7 @@ fn demo_site_maps_match_ground_truth() {
                 v.name()
             );
         }
-        let truth = truth_of(&synth::ground_truth(&site.grid, &scene, frame).coverage);
+        let truth = truth_of(&scene::ground_truth(&site.grid, &scene, frame).coverage);
         let floor: Vec<&[bool]> = rendered.iter().map(|r| r.sees_floor.as_slice()).collect();
         let s = score::score(&map, &truth, &score::floor_seen(&lut, &floor));
         eprintln!(
@@ -85,13 +85,13 @@ fn demo_site_maps_match_ground_truth() {
 #[test]
 fn empty_scene_is_all_free() {
     let site = Site::load(&demo::default_site()).unwrap();
-    let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden()).unwrap();
+    let (enc, _) = lutgen::generate(&site, None, <dyn freespace_host::Progress>::none()).unwrap();
     let lut = Lut::parse(&enc.bytes).unwrap();
     let mut scene = Scene::demo();
     scene.obstacles.clear();
     let (views, bgs) = render_setup(&site, &scene);
     let bg: Vec<&[u8]> = bgs.iter().map(|b| b.as_slice()).collect();
-    let rendered: Vec<synth::Rendered> = views.iter().map(|v| v.render(&scene, 5)).collect();
+    let rendered: Vec<scene::Rendered> = views.iter().map(|v| v.render(&scene, 5)).collect();
     let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
     let frames = FrameSet::new(&lut, &live, &bg).unwrap();
     let mut map =

@@ -163,7 +163,7 @@ pub enum SiteError {
         image: PathBuf,
         /// Why it could not be read or decoded.
         #[source]
-        source: MaskImageError,
+        source: Box<MaskImageError>,
     },
 }
 

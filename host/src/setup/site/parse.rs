@@ -109,7 +109,7 @@ fn mask(cam: &RawCamera, path: &Path) -> Result<FloorMask, SiteError> {
                     file: path.to_path_buf(),
                     camera: cam.name.clone(),
                     image: image_path.clone(),
-                    source,
+                    source: Box::new(source),
                 })?;
             if (w, h) != (cam.width, cam.height) {
                 return Err(Bad {
