@@ -5,7 +5,8 @@
 //!
 //! * **Native TOML** (`.toml`). The key `model` names the camera model: `"tsai"` or `"brown"`.
 //!   A file without `model` is a Tsai file (the form of the first releases, e.g. the files of
-//!   `luts/demo/`). A Tsai file holds exactly the serde form of [`TsaiParams`]: top-level keys
+//!   `luts/demo/`). A Tsai file holds exactly the serde form of
+//!   [`TsaiParams`](freespace_core::camera::TsaiParams): top-level keys
 //!   `f kappa1 cx cy sx tx ty tz rx ry rz` and a `[sensor]` table `ncx nfx dx dy dpx dpy`.
 //!   [`write_toml`] writes `model` and puts a comment header above it stating the units and
 //!   conventions:
@@ -35,7 +36,8 @@
 //!   dpy = 0.005
 //!   ```
 //!
-//!   A Brown file holds the serde form of [`BrownParams`] (OpenCV's conventions; `fx fy cx cy`
+//!   A Brown file holds the serde form of
+//!   [`BrownParams`](freespace_core::camera::BrownParams) (OpenCV's conventions; `fx fy cx cy`
 //!   in pixels, `rvec` a Rodrigues vector in radians, `tvec` in mm):
 //!
 //!   ```toml
