@@ -11,7 +11,7 @@
 //! | [`live`] | the live mapping loop, its frame sources and its page on loopback | `capture`, `io`, `setup` |
 //! | [`longterm`] | the long-term layered map over host storage, its outputs, evaluation and cost | `sim`, `io`, `setup` |
 //! | [`sim`] | rendered scenes with ground truth, scoring, the demo | `io`, `setup`, `longterm` |
-//! | [`bench`] | the kernel benchmark | `sim`, `setup` |
+//! | [`mod@bench`] | the kernel benchmark | `sim`, `setup` |
 //! | [`firmware`] | the firmware's data export, map frame comparison, flash and RAM budget | `sim`, `setup`, `io` |
 //! | [`reference_data`] | where the reference data sets beside a checkout are | std |
 #![warn(missing_docs)]

@@ -1,5 +1,5 @@
 //! Progress of long steps, reported to whoever runs them: the CLI draws a bar, tests and
-//! library callers pass [`Progress::none`].
+//! library callers pass `<dyn Progress>::none()`.
 
 /// A progress callback: `set_length(n)` announces the number of steps (once known), `advance(n)`
 /// reports `n` more steps done. Cheap to call from the step loop; must not block.

@@ -1,4 +1,4 @@
-//! Cameras: V4L2 capture of several cameras at once ([`v4l2`], feature `v4l`), grouping their
+//! Cameras: V4L2 capture of several cameras at once (`v4l2`, feature `v4l`), grouping their
 //! frames by timestamp ([`grouping`]), and taking backgrounds while the floor is empty
 //! ([`background`]).
 //!
