@@ -28,12 +28,13 @@ enum CalibrateCommand {
     /// OUT.residuals.png and prints the parameters and errors.
     Points(PointsArgs),
     /// Detect a checkerboard in grayscale images and calibrate the pinhole + Brown-Conrady model
-    /// by Zhang's method (and, with --tsai-pixel-mm, Tsai coplanar per view). Writes OUT.toml (the camera
-    /// posed as in view --view) and OUT.residuals.png.
+    /// by Zhang's method (and, with --tsai-pixel-mm, Tsai coplanar per view). Writes OUT.toml
+    /// (the camera posed as in view --view) and OUT.residuals.png.
     Checkerboard(CheckerboardArgs),
     /// Print every accuracy and speed figure of the calibration methods on the reference data
     /// sets, with their targets (use a release build for the speed). Exits with 1 when a figure
-    /// that meets its target in this release misses it.
+    /// misses its target, except f and Tz on Willson's set: its data determine them to about 5%
+    /// only, and the report shows why.
     Check {
         /// Folder holding the shared data sets [default: ../shared/data or
         /// $FREESPACE_SHARED/data].
