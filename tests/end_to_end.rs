@@ -9,7 +9,6 @@ use freespace_host::sim::demo::{self, truth_of};
 use freespace_host::sim::scene::{self, CameraView, Scene};
 use freespace_host::sim::score;
 use freespace_luts::Lut;
-use indicatif::ProgressBar;
 
 /// Every camera of `site` set up to render `scene`, and its background.
 fn render_setup(site: &Site, scene: &Scene) -> (Vec<CameraView>, Vec<Vec<u8>>) {
@@ -25,7 +24,8 @@ fn render_setup(site: &Site, scene: &Scene) -> (Vec<CameraView>, Vec<Vec<u8>>) {
 #[test]
 fn demo_site_maps_match_ground_truth() {
     let site = Site::load(&demo::default_site()).expect("bundled site loads");
-    let (enc, report) = lutgen::generate(&site, None, &ProgressBar::hidden()).unwrap();
+    let (enc, report) =
+        lutgen::generate(&site, None, <dyn freespace_host::Progress>::none()).unwrap();
     assert!(
         report.slot_coverage >= 0.95,
         "K coverage {}",
@@ -85,7 +85,7 @@ fn demo_site_maps_match_ground_truth() {
 #[test]
 fn empty_scene_is_all_free() {
     let site = Site::load(&demo::default_site()).unwrap();
-    let (enc, _) = lutgen::generate(&site, None, &ProgressBar::hidden()).unwrap();
+    let (enc, _) = lutgen::generate(&site, None, <dyn freespace_host::Progress>::none()).unwrap();
     let lut = Lut::parse(&enc.bytes).unwrap();
     let mut scene = Scene::demo();
     scene.obstacles.clear();

@@ -197,9 +197,5 @@ pub fn make_site(cfg: &Config, dir: &Path) -> Result<(Site, Scene)> {
 /// The one place the benchmark calls LUT generation, so that its progress argument is set in
 /// one place; the benchmark does not show LUT generation's progress.
 pub(super) fn generate_lut(site: &Site) -> Result<(Encoded, LutReport)> {
-    Ok(lutgen::generate(
-        site,
-        None,
-        &indicatif::ProgressBar::hidden(),
-    )?)
+    Ok(lutgen::generate(site, None, <dyn crate::Progress>::none())?)
 }

@@ -24,7 +24,6 @@ use freespace_core::layers::statics::StaticLayer;
 use freespace_core::layers::tracking::{Track, TrackParams, Tracker};
 use freespace_core::map::{Grid, OccupancyMap};
 use freespace_luts::{Lut, LutStack};
-use indicatif::ProgressBar;
 use std::time::Instant;
 
 /// The LUT file of a site for the long-term map: the floor record, then (with heights) one
@@ -51,7 +50,7 @@ pub fn plane_luts(site: &Site, heights: bool) -> Result<SiteLuts> {
     } else {
         Vec::new()
     };
-    let (bytes, _) = lutgen::generate_stack(site, None, &planes, &ProgressBar::hidden())?;
+    let (bytes, _) = lutgen::generate_stack(site, None, &planes, <dyn crate::Progress>::none())?;
     Ok(SiteLuts { bytes })
 }
 

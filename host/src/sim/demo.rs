@@ -115,14 +115,9 @@ pub fn truth_of(coverage: &[Coverage]) -> Vec<Truth> {
 
 /// The LUT of the demo site.
 ///
-/// The one place the demo calls LUT generation; `progress` is meant for it once
-/// [`lutgen::generate`] reports to a [`Progress`].
-fn generate_lut(site: &Site, _progress: &dyn Progress) -> Result<(Encoded, LutReport)> {
-    Ok(lutgen::generate(
-        site,
-        None,
-        &indicatif::ProgressBar::hidden(),
-    )?)
+/// LUT generation for the demo's site, reporting the pixels traced to `progress`.
+fn generate_lut(site: &Site, progress: &dyn Progress) -> Result<(Encoded, LutReport)> {
+    Ok(lutgen::generate(site, None, progress)?)
 }
 
 /// Runs the demo: LUTs for the site, the demo scene rendered for every camera, a map per
