@@ -1,0 +1,323 @@
+//! The live page on loopback: what it shows ([`Status`], also written as `status.json`), the
+//! HTTP server that serves it (`/`, `/status.json`, `/map.png`, `/camera/<n>.png`), and the page
+//! itself, `page.html`, filled with the current status so that it is complete without script,
+//! then kept current by its script polling `/status.json`.
+//!
+//! `page.html` is a template: `{{name}}` stands for a value (`site`, `source`, `frame`,
+//! `running`, `rate`, `free`, `occupied`, `unknown`, `skipped`, and the camera table's `rows`
+//! and the camera `views`), inserted HTML-escaped where it is text.
+//!
+//! May use [`crate::setup::site`] and `tiny_http`; nothing else of the crate.
+
+use crate::setup::site::Site;
+use anyhow::{Context, Result};
+use image::{imageops, GrayImage, ImageFormat};
+use serde::Serialize;
+use std::io::Cursor;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// The page's template (see the module documentation).
+const TEMPLATE: &str = include_str!("page.html");
+
+/// One camera's state on the page.
+#[derive(Debug, Clone, Serialize)]
+pub(super) struct CameraStatus {
+    /// The camera's name in the site.
+    pub name: String,
+    /// "waiting", "ok", "missed" (not in the last group) or "lost".
+    pub state: String,
+    /// Why it is missed or lost.
+    pub detail: String,
+    /// Groups it was in.
+    pub frames: u64,
+    /// Groups it missed.
+    pub missed: u64,
+}
+
+/// What the page shows; shared between the loop and the server.
+#[derive(Debug, Clone, Serialize)]
+pub(super) struct Status {
+    /// The site's name.
+    pub site: String,
+    /// The frame source, described.
+    pub source: String,
+    /// The latest map frame's number.
+    pub frame: u64,
+    /// Map frames per second over the run.
+    pub maps_per_second: f64,
+    /// Free cells in the latest map.
+    pub free: usize,
+    /// Occupied cells in the latest map.
+    pub occupied: usize,
+    /// Unknown cells in the latest map.
+    pub unknown: usize,
+    /// Whether the source still delivers.
+    pub running: bool,
+    /// Groups skipped to keep the map current.
+    pub skipped: u64,
+    /// Every camera, in site order.
+    pub cameras: Vec<CameraStatus>,
+    /// The latest map as PNG.
+    #[serde(skip)]
+    pub map_png: Arc<Vec<u8>>,
+    /// The latest view of every camera as PNG (empty until the first).
+    #[serde(skip)]
+    pub view_png: Vec<Arc<Vec<u8>>>,
+}
+
+impl Status {
+    /// Before the first map: every camera waiting, every one of `cells` cells unknown.
+    pub fn new(site: &Site, source: String, cells: usize) -> Status {
+        Status {
+            site: site.name.clone(),
+            source,
+            frame: 0,
+            maps_per_second: 0.0,
+            free: 0,
+            occupied: 0,
+            unknown: cells,
+            running: true,
+            skipped: 0,
+            cameras: site
+                .cameras
+                .iter()
+                .map(|c| CameraStatus {
+                    name: c.name.clone(),
+                    state: "waiting".into(),
+                    detail: String::new(),
+                    frames: 0,
+                    missed: 0,
+                })
+                .collect(),
+            map_png: Arc::new(Vec::new()),
+            view_png: site.cameras.iter().map(|_| Arc::new(Vec::new())).collect(),
+        }
+    }
+
+    /// The page, filled with this status.
+    pub fn page(&self) -> String {
+        let rows: String = self
+            .cameras
+            .iter()
+            .enumerate()
+            .map(|(c, cam)| {
+                format!(
+                    "<tr id=\"cam-{c}\" data-state=\"{state}\"><td>{name}</td><td class=\"state\">{state}</td>\
+                     <td class=\"frames\">{frames}</td><td class=\"missed\">{missed}</td><td class=\"detail\">{detail}</td></tr>",
+                    name = esc(&cam.name),
+                    state = esc(&cam.state),
+                    frames = cam.frames,
+                    missed = cam.missed,
+                    detail = esc(&cam.detail)
+                )
+            })
+            .collect();
+        let views: String = self
+            .cameras
+            .iter()
+            .enumerate()
+            .map(|(c, cam)| {
+                format!(
+                    "<figure><img class=\"view\" id=\"view-{c}\" src=\"/camera/{c}.png?frame={f}\" alt=\"{n}\">\
+                     <figcaption>{n}</figcaption></figure>",
+                    f = self.frame,
+                    n = esc(&cam.name)
+                )
+            })
+            .collect();
+        fill(TEMPLATE, |key| match key {
+            "site" => Some(esc(&self.site)),
+            "source" => Some(esc(&self.source)),
+            "frame" => Some(self.frame.to_string()),
+            "running" => Some(self.running.to_string()),
+            "rate" => Some(format!("{:.1}", self.maps_per_second)),
+            "occupied" => Some(self.occupied.to_string()),
+            "free" => Some(self.free.to_string()),
+            "unknown" => Some(self.unknown.to_string()),
+            "skipped" => Some(self.skipped.to_string()),
+            "rows" => Some(rows.clone()),
+            "views" => Some(views.clone()),
+            _ => None,
+        })
+    }
+}
+
+/// Replaces every `{{key}}` of `template` by `value(key)` in one pass (a value is never
+/// scanned again); a key without a value stays as it is.
+fn fill(template: &str, value: impl Fn(&str) -> Option<String>) -> String {
+    let mut out = String::with_capacity(template.len() * 2);
+    let mut rest = template;
+    while let Some(start) = rest.find("{{") {
+        out.push_str(&rest[..start]);
+        let after = &rest[start + 2..];
+        match after
+            .find("}}")
+            .and_then(|end| Some((end, value(&after[..end])?)))
+        {
+            Some((end, v)) => {
+                out.push_str(&v);
+                rest = &after[end + 2..];
+            }
+            None => {
+                out.push_str("{{");
+                rest = after;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Text made safe inside HTML elements and quoted attributes.
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A gray image as PNG, scaled down to at most `max_w` pixels wide (empty if the size is
+/// wrong).
+pub(super) fn png_gray(pixels: &[u8], w: u32, h: u32, max_w: u32) -> Vec<u8> {
+    let Some(img) = GrayImage::from_raw(w, h, pixels.to_vec()) else {
+        return Vec::new();
+    };
+    let img = if w > max_w {
+        imageops::resize(
+            &img,
+            max_w,
+            (h * max_w / w).max(1),
+            imageops::FilterType::Triangle,
+        )
+    } else {
+        img
+    };
+    let mut buf = Cursor::new(Vec::new());
+    let _ = img.write_to(&mut buf, ImageFormat::Png);
+    buf.into_inner()
+}
+
+/// The page's server: a thread answering requests on loopback until [`Server::stop`].
+pub(super) struct Server {
+    thread: JoinHandle<()>,
+    done: Arc<AtomicBool>,
+    addr: SocketAddr,
+}
+
+impl Server {
+    /// Serves the page for `status` on `127.0.0.1:port` (0: any free port).
+    pub fn start(port: u16, status: Arc<Mutex<Status>>) -> Result<Server> {
+        let server = tiny_http::Server::http(("127.0.0.1", port))
+            .map_err(|e| anyhow::anyhow!(e).context(format!("cannot serve on 127.0.0.1:{port}")))?;
+        let addr = server
+            .server_addr()
+            .to_ip()
+            .context("server has no IP address")?;
+        let done = Arc::new(AtomicBool::new(false));
+        let d = done.clone();
+        let thread = std::thread::spawn(move || serve(&server, &status, &d));
+        Ok(Server { thread, done, addr })
+    }
+
+    /// The address it listens on.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Stops serving and waits for the thread.
+    pub fn stop(self) {
+        self.done.store(true, Ordering::Relaxed);
+        let _ = self.thread.join();
+    }
+}
+
+/// Answers requests until `done` is set (checked every 100 ms).
+fn serve(server: &tiny_http::Server, status: &Mutex<Status>, done: &AtomicBool) {
+    while !done.load(Ordering::Relaxed) {
+        let Ok(Some(req)) = server.recv_timeout(Duration::from_millis(100)) else {
+            continue;
+        };
+        let url = req.url().split('?').next().unwrap_or("/").to_string();
+        let st = status.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        let (body, kind, code): (Vec<u8>, &str, u16) = match url.as_str() {
+            "/" | "/index.html" => (st.page().into_bytes(), "text/html; charset=utf-8", 200),
+            "/status.json" => (
+                serde_json::to_vec(&st).unwrap_or_default(),
+                "application/json",
+                200,
+            ),
+            "/map.png" => (st.map_png.to_vec(), "image/png", 200),
+            u => match u
+                .strip_prefix("/camera/")
+                .and_then(|s| s.strip_suffix(".png"))
+                .and_then(|s| s.parse::<usize>().ok())
+                .and_then(|c| st.view_png.get(c))
+            {
+                Some(png) => (png.to_vec(), "image/png", 200),
+                None => (b"not found".to_vec(), "text/plain", 404),
+            },
+        };
+        let header = tiny_http::Header::from_bytes(&b"Content-Type"[..], kind.as_bytes())
+            .expect("static header is valid");
+        let nocache = tiny_http::Header::from_bytes(&b"Cache-Control"[..], &b"no-store"[..])
+            .expect("static header is valid");
+        let resp = tiny_http::Response::from_data(body)
+            .with_status_code(code)
+            .with_header(header)
+            .with_header(nocache);
+        let _ = req.respond(resp);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fill_replaces_known_keys_once_and_keeps_the_rest() {
+        let v = |k: &str| match k {
+            "a" => Some("{{b}}".to_string()),
+            "b" => Some("B".to_string()),
+            _ => None,
+        };
+        assert_eq!(fill("x{{a}}y{{b}}z{{c}}{{", v), "x{{b}}yBz{{c}}{{");
+    }
+
+    #[test]
+    fn the_page_is_filled_and_escaped() {
+        let st = Status {
+            site: "demo <&>".into(),
+            source: "replay of \"x\"".into(),
+            frame: 42,
+            maps_per_second: 12.345,
+            free: 10,
+            occupied: 20,
+            unknown: 30,
+            running: true,
+            skipped: 3,
+            cameras: vec![CameraStatus {
+                name: "c<1>".into(),
+                state: "lost".into(),
+                detail: "gone & away".into(),
+                frames: 2,
+                missed: 1,
+            }],
+            map_png: Arc::new(Vec::new()),
+            view_png: vec![],
+        };
+        let page = st.page();
+        assert!(!page.contains("{{"), "{page}");
+        assert!(page.contains("<title>freespace live: demo &lt;&amp;&gt;</title>"));
+        assert!(page.contains("<body data-frame=\"42\" data-running=\"true\">"));
+        assert!(page.contains("<span id=\"rate\">12.3</span>"));
+        assert!(page.contains("<p id=\"source\">replay of &quot;x&quot;</p>"));
+        assert!(page.contains("<tr id=\"cam-0\" data-state=\"lost\"><td>c&lt;1&gt;</td>"));
+        assert!(page.contains("<td class=\"detail\">gone &amp; away</td>"));
+        assert!(page.contains("src=\"/camera/0.png?frame=42\""));
+        assert!(page.contains("let shown = 42;"));
+    }
+}
