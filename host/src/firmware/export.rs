@@ -1,7 +1,7 @@
-//! What the firmware embeds and replays, and how its output is checked: the small-node site
-//! (4 cameras 320x240 -> 160x120 map, `luts/small/`), the export of its LUT, backgrounds and a
-//! replayed capture session with the map frames the host expects, and the byte-for-byte
-//! comparison of the device's map frames with those.
+//! What the firmware embeds and replays: the small-node site (4 cameras 320x240 -> 160x120
+//! map, `luts/small/`), and the export of its LUT, backgrounds and a replayed capture session
+//! with the map frames the host expects (compared with the device's by
+//! [`super::check_frames`]).
 //!
 //! `freespace export-firmware luts/small/site.toml firmware/data` writes into the folder:
 //!
@@ -14,23 +14,24 @@
 //!   computed on the host from equation 5 over the delivered pixels (and checked equal to the
 //!   frame-based kernel on every complete frame).
 //!
-//! `freespace check-frames firmware/data/expected.bin firmware/data/device.bin` decodes both
-//! streams and fails unless they are identical byte for byte.
+//! May use [`crate::sim`], [`crate::setup`] and the core crate.
 
 use crate::setup::lutgen;
 use crate::setup::site::Site;
 use crate::sim::scene::{CameraView, Scene, DEMO_CAMERAS, DEMO_WIDTH};
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 #[cfg(test)]
 use freespace_core::camera::CameraParams;
 use freespace_core::camera::{Sensor, TsaiParams};
 use freespace_core::capture::replay;
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
-use freespace_core::wire::{self, Deframer, FrameMeta};
+use freespace_core::wire::{self, FrameMeta};
 use freespace_luts::Lut;
 use indicatif::ProgressBar;
 use rayon::prelude::*;
+use serde::Serialize;
+use std::fmt;
 use std::path::{Path, PathBuf};
 
 /// Image width of the small-node cameras.
@@ -61,19 +62,6 @@ pub fn small_cameras() -> Vec<(&'static str, TsaiParams)> {
 /// The bundled small-node site file, as a path inside the source tree.
 pub fn small_site() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../luts/small/site.toml")
-}
-
-/// Options of `freespace export-firmware`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct ExportArgs {
-    /// The site file (TOML) [default: the bundled luts/small/site.toml].
-    #[arg(long)]
-    pub site: Option<PathBuf>,
-    /// Output folder.
-    pub dir: PathBuf,
-    /// Number of replayed frames.
-    #[arg(long, default_value_t = 8)]
-    pub frames: u32,
 }
 
 /// Which lines of frame `f` camera `c` delivers: frame 2 loses rows 80..160 of camera 1 (a
@@ -124,10 +112,88 @@ pub fn site_id(lut_bytes: &[u8]) -> u32 {
     }
 }
 
-/// Writes the firmware's data folder (see the module documentation); returns a summary.
-pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<String> {
+/// What [`export`] wrote.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportReport {
+    /// The site's name.
+    pub site: String,
+    /// The site file.
+    pub site_path: PathBuf,
+    /// Cameras of the site.
+    pub cameras: usize,
+    /// Map columns.
+    pub cols: u32,
+    /// Map rows.
+    pub rows: u32,
+    /// Bytes of `small.lut`.
+    pub lut_bytes: usize,
+    /// `K` of the LUT, pixel slots per cell of `L_M`.
+    pub k: u16,
+    /// Bytes of `backgrounds.bin`.
+    pub background_bytes: usize,
+    /// Bytes of `replay.bin`.
+    pub replay_bytes: usize,
+    /// Every replayed frame's expected map.
+    pub frames: Vec<ExportedFrame>,
+    /// The data folder.
+    pub dir: PathBuf,
+}
+
+/// One replayed frame's expected map.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ExportedFrame {
+    /// Free cells.
+    pub free: usize,
+    /// Occupied cells.
+    pub occupied: usize,
+    /// Unknown cells.
+    pub unknown: usize,
+    /// Whether every camera line was delivered.
+    pub complete: bool,
+    /// Bytes of its map frame on the wire.
+    pub wire_bytes: usize,
+}
+
+impl fmt::Display for ExportReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "site {} ({}): {} cameras, map {}x{}, LUT {} bytes (K = {}), backgrounds {} bytes, \
+             replay {} bytes, {} frames",
+            self.site,
+            self.site_path.display(),
+            self.cameras,
+            self.cols,
+            self.rows,
+            self.lut_bytes,
+            self.k,
+            self.background_bytes,
+            self.replay_bytes,
+            self.frames.len()
+        )?;
+        for (i, x) in self.frames.iter().enumerate() {
+            writeln!(
+                f,
+                "frame {i}: {} free, {} occupied, {} unknown{}; {} bytes on the wire",
+                x.free,
+                x.occupied,
+                x.unknown,
+                if x.complete {
+                    ""
+                } else {
+                    " (camera lines missing)"
+                },
+                x.wire_bytes
+            )?;
+        }
+        write!(f, "wrote {}", self.dir.display())
+    }
+}
+
+/// Writes the firmware's data folder (see the module documentation).
+pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<ExportReport> {
     let site = Site::load(site_path)?;
-    let (enc, report) = lutgen::generate(&site, None, &ProgressBar::hidden())
+    let (enc, lut_report) = lutgen::generate(&site, None, &ProgressBar::hidden())
         .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
     let lut = Lut::parse(&enc.bytes).context("generated LUT does not parse")?;
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
@@ -147,34 +213,14 @@ pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<String> {
     let mut expected = Vec::new();
     let mut out = vec![0u8; wire::max_frame_len(lut.cell_count())];
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
-    let mut summary = String::new();
+    let mut exported = Vec::new();
     for f in 0..frames {
         let live: Vec<Vec<u8>> = views
             .par_iter()
             .map(|v| v.render(&scene, f * SCENE_STEP).pixels)
             .collect();
         let ts = f as u64 * FRAME_PERIOD_US;
-        rec.extend_from_slice(&replay::frame_start(f, ts));
-        // Lines row by row, cameras interleaved; odd frames take the cameras in reverse order
-        // and frame 3 sends camera 0 bottom-up.
-        let h = site.cameras.iter().map(|c| c.height).max().unwrap_or(0);
-        let mut order: Vec<usize> = (0..site.cameras.len()).collect();
-        if f % 2 == 1 {
-            order.reverse();
-        }
-        for r in 0..h {
-            for &c in &order {
-                let cam = &site.cameras[c];
-                let row = if f == 3 && c == 0 { h - 1 - r } else { r };
-                if row >= cam.height || !delivered(f, c, row) {
-                    continue;
-                }
-                let w = cam.width as usize;
-                rec.extend_from_slice(&replay::line_head(c as u8, row as u16, w as u16));
-                rec.extend_from_slice(&live[c][row as usize * w..(row as usize + 1) * w]);
-            }
-        }
-        rec.push(replay::FRAME_END);
+        replay_frame(&mut rec, &site, f, ts, &live);
 
         let want = reference_map(&lut, &live, &bg, |c, r| delivered(f, c, r))?;
         let complete = (0..site.cameras.len())
@@ -199,136 +245,60 @@ pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<String> {
         };
         let n = wire::encode_frame(&meta, &want, &mut out)?;
         expected.extend_from_slice(&out[..n]);
-        summary += &format!(
-            "frame {f}: {} free, {} occupied, {} unknown{}; {n} bytes on the wire\n",
-            want.count(Cell::Free),
-            want.count(Cell::Occupied),
-            want.count(Cell::Unknown),
-            if complete {
-                ""
-            } else {
-                " (camera lines missing)"
-            },
-        );
+        exported.push(ExportedFrame {
+            free: want.count(Cell::Free),
+            occupied: want.count(Cell::Occupied),
+            unknown: want.count(Cell::Unknown),
+            complete,
+            wire_bytes: n,
+        });
     }
     rec.push(replay::END);
     write("replay.bin", &rec)?;
     write("expected.bin", &expected)?;
-    summary = format!(
-        "site {} ({}): {} cameras, map {}x{}, LUT {} bytes (K = {}), backgrounds {} bytes, \
-         replay {} bytes, {frames} frames\n{summary}wrote {}",
-        site.name,
-        site_path.display(),
-        site.cameras.len(),
-        lut.cols(),
-        lut.rows(),
-        enc.bytes.len(),
-        report.k,
-        bg.iter().map(|b| b.len()).sum::<usize>(),
-        rec.len(),
-        dir.display()
-    );
-    Ok(summary)
+    Ok(ExportReport {
+        site: site.name.clone(),
+        site_path: site_path.to_path_buf(),
+        cameras: site.cameras.len(),
+        cols: lut.cols(),
+        rows: lut.rows(),
+        lut_bytes: enc.bytes.len(),
+        k: lut_report.k,
+        background_bytes: bg.iter().map(|b| b.len()).sum(),
+        replay_bytes: rec.len(),
+        frames: exported,
+        dir: dir.to_path_buf(),
+    })
 }
 
-/// Runs `freespace export-firmware`.
-pub fn run_export(args: &ExportArgs) -> Result<()> {
-    let site = args.site.clone().unwrap_or_else(small_site);
-    println!("{}", export(&site, &args.dir, args.frames)?);
-    Ok(())
-}
-
-/// Options of `freespace check-frames`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct CheckArgs {
-    /// The map frames the host computed (`expected.bin` of `export-firmware`).
-    pub expected: PathBuf,
-    /// The map frames the device sent.
-    pub device: PathBuf,
-}
-
-/// One decoded frame of a stream: header and cells, or why it was rejected.
-pub type Decoded = std::result::Result<(wire::FrameHeader, Vec<Cell>), wire::WireError>;
-
-/// Decodes every map frame of a byte stream (the host decoder), resynchronising after errors.
-pub fn decode_stream(bytes: &[u8], max_cells: usize) -> Vec<Decoded> {
-    let mut d = Deframer::new(vec![0u8; wire::max_frame_len(max_cells)]);
-    bytes
-        .iter()
-        .filter_map(|&b| {
-            d.push(b)
-                .map(|r| r.map(|f| (*f.header(), f.cells().collect())))
-        })
-        .collect()
-}
-
-/// Compares two map-frame streams; returns the report, or an error naming the first
-/// difference.
-pub fn check(expected: &[u8], device: &[u8]) -> Result<String> {
-    let cells = 1 << 22;
-    let want = decode_stream(expected, cells);
-    let got = decode_stream(device, cells);
-    let mut s = String::new();
-    for (i, w) in want.iter().enumerate() {
-        let w = w
-            .as_ref()
-            .map_err(|e| anyhow::anyhow!("expected frame {i}: {e}"))?;
-        let g = match got.get(i) {
-            Some(Ok(g)) => g,
-            Some(Err(e)) => bail!("device frame {i}: {e}"),
-            None => bail!("device sent {} frames, {} expected", got.len(), want.len()),
-        };
-        let count = |c: Cell| g.1.iter().filter(|&&x| x == c).count();
-        s += &format!(
-            "frame {:2}: seq {} t {} us site {:#010x} {}x{} {:?}: {} free {} occupied {} unknown: {}\n",
-            i,
-            g.0.meta.seq,
-            g.0.meta.timestamp_us,
-            g.0.meta.site_id,
-            g.0.cols,
-            g.0.rows,
-            g.0.encoding,
-            count(Cell::Free),
-            count(Cell::Occupied),
-            count(Cell::Unknown),
-            if g == w { "equal" } else { "DIFFERENT" }
-        );
-        if g != w {
-            let diff = g.1.iter().zip(&w.1).filter(|(a, b)| a != b).count();
-            bail!(
-                "{s}frame {i}: device and host differ ({diff} cells, headers {:?} / {:?})",
-                g.0,
-                w.0
-            );
+/// Appends frame `f` (captured at `ts` µs) to the replay `rec`: the delivered lines row by row,
+/// cameras interleaved; odd frames take the cameras in reverse order and frame 3 sends camera
+/// 0 bottom-up.
+fn replay_frame(rec: &mut Vec<u8>, site: &Site, f: u32, ts: u64, live: &[Vec<u8>]) {
+    rec.extend_from_slice(&replay::frame_start(f, ts));
+    let h = site.cameras.iter().map(|c| c.height).max().unwrap_or(0);
+    let mut order: Vec<usize> = (0..site.cameras.len()).collect();
+    if f % 2 == 1 {
+        order.reverse();
+    }
+    for r in 0..h {
+        for &c in &order {
+            let cam = &site.cameras[c];
+            let row = if f == 3 && c == 0 { h - 1 - r } else { r };
+            if row >= cam.height || !delivered(f, c, row) {
+                continue;
+            }
+            let w = cam.width as usize;
+            rec.extend_from_slice(&replay::line_head(c as u8, row as u16, w as u16));
+            rec.extend_from_slice(&live[c][row as usize * w..(row as usize + 1) * w]);
         }
     }
-    ensure!(
-        got.len() == want.len(),
-        "{s}device sent {} frames, {} expected",
-        got.len(),
-        want.len()
-    );
-    ensure!(
-        expected == device,
-        "{s}the frames decode equal but the bytes differ"
-    );
-    s += &format!(
-        "{} map frames, {} bytes: device and host identical byte for byte",
-        want.len(),
-        device.len()
-    );
-    Ok(s)
-}
-
-/// Runs `freespace check-frames`.
-pub fn run_check(args: &CheckArgs) -> Result<()> {
-    let read = |p: &Path| std::fs::read(p).with_context(|| format!("{}: cannot read", p.display()));
-    println!("{}", check(&read(&args.expected)?, &read(&args.device)?)?);
-    Ok(())
+    rec.push(replay::FRAME_END);
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::check_frames::{check, decode_stream};
     use super::*;
 
     fn small_dir() -> PathBuf {
@@ -376,18 +346,20 @@ mod tests {
     #[test]
     fn export_and_check_agree_and_catch_a_difference() {
         let dir = tempfile::tempdir().unwrap();
-        let text = export(&small_site(), dir.path(), 6).unwrap();
+        let text = export(&small_site(), dir.path(), 6).unwrap().to_string();
         assert!(
             text.contains("frame 5:") && text.contains("camera lines missing"),
             "{text}"
         );
         let expected = std::fs::read(dir.path().join("expected.bin")).unwrap();
-        let report = check(&expected, &expected).unwrap();
+        let same = check(&expected, &expected).unwrap();
+        same.verdict().unwrap();
+        let report = same.to_string();
         assert!(report.contains("identical byte for byte"), "{report}");
         // A device that streamed the replay through the core kernel gives the same bytes.
         let lut_bytes = std::fs::read(dir.path().join("small.lut")).unwrap();
         let device = stream_replay(&lut_bytes, dir.path());
-        check(&expected, &device).unwrap();
+        check(&expected, &device).unwrap().verdict().unwrap();
         // One flipped cell is found.
         let frames = decode_stream(&expected, 19_200);
         let (h, mut cells) = frames[1].clone().unwrap();
@@ -405,7 +377,11 @@ mod tests {
         let first_len = expected.iter().position(|&b| b == 0).unwrap() + 1;
         let second_len = expected[first_len..].iter().position(|&b| b == 0).unwrap() + 1;
         bad.splice(first_len..first_len + second_len, out[..n].iter().copied());
-        let err = check(&expected, &bad).unwrap_err().to_string();
+        let err = check(&expected, &bad)
+            .unwrap()
+            .verdict()
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("frame 1: device and host differ (1 cells"),
             "{err}"

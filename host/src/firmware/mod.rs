@@ -1,8 +1,9 @@
-//! The host side of the firmware: what it embeds and replays and the comparison of its map
-//! frames with the host's ([`export`]), and its flash and RAM budget read from its ELF
-//! ([`budget`]).
+//! The host side of the firmware: what it embeds and replays ([`export`]), the comparison of
+//! its map frames with the host's ([`check_frames`]), and its flash and RAM budget read from
+//! its ELF ([`budget`]).
 //!
 //! May use [`crate::sim`], [`crate::setup`] and [`crate::io`].
 
 pub mod budget;
+pub mod check_frames;
 pub mod export;
