@@ -1,10 +1,8 @@
 //! `freespace export-firmware`, `check-frames` and `budget`: the host side of the firmware.
 
 use anyhow::Result;
-use freespace_host::firmware::{check_frames, export};
+use freespace_host::firmware::{budget, check_frames, export};
 use std::path::PathBuf;
-
-pub use freespace_host::firmware::budget::BudgetArgs;
 
 /// Options of `freespace export-firmware`.
 #[derive(Debug, Clone, clap::Args)]
@@ -28,6 +26,22 @@ pub struct CheckArgs {
     pub device: PathBuf,
 }
 
+/// Options of `freespace budget`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BudgetArgs {
+    /// The firmware ELF.
+    pub elf: PathBuf,
+    /// The firmware's data folder (`small.lut`, `backgrounds.bin`).
+    #[arg(long, default_value = "firmware/data")]
+    pub data: PathBuf,
+    /// The symbol of the inner loop's function (a substring of its mangled name).
+    #[arg(long, default_value = "free_line_u16")]
+    pub symbol: String,
+    /// Print the budget as one JSON document instead of the text report.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// Writes the firmware's data and prints what was written.
 pub fn run_export(a: ExportArgs) -> Result<()> {
     let site = a.site.unwrap_or_else(export::small_site);
@@ -47,7 +61,13 @@ pub fn run_check(a: CheckArgs) -> Result<()> {
     Ok(())
 }
 
-/// Prints the firmware's budget.
+/// Prints the firmware's budget, as text or as JSON.
 pub fn run_budget(a: BudgetArgs) -> Result<()> {
-    freespace_host::firmware::budget::run(&a)
+    let b = budget::budget(&a.elf, &a.data, &a.symbol)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&b)?);
+    } else {
+        print!("{b}");
+    }
+    Ok(())
 }
