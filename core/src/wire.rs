@@ -9,7 +9,7 @@
 //! | 1 | format version, [`VERSION`] |
 //! | 6..=31 | header, postcard: site id `u32`, sequence number `u32`, timestamp µs `u64`, columns `u32`, rows `u32`, encoding `u8` (varints) |
 //! | ... | payload: the cells in row-major order, [`Encoding::Packed`] or [`Encoding::RunLength`] |
-//! | 4 | CRC-32/ISO-HDLC of every byte before it, little-endian |
+//! | 4 | CRC-32/ISO-HDLC ([`freespace_luts::CRC`]) of every byte before it, little-endian |
 //!
 //! The whole is COBS-encoded (no zero byte inside) and closed by one `0x00` delimiter, so a
 //! receiver that joins mid-stream or loses bytes resynchronises at the next zero
@@ -26,14 +26,13 @@
 //! against a map of another size. Nothing here allocates or panics.
 
 use crate::map::{Cell, OccupancyMap};
+use freespace_luts::CRC;
 use serde::{Deserialize, Serialize};
 
 /// The magic bytes that open every map frame.
 pub const MAGIC: [u8; 2] = *b"FM";
 /// The wire format version this crate writes and reads.
 pub const VERSION: u8 = 1;
-/// The CRC over a frame: CRC-32/ISO-HDLC, as in the LUT format.
-pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 /// The longest postcard header (every varint at its widest).
 pub const MAX_HEADER_LEN: usize = 5 + 5 + 10 + 5 + 5 + 1;
 const PREFIX_LEN: usize = MAGIC.len() + 1;
@@ -183,25 +182,6 @@ pub const fn max_frame_len(cells: usize) -> usize {
     raw + cobs_overhead(raw) + 1
 }
 
-/// A bounded writer over a byte slice.
-struct Cursor<'a> {
-    buf: &'a mut [u8],
-    pos: usize,
-}
-
-impl Cursor<'_> {
-    fn put(&mut self, b: u8) -> Result<(), ()> {
-        let slot = self.buf.get_mut(self.pos).ok_or(())?;
-        *slot = b;
-        self.pos += 1;
-        Ok(())
-    }
-
-    fn put_all(&mut self, bytes: &[u8]) -> Result<(), ()> {
-        bytes.iter().try_for_each(|&b| self.put(b))
-    }
-}
-
 fn varint_len(mut v: usize) -> usize {
     let mut n = 1;
     while v >= 0x80 {
@@ -211,12 +191,15 @@ fn varint_len(mut v: usize) -> usize {
     n
 }
 
-fn put_varint(out: &mut Cursor<'_>, mut v: usize) -> Result<(), ()> {
+/// Where the raw frame's bytes go: the CRC and the COBS encoder (see [`encode_frame`]).
+type Sink<'s> = dyn FnMut(&[u8]) -> Result<(), WireError> + 's;
+
+fn put_varint(out: &mut Sink<'_>, mut v: usize) -> Result<(), WireError> {
     while v >= 0x80 {
-        out.put((v as u8 & 0x7f) | 0x80)?;
+        out(&[(v as u8 & 0x7f) | 0x80])?;
         v >>= 7;
     }
-    out.put(v as u8)
+    out(&[v as u8])
 }
 
 /// Runs of equal cells, in order.
@@ -247,7 +230,7 @@ pub fn run_length_len(cells: &[u8]) -> usize {
     runs(cells).map(|(_, len)| run_len_bytes(len)).sum()
 }
 
-fn put_payload(out: &mut Cursor<'_>, cells: &[u8], encoding: Encoding) -> Result<(), ()> {
+fn put_payload(out: &mut Sink<'_>, cells: &[u8], encoding: Encoding) -> Result<(), WireError> {
     match encoding {
         Encoding::Packed => {
             for chunk in cells.chunks(4) {
@@ -255,15 +238,15 @@ fn put_payload(out: &mut Cursor<'_>, cells: &[u8], encoding: Encoding) -> Result
                 for (k, &c) in chunk.iter().enumerate() {
                     b |= (Cell::from_byte(c) as u8) << (2 * k);
                 }
-                out.put(b)?;
+                out(&[b])?;
             }
         }
         Encoding::RunLength => {
             for (state, len) in runs(cells) {
                 if len < 64 {
-                    out.put(state | ((len - 1) as u8) << 2)?;
+                    out(&[state | ((len - 1) as u8) << 2])?;
                 } else {
-                    out.put(state | 63 << 2)?;
+                    out(&[state | 63 << 2])?;
                     put_varint(out, len - 64)?;
                 }
             }
@@ -305,86 +288,40 @@ pub fn encode_frame<S: AsRef<[u8]> + AsMut<[u8]>>(
         needed,
         got: out.len(),
     };
-    // The raw frame goes after room for the COBS overhead, then is COBS-encoded forwards in
-    // place: the write position never passes the read position.
-    let off = cobs_overhead(max_raw_len(cells.len()));
-    let raw_len = {
-        let raw = out.get_mut(off..).ok_or(too_small)?;
-        let mut cur = Cursor { buf: raw, pos: 0 };
-        cur.put_all(&MAGIC).map_err(|_| too_small)?;
-        cur.put(VERSION).map_err(|_| too_small)?;
-        let pos = cur.pos;
-        let rest = cur.buf.get_mut(pos..).ok_or(too_small)?;
-        let used = postcard::to_slice(&header, rest)
-            .map_err(|_| too_small)?
-            .len();
-        cur.pos += used;
-        put_payload(&mut cur, cells, encoding).map_err(|_| too_small)?;
-        let crc = CRC.checksum(cur.buf.get(..cur.pos).ok_or(too_small)?);
-        cur.put_all(&crc.to_le_bytes()).map_err(|_| too_small)?;
-        cur.pos
-    };
-    let n = cobs_encode_in_place(out, off, raw_len).ok_or(too_small)?;
+    let mut head = [0u8; MAX_HEADER_LEN];
+    let head = postcard::to_slice(&header, &mut head).map_err(|_| WireError::Header)?;
+    // The raw frame is never stored: its bytes go through the CRC and the COBS encoder
+    // straight into `out`.
+    let mut digest = CRC.digest();
+    let mut cobs = cobs::CobsEncoder::new(out);
+    {
+        let mut put = |bytes: &[u8]| -> Result<(), WireError> {
+            digest.update(bytes);
+            cobs.push(bytes).map_err(|_| too_small)
+        };
+        put(&MAGIC)?;
+        put(&[VERSION])?;
+        put(head)?;
+        put_payload(&mut put, cells, encoding)?;
+    }
+    cobs.push(&digest.finalize().to_le_bytes())
+        .map_err(|_| too_small)?;
+    let n = cobs.finalize();
     let delim = out.get_mut(n).ok_or(too_small)?;
     *delim = 0;
     Ok(n + 1)
 }
 
-/// COBS-encodes `buf[off..off + len]` into `buf[0..]`; returns the encoded length. Needs
-/// `off >= 1 + len / 254`.
-fn cobs_encode_in_place(buf: &mut [u8], off: usize, len: usize) -> Option<usize> {
-    let mut code_pos = 0;
-    let mut w = 1;
-    let mut code = 1u8;
-    for i in off..off + len {
-        let b = *buf.get(i)?;
-        if b == 0 {
-            *buf.get_mut(code_pos)? = code;
-            code_pos = w;
-            w += 1;
-            code = 1;
-        } else {
-            *buf.get_mut(w)? = b;
-            w += 1;
-            code += 1;
-            if code == 0xff {
-                *buf.get_mut(code_pos)? = code;
-                code_pos = w;
-                w += 1;
-                code = 1;
-            }
-        }
-    }
-    *buf.get_mut(code_pos)? = code;
-    Some(w)
-}
-
-/// COBS-decodes `buf` (no delimiter) in place; returns the decoded length.
+/// COBS-decodes `buf` (no delimiter, no zero byte) in place; returns the decoded length.
 fn cobs_decode_in_place(buf: &mut [u8]) -> Result<usize, WireError> {
-    let mut r = 0;
-    let mut w = 0;
-    let n = buf.len();
-    while r < n {
-        let code = *buf.get(r).ok_or(WireError::Cobs)? as usize;
-        if code == 0 || r + code > n {
-            return Err(WireError::Cobs);
-        }
-        r += 1;
-        for _ in 1..code {
-            let b = *buf.get(r).ok_or(WireError::Cobs)?;
-            if b == 0 {
-                return Err(WireError::Cobs);
-            }
-            *buf.get_mut(w).ok_or(WireError::Cobs)? = b;
-            w += 1;
-            r += 1;
-        }
-        if code != 0xff && r < n {
-            *buf.get_mut(w).ok_or(WireError::Cobs)? = 0;
-            w += 1;
-        }
+    if buf.is_empty() {
+        return Ok(0);
     }
-    Ok(w)
+    // The decoder would stop at a zero; inside a frame it is damage.
+    if buf.contains(&0) {
+        return Err(WireError::Cobs);
+    }
+    cobs::decode_in_place(buf).map_err(|_| WireError::Cobs)
 }
 
 /// A checked view of one decoded map frame. Built by [`MapFrame::decode`]; every cell of the

@@ -70,7 +70,8 @@ pub const SPAN_LEN: usize = 8;
 /// Most plane records a LUT file holds after the floor.
 pub const MAX_PLANES: usize = 8;
 
-/// The CRC used over the file: CRC-32/ISO-HDLC (the zlib / PNG CRC).
+/// The project's one CRC: CRC-32/ISO-HDLC (the zlib / PNG CRC), over a LUT file, a map frame
+/// (`freespace_core::wire`) and a saved static layer (`freespace_core::layers::statics`).
 pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 mod field {

@@ -21,9 +21,10 @@
 //! | 12 | 4 | rows |
 //! | 16 | ceil(N/8) | static bits, cell `i` in bit `i % 8` of byte `i / 8` |
 //! | | ceil(N/8) | pinned bits, likewise |
-//! | | 4 | CRC-32 (ISO-HDLC) of every byte before it |
+//! | | 4 | CRC-32 (ISO-HDLC, [`freespace_luts::CRC`]) of every byte before it |
 
 use crate::map::{Cell, OccupancyMap};
+use freespace_luts::CRC;
 
 pub(crate) const STATIC: u16 = 1 << 15;
 pub(crate) const PINNED: u16 = 1 << 14;
@@ -37,7 +38,6 @@ pub const MAGIC: [u8; 4] = *b"FSST";
 /// Version of the saved record.
 pub const VERSION: u16 = 1;
 const HEADER: usize = 16;
-const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// Why a static layer cannot be built, saved or loaded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -99,6 +99,64 @@ proptest! {
     }
 
     #[test]
+    fn a_frame_is_the_cobs_encoding_of_its_raw_bytes(
+        (cols, rows, cells) in cells_strategy(),
+        seq in any::<u32>(),
+    ) {
+        let m = map_of(cols, rows, &cells);
+        let bytes = encode(&m, seq);
+        let mut raw = bytes[..bytes.len() - 1].to_vec();
+        let n = cobs_decode_in_place(&mut raw).unwrap();
+        raw.truncate(n);
+        prop_assert_eq!(&raw[..3], b"FM\x01");
+        let (body, crc) = raw.split_at(n - 4);
+        prop_assert_eq!(crc, &CRC.checksum(body).to_le_bytes()[..]);
+        let mut want = vec![0u8; cobs::max_encoding_length(n)];
+        let k = cobs::encode(&raw, &mut want);
+        prop_assert_eq!(&bytes[..bytes.len() - 1], &want[..k]);
+    }
+
+    /// The encoder takes the raw frame in pieces (header, payload byte by byte, CRC); pushed
+    /// so, with long zero-free stretches across 254-byte block ends, it must give the one-shot
+    /// encoding, and decode back.
+    #[test]
+    fn cobs_in_pieces_is_cobs_in_one_go(
+        runs in proptest::collection::vec(
+            (prop_oneof![Just(253usize), Just(254), Just(255), Just(508), 0usize..600], 1u8..=255),
+            1..5,
+        ),
+        cuts in proptest::collection::vec(any::<prop::sample::Index>(), 0..40),
+    ) {
+        // Zero-free runs (some exactly at a block's end) with a zero after each but the last.
+        let mut raw = Vec::new();
+        for (i, &(len, seed)) in runs.iter().enumerate() {
+            if i > 0 {
+                raw.push(0);
+            }
+            raw.extend((0..len).map(|k| seed.wrapping_add(k as u8).max(1)));
+        }
+        prop_assume!(!raw.is_empty());
+        let mut want = vec![0u8; cobs::max_encoding_length(raw.len())];
+        let n = cobs::encode(&raw, &mut want);
+        let mut at: Vec<usize> = cuts.iter().map(|c| c.index(raw.len())).collect();
+        at.push(raw.len());
+        at.sort_unstable();
+        // The room `max_frame_len` leaves for the encoding, delimiter aside.
+        let mut got = vec![0u8; raw.len() + cobs_overhead(raw.len())];
+        let mut enc = cobs::CobsEncoder::new(&mut got);
+        let mut from = 0;
+        for to in at {
+            enc.push(&raw[from..to]).unwrap();
+            from = to;
+        }
+        let k = enc.finalize();
+        prop_assert_eq!(&got[..k], &want[..n]);
+        let mut back = got[..k].to_vec();
+        let m = cobs_decode_in_place(&mut back).unwrap();
+        prop_assert_eq!(&back[..m], &raw[..]);
+    }
+
+    #[test]
     fn truncated_frames_are_errors((cols, rows, cells) in cells_strategy(), cut in any::<prop::sample::Index>()) {
         let m = map_of(cols, rows, &cells);
         let bytes = encode(&m, 3);
@@ -121,10 +179,8 @@ fn raw_frame(raw: &[u8], crc: bool) -> Vec<u8> {
     if crc {
         body.extend_from_slice(&CRC.checksum(raw).to_le_bytes());
     }
-    let off = 1 + body.len() / 254;
-    let mut buf = vec![0u8; off + body.len() + 2];
-    buf[off..off + body.len()].copy_from_slice(&body);
-    let n = cobs_encode_in_place(&mut buf, off, body.len()).unwrap();
+    let mut buf = vec![0u8; cobs::max_encoding_length(body.len())];
+    let n = cobs::encode(&body, &mut buf);
     buf.truncate(n);
     buf
 }
@@ -178,8 +234,11 @@ fn typed_errors() {
         decode(raw_frame(&p, true)),
         Err(WireError::Payload)
     ));
-    // Broken COBS: a block longer than the frame.
+    // Broken COBS: a block longer than the frame, a zero inside the frame.
     assert_eq!(decode(vec![0x09, 1, 2]), Err(WireError::Cobs));
+    assert_eq!(decode(vec![0x03, 1, 0, 0x01]), Err(WireError::Cobs));
+    // Nothing between two delimiters.
+    assert_eq!(decode(Vec::new()), Err(WireError::Truncated));
     // Into a map of another size.
     let mut f = good[..good.len() - 1].to_vec();
     let frame = MapFrame::decode(&mut f).unwrap();
