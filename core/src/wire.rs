@@ -1,6 +1,7 @@
 //! The map-frame wire format: how a device sends an occupancy map over a serial link.
 //!
-//! The paper's output is the map of each frame (section 3); this is its byte form for a UART
+//! The output of A. Hoover and B. D. Olsen's "A real-time occupancy map from multiple video
+//! streams" is the map of each frame (the paper's section 3); this is its byte form for a UART
 //! or any byte stream. One frame is, before framing:
 //!
 //! | bytes | field |

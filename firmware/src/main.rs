@@ -1,5 +1,6 @@
 //! The freespace small-node firmware: 4 cameras 320x240 -> a 160x120 occupancy map per frame
-//! (the paper's image-based algorithm, section 4.1, streamed line by line).
+//! (the image-based algorithm of A. Hoover and B. D. Olsen, "A real-time occupancy map from
+//! multiple video streams", section 4.1, streamed line by line).
 //!
 //! Boot: the embedded LUT is checked once with `Lut::parse` (a bad LUT is a logged error and
 //! exit failure), the backgrounds against it. Then camera lines come from the capture

@@ -194,8 +194,8 @@ mod tests {
         for f in 0..24 {
             kernel_frame(f, &mut fine);
             defmt::unwrap!(blocks.reduce(&fine, &mut layer));
-            // The paper's rule per block, cell by cell: free if one cell is free, occupied if
-            // every viewed cell is, unknown if none is viewed.
+            // Hoover and Olsen's rule (eq. 5) per block, cell by cell: free if one cell is
+            // free, occupied if every viewed cell is, unknown if none is viewed.
             for br in 0..LR {
                 for bc in 0..LC {
                     let (mut free, mut occ, mut seen) = (false, true, false);

@@ -1,5 +1,6 @@
-//! `bench`: the per-frame cost of the long-term layers (issue 7) on the small node, against
-//! the streaming kernel's own, measured in one run on the target (QEMU `mps2-an386`).
+//! `bench`: the per-frame cost of the long-term layers (background adaptation, filter, static
+//! layer, obstacles, tracking) on the small node, against the streaming kernel's own, measured
+//! in one run on the target (QEMU `mps2-an386`).
 //!
 //! QEMU is not cycle-accurate. `qemu-run.sh` runs it with `-icount`, so virtual time, and
 //! with it SysTick, advances by a fixed step per executed instruction: SysTick counts are
@@ -13,7 +14,8 @@
 //! counted. Per frame:
 //!
 //! - **kernel**: every line of every camera pushed into the streaming kernel, and the frame
-//!   finished (paper, section 4.1);
+//!   finished (section 4.1 of A. Hoover and B. D. Olsen, "A real-time occupancy map from
+//!   multiple video streams");
 //! - **background**: every camera's adaptive background updated with the frame
 //!   ([`AdaptiveBackground::update`]; the kernel keeps the embedded backgrounds, as the replay
 //!   has no change of light);

@@ -1,6 +1,6 @@
-//! `vivid-check`: the capture test on a real V4L2 driver, the kernel's `vivid` (issue 6,
-//! item 7). `tests/vivid/run.sh` boots a VM with `vivid n_devs=4` and runs this, with the
-//! host's C libraries, as the VM's only program. It checks, on four virtual cameras:
+//! `vivid-check`: the capture test on a real V4L2 driver, the kernel's `vivid`.
+//! `tests/vivid/run.sh` boots a VM with `vivid n_devs=4` and runs this, with the host's C
+//! libraries, as the VM's only program. It checks, on four virtual cameras:
 //!
 //! 1. format negotiation: GREY, YUYV and NV12 at 640x480, and clear errors for a missing
 //!    device, a size the camera cannot give and a camera that is busy;

@@ -1,6 +1,7 @@
 //! Frame grouping: frames of unsynchronised cameras, matched by timestamp into map frames.
 //!
-//! The paper's cameras shared a sync signal; ordinary cameras do not, and each runs at its own
+//! The cameras of A. Hoover and B. D. Olsen's "A real-time occupancy map from multiple video
+//! streams" shared a sync signal; ordinary cameras do not, and each runs at its own
 //! phase. A [`Grouper`] takes the frames of every camera as they arrive (each camera in its own
 //! timestamp order, cameras in any order) and emits [`Group`]s: the earliest pending frame
 //! opens a window `[t0, t0 + 2 * tolerance)` (every frame in it is within `tolerance` of the

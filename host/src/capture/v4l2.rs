@@ -1,4 +1,4 @@
-//! V4L2 capture of several cameras at once (issue 6, item 1), behind the `v4l` feature.
+//! V4L2 capture of several cameras at once, behind the `v4l` feature.
 //!
 //! [`Camera::open`] opens a device by path, checks it can capture and stream, and negotiates
 //! the requested size, one of the pixel formats of [`PixelFormat`] (in the caller's order of
@@ -11,6 +11,8 @@
 //! clock for every camera of the machine, so frames of different cameras can be grouped by
 //! time. A camera that fails mid-run (unplugged, `ENODEV`) sends [`RigEvent::Lost`] and its
 //! thread ends; the others go on.
+//!
+//! May use [`crate::io::luma`], [`crate::capture::grouping`] and the `v4l` crate.
 
 use crate::capture::grouping::TimedFrame;
 use crate::io::luma::{to_luma, LumaError, PixelFormat};
