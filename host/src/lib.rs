@@ -31,3 +31,16 @@ pub mod sim;
 
 pub use check::CheckFailed;
 pub use progress::Progress;
+
+/// An error and its causes on one line, `a: b: c`, as the `freespace` binary prints them: for
+/// messages that go on (a warning about a skipped image) and for tests of whole messages.
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}

@@ -12,7 +12,11 @@ mod cli;
 
 /// A real-time floor occupancy map from several calibrated cameras.
 #[derive(Parser)]
-#[command(name = "freespace", version, about)]
+#[command(
+    name = "freespace",
+    version,
+    about = "A real-time map of which floor space is occupied, from several calibrated cameras."
+)]
 struct Cli {
     #[command(subcommand)]
     command: cli::Command,

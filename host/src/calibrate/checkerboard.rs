@@ -475,7 +475,7 @@ pub fn detect_all(
                     pattern.rows
                 )),
             },
-            Err(e) => warn(format!("{}; image skipped", super::error_chain(&e))),
+            Err(e) => warn(format!("{}; image skipped", crate::error_chain(&e))),
         }
     }
     Ok(views)

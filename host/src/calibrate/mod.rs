@@ -176,19 +176,6 @@ pub enum CalibrateError {
     Calib(#[from] crate::setup::camera_file::CalibError),
 }
 
-/// An error and its causes on one line, `a: b: c`, as the `freespace` binary prints them: for
-/// messages that go on (a warning about a skipped image) and for tests of whole messages.
-pub(crate) fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cause = c.source();
-    }
-    s
-}
-
 /// One world <-> image correspondence: a world point (mm) and where it is seen (pixels,
 /// Willson's frame-buffer coordinates `Xf, Yf`).
 #[derive(Debug, Clone, Copy, PartialEq)]

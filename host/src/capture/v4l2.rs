@@ -93,7 +93,7 @@ pub enum CaptureError {
     #[error("{}: camera disconnected while streaming", .0.display())]
     Disconnected(PathBuf),
     /// A frame could not be converted to luminance.
-    #[error("{}: {source}", .path.display())]
+    #[error("{}: cannot convert a frame to luminance", .path.display())]
     Luma {
         /// The device.
         path: PathBuf,
@@ -101,7 +101,7 @@ pub enum CaptureError {
         source: LumaError,
     },
     /// Any other device error.
-    #[error("{}: {what}: {source}", .path.display())]
+    #[error("{}: {what}", .path.display())]
     Io {
         /// The device.
         path: PathBuf,
@@ -357,7 +357,7 @@ impl Rig {
                     if let Err(e) = stream(index, &cam, &stop, &tx) {
                         let _ = tx.send(RigEvent::Lost {
                             camera: index,
-                            reason: e.to_string(),
+                            reason: crate::error_chain(&e),
                         });
                     }
                 })

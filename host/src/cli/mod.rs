@@ -43,7 +43,8 @@ pub enum Command {
     /// `<camera>_background.png`; warns when something moved during the frames.
     Background(background::Args),
     /// Compute occupancy maps from image files: in FRAMES, `<camera>_background.pgm|png` and
-    /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`.
+    /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`, and
+    /// with `--format` ROS map_server maps and wire frames.
     Map(map::Args),
     /// Capture from the site's V4L2 cameras (or replay a recording), map every frame group,
     /// write the maps and serve a live page on loopback; Ctrl-C stops.

@@ -214,16 +214,6 @@ pub fn write(path: &Path, width: u32, height: u32, pixels: &[u8]) -> Result<(), 
 mod tests {
     use super::*;
 
-    fn chain(e: &dyn std::error::Error) -> String {
-        let mut s = e.to_string();
-        let mut cause = e.source();
-        while let Some(c) = cause {
-            s += &format!(": {c}");
-            cause = c.source();
-        }
-        s
-    }
-
     #[test]
     fn round_trip_through_a_file() {
         let dir = tempfile::tempdir().unwrap();
@@ -283,7 +273,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let missing = dir.path().join("missing.pgm");
         let e = read(&missing).unwrap_err();
-        let text = chain(&e);
+        let text = crate::error_chain(&e);
         assert!(
             text.contains("missing.pgm: cannot read the file: "),
             "{text}"
@@ -291,7 +281,7 @@ mod tests {
         assert_eq!(text.matches("missing.pgm").count(), 1, "{text}");
         let cut = dir.path().join("cut.pgm");
         std::fs::write(&cut, b"P5\n4 3\n255\n\x00\x00").unwrap();
-        let text = chain(&read(&cut).unwrap_err());
+        let text = crate::error_chain(&read(&cut).unwrap_err());
         assert!(text.ends_with("truncated: 2 of 12 pixel bytes"), "{text}");
         assert_eq!(text.matches("cut.pgm").count(), 1, "{text}");
         let bad = dir.path().join("bad.pgm");

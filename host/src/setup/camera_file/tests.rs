@@ -1,5 +1,5 @@
 use super::*;
-use crate::calibrate::error_chain;
+use crate::error_chain;
 use freespace_core::camera::{BrownParams, CameraModel, TsaiCamera};
 
 fn pets_dir() -> Option<PathBuf> {

@@ -1,5 +1,5 @@
 use super::*;
-use crate::calibrate::error_chain;
+use crate::error_chain;
 
 const CAM0_TOML: &str = "\
 f = 4.0
