@@ -44,7 +44,7 @@ fn demo_site_maps_match_ground_truth() {
         OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
     let mut other = map.clone();
     for frame in [0, 30, 60, 90] {
-        let rendered: Vec<synth::Rendered> =
+        let rendered: Vec<scene::Rendered> =
             views.iter().map(|v| v.render(&scene, frame)).collect();
         let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
         let frames = FrameSet::new(&lut, &live, &bg).unwrap();
@@ -57,7 +57,7 @@ fn demo_site_maps_match_ground_truth() {
                 v.name()
             );
         }
-        let truth = truth_of(&synth::ground_truth(&site.grid, &scene, frame).coverage);
+        let truth = truth_of(&scene::ground_truth(&site.grid, &scene, frame).coverage);
         let floor: Vec<&[bool]> = rendered.iter().map(|r| r.sees_floor.as_slice()).collect();
         let s = score::score(&map, &truth, &score::floor_seen(&lut, &floor));
         eprintln!(
@@ -91,7 +91,7 @@ fn empty_scene_is_all_free() {
     scene.obstacles.clear();
     let (views, bgs) = render_setup(&site, &scene);
     let bg: Vec<&[u8]> = bgs.iter().map(|b| b.as_slice()).collect();
-    let rendered: Vec<synth::Rendered> = views.iter().map(|v| v.render(&scene, 5)).collect();
+    let rendered: Vec<scene::Rendered> = views.iter().map(|v| v.render(&scene, 5)).collect();
     let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
     let frames = FrameSet::new(&lut, &live, &bg).unwrap();
     let mut map =
