@@ -44,6 +44,57 @@
 //! several back to back: the floor first, then planes of increasing `z`, all with the same
 //! cameras and grid. [`LutStack::parse`] checks every record and their agreement;
 //! [`Lut::parse`] reads a file of one record.
+//!
+//! # Example
+//!
+//! The smallest useful LUT, written out field by field as the layout above gives them: one
+//! camera of 2 x 1 pixels over a map of 2 x 1 cells, pixel `x` viewing cell `x`. (The host
+//! builds LUTs with `encode`, feature `std`.)
+//!
+//! ```
+//! use freespace_luts::{IndexWidth, Lut, LutError, CRC, MAGIC, VERSION};
+//!
+//! let mut b = Vec::new();
+//! b.extend(MAGIC);
+//! b.extend(VERSION.to_le_bytes());
+//! b.extend([2, 2]); // cell and pixel indices of 2 bytes
+//! b.extend(1u16.to_le_bytes()); // one camera
+//! b.extend(1u16.to_le_bytes()); // K = 1 pixel slot per cell
+//! for field in [2u32, 1, 0, 70, 0] {
+//!     b.extend(field.to_le_bytes()); // columns, rows, no spill, 70 bytes in all, floor
+//! }
+//! b.extend(2u32.to_le_bytes()); // camera: width,
+//! b.extend(1u32.to_le_bytes()); // height,
+//! b.extend([25, 0, 0, 0, 0, 0, 0, 0]); // threshold, reserved
+//! b.extend([0u16, 1].map(u16::to_le_bytes).concat()); // L_I: pixel 0 -> cell 0, 1 -> 1
+//! b.extend([0u32, 2].map(u32::to_le_bytes).concat()); // span of row 0: pixels 0..2
+//! b.extend([1, 1]); // coverage: one camera on each cell
+//! b.extend([0u16, 1].map(u16::to_le_bytes).concat()); // L_M: cell 0 <- pixel 0, 1 <- 1
+//! b.extend(CRC.checksum(&b).to_le_bytes());
+//!
+//! let lut = Lut::parse(&b)?;
+//! assert_eq!((lut.cols(), lut.rows(), lut.cell_sentinel()), (2, 1, 2));
+//! assert_eq!(lut.cell_index_width(), IndexWidth::U16);
+//! let camera = lut.camera(0).unwrap();
+//! assert_eq!((camera.width, camera.height, camera.threshold), (2, 1, 25));
+//! let l_i: Vec<u32> = lut.image_table(0).unwrap().iter().collect();
+//! assert_eq!(l_i, [0, 1]);
+//! assert_eq!(lut.row_span(0, 0), Some((0, 2)));
+//! assert_eq!(lut.map_slots(1).unwrap().get(0), Some(1));
+//! assert_eq!(lut.locate_pixel(1), Some((0, 1)));
+//!
+//! // Every damage is found before any table is read.
+//! assert!(matches!(Lut::parse(&b[..69]), Err(LutError::Truncated { .. })));
+//! let mut flipped = b.clone();
+//! flipped[40] ^= 1;
+//! assert!(matches!(Lut::parse(&flipped), Err(LutError::CrcMismatch { .. })));
+//! let mut far = b.clone();
+//! far[48] = 3; // L_I entry past the sentinel cell, CRC made valid again
+//! let crc = CRC.checksum(&far[..66]);
+//! far[66..].copy_from_slice(&crc.to_le_bytes());
+//! assert_eq!(Lut::parse(&far).unwrap_err(), LutError::CellIndexOutOfRange);
+//! # Ok::<(), LutError>(())
+//! ```
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
