@@ -208,9 +208,13 @@ pub fn stack_peak() -> usize {
         .max(top.saturating_sub(PAINT_SPAN))
         .next_multiple_of(4);
     let mut p = low;
-    // SAFETY: reads of RAM words in the painted region, which nothing else writes to below the
-    // stack pointer.
-    while p < top && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
+    while p < top {
+        // SAFETY: a read of a RAM word in the painted region, which nothing else writes to
+        // below the stack pointer.
+        let word = unsafe { core::ptr::read_volatile(p as *const u32) };
+        if word != PAINT {
+            break;
+        }
         p += 4;
     }
     top - p
