@@ -1,4 +1,4 @@
-//! `bench`: the per-frame cost of the long-term layers (issue 7) on the small node, against
+//! `bench`: the per-frame cost of the long-term layers on the small node, against
 //! the streaming kernel's own, measured in one run on the target (QEMU `mps2-an386`).
 //!
 //! QEMU is not cycle-accurate. `qemu-run.sh` runs it with `-icount`, so virtual time, and
