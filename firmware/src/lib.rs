@@ -1,7 +1,8 @@
 //! Board support of the freespace firmware on QEMU's `mps2-an386` (Cortex-M4F): the pieces
 //! the firmware binary and the on-target tests share.
 //!
-//! - Logging: defmt over semihosting stdout (`defmt-semihosting`), decoded on the host.
+//! - Logging: defmt over semihosting stdout (`defmt-semihosting`), decoded on the host. Every
+//!   line carries the time since [`start_clock`] (SysTick, [`uptime_ticks`]) in seconds.
 //! - Failure is an exit code, never a hang: a panic prints through defmt (`panic-probe`) and
 //!   ends in a HardFault; the HardFault handler exits QEMU with failure.
 //! - [`HostFile`]: a file on the host over semihosting, as an `embedded_io::Read` (the
@@ -11,6 +12,8 @@
 //!   `freespace export-firmware` into `firmware/data/`.
 #![no_std]
 
+use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use cortex_m::peripheral::{syst::SystClkSource, SCB, SYST};
 use cortex_m_rt::{exception, ExceptionFrame};
 use cortex_m_semihosting::{debug, nr};
 use defmt_semihosting as _;
@@ -59,6 +62,62 @@ unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
     // A panic (panic-probe ends in `udf`) or a real fault: a failing run, not a hang.
     exit_failure()
 }
+
+/// The core clock SysTick counts: 25 MHz on QEMU's `mps2-an386` (under `qemu-run.sh`'s
+/// `-icount`, virtual time, 0.8 ticks per executed instruction). A board runs at its own.
+pub const CORE_HZ: u32 = 25_000_000;
+
+/// SysTick's reload value: it counts `2^24` core clocks per wrap.
+const RELOAD: u32 = 0x00ff_ffff;
+/// Wraps of SysTick since [`start_clock`], counted by its exception.
+static WRAPS: AtomicU32 = AtomicU32::new(0);
+/// Whether [`start_clock`] has run.
+static CLOCK_ON: AtomicBool = AtomicBool::new(false);
+
+/// Starts the uptime clock: SysTick counts core clocks down from `2^24 - 1`, and its exception
+/// (every `2^24` clocks, 0.67 s at [`CORE_HZ`]) counts the wraps. The clock keeps SysTick:
+/// measure with [`uptime_ticks`] or read the counter (`SYST::get_current`), never reconfigure
+/// it.
+pub fn start_clock(mut syst: SYST) {
+    syst.set_clock_source(SystClkSource::Core);
+    syst.set_reload(RELOAD);
+    syst.clear_current();
+    WRAPS.store(0, Ordering::Relaxed);
+    syst.enable_interrupt();
+    syst.enable_counter();
+    CLOCK_ON.store(true, Ordering::Relaxed);
+}
+
+#[exception]
+fn SysTick() {
+    WRAPS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// Core clocks since [`start_clock`], monotonic; `0` before it. Exact also with interrupts
+/// masked (as while defmt logs), for less than one wrap at a time: a wrap whose exception has
+/// not run yet is counted from its pending bit.
+pub fn uptime_ticks() -> u64 {
+    if !CLOCK_ON.load(Ordering::Relaxed) {
+        return 0;
+    }
+    cortex_m::interrupt::free(|_| {
+        let wraps = WRAPS.load(Ordering::Relaxed);
+        let before = SYST::get_current();
+        let pending = SCB::is_pendst_pending();
+        let after = SYST::get_current();
+        // The exception is pended as the counter reaches 0, so 0 starts a period: a wrap seen
+        // pending happened before `after`, one not yet pending after `before`.
+        let (wraps, current) = if pending {
+            (wraps.wrapping_add(1), after)
+        } else {
+            (wraps, before)
+        };
+        (u64::from(wraps) << 24) | u64::from(RELOAD.wrapping_add(1).wrapping_sub(current) & RELOAD)
+    })
+}
+
+// Every defmt line starts with the uptime, in seconds to the microsecond.
+defmt::timestamp!("{=u64:us}", uptime_ticks() / u64::from(CORE_HZ / 1_000_000));
 
 /// A semihosting call failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, defmt::Format)]

@@ -18,8 +18,8 @@ use freespace_core::capture::{next_map, Finished, ReplayCapture};
 use freespace_core::stream::StreamKernel;
 use freespace_core::wire::{self, FrameMeta};
 use freespace_firmware::{
-    backgrounds, command_line, exit_failure, exit_success, paint_stack, stack_peak, HostFile,
-    BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
+    backgrounds, command_line, exit_failure, exit_success, paint_stack, stack_peak, start_clock,
+    HostFile, BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
 };
 use freespace_luts::Lut;
 
@@ -28,6 +28,10 @@ const FRAME_LEN: usize = wire::max_frame_len(CELLS);
 #[entry]
 fn main() -> ! {
     paint_stack();
+    let Some(core) = cortex_m::Peripherals::take() else {
+        exit_failure()
+    };
+    start_clock(core.SYST);
     let mut cmd = [0u8; 64];
     // "<program> <arguments>" (see qemu-run.sh): look for the word.
     let truncate = command_line(&mut cmd)

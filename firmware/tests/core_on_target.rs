@@ -2,7 +2,8 @@
 //! embedded LUT's checked view, the streaming kernel against the frame-based kernel, evidence
 //! fusion, the wire format's round trip and rejection of corrupt frames, and the long-term
 //! layers (blocks against a plain reference, filter, static layer, obstacles, tracking) in
-//! fixed storage. A failed assertion exits QEMU with status 1.
+//! fixed storage; and the firmware's uptime clock across SysTick wraps. A failed assertion
+//! exits QEMU with status 1.
 #![no_std]
 #![no_main]
 
@@ -20,7 +21,8 @@ use freespace_core::map::{Cell, Grid, OccupancyMap};
 use freespace_core::stream::StreamKernel;
 use freespace_core::wire::{self, Deframer, FrameMeta, WireError};
 use freespace_firmware::{
-    backgrounds, BACKGROUNDS, CAMERAS, CELLS, COLS, HEIGHT, LUT, ROWS, WIDTH,
+    backgrounds, start_clock, uptime_ticks, BACKGROUNDS, CAMERAS, CELLS, COLS, HEIGHT, LUT, ROWS,
+    WIDTH,
 };
 use freespace_luts::{Lut, LutError};
 
@@ -76,6 +78,37 @@ fn kernel_frame(f: u32, map: &mut OccupancyMap<&mut [u8]>) {
 #[defmt_test::tests]
 mod tests {
     use super::*;
+
+    /// Starts the clock of the log's timestamps before the first test.
+    #[init]
+    fn init() {
+        let core = defmt::unwrap!(cortex_m::Peripherals::take());
+        start_clock(core.SYST);
+    }
+
+    #[test]
+    fn the_clock_runs_forward_across_systick_wraps() {
+        // Read back to back over wraps of SysTick (2^24 core clocks each): never backwards,
+        // every wrap counted once. Two wraps with the exception free to run, then one with
+        // interrupts masked (as while defmt logs), where only its pending bit tells.
+        let forward_over = |wraps: u64| {
+            let start = uptime_ticks();
+            let mut last = start;
+            while last - start < wraps << 24 {
+                let now = uptime_ticks();
+                defmt::assert!(now >= last, "clock went back from {} to {}", last, now);
+                defmt::assert!(
+                    now - last < 1 << 20,
+                    "clock jumped from {} to {}",
+                    last,
+                    now
+                );
+                last = now;
+            }
+        };
+        forward_over(2);
+        cortex_m::interrupt::free(|_| forward_over(1));
+    }
 
     #[test]
     fn the_embedded_lut_parses_and_a_damaged_one_does_not() {

@@ -29,7 +29,6 @@
 #![no_std]
 #![no_main]
 
-use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::SYST;
 use cortex_m_rt::entry;
 use freespace_core::capture::{CaptureInterface, Event, ReplayCapture};
@@ -43,8 +42,8 @@ use freespace_core::layers::tracking::{TrackParams, Tracker};
 use freespace_core::map::{Cell, Grid, OccupancyMap};
 use freespace_core::stream::StreamKernel;
 use freespace_firmware::{
-    backgrounds, exit_failure, exit_success, HostFile, CAMERAS, CELLS, COLS, HEIGHT, LUT, ROWS,
-    WIDTH,
+    backgrounds, exit_failure, exit_success, start_clock, HostFile, CAMERAS, CELLS, COLS, HEIGHT,
+    LUT, ROWS, WIDTH,
 };
 use freespace_luts::Lut;
 
@@ -88,18 +87,11 @@ macro_rules! timed {
     }};
 }
 
-/// SysTick as a free-running 24-bit down-counter.
-struct Ticks(SYST);
+/// SysTick, which `start_clock` runs as a free-running 24-bit down-counter of core clocks,
+/// read directly (no critical section inside the pieces measured).
+struct Ticks;
 
 impl Ticks {
-    fn new(mut syst: SYST) -> Ticks {
-        syst.set_clock_source(SystClkSource::Core);
-        syst.set_reload(0x00ff_ffff);
-        syst.clear_current();
-        syst.enable_counter();
-        Ticks(syst)
-    }
-
     fn now() -> u32 {
         SYST::get_current()
     }
@@ -130,7 +122,7 @@ fn main() -> ! {
         cortex_m::Peripherals::take().ok_or(()),
         "no core peripherals"
     );
-    let _ticks = Ticks::new(cp.SYST);
+    start_clock(cp.SYST);
     let lut = must!(Lut::parse(LUT), "bad LUT");
     let backgrounds = backgrounds();
     let (build, front, images, present, adapted, layer, active, filt, stat, words, coarse) = must!(
