@@ -83,10 +83,28 @@ cargo build -p freespace-luts -p freespace-core --target "$TARGET"
 cargo clippy -p freespace-luts -p freespace-core --target "$TARGET" -- -D warnings
 
 # ---- firmware: the Cortex-M4F binary in QEMU against the host ----
-# Needs defmt-print (cargo install, about 1.5 minutes to build once), installed when missing.
+# Needs the toolchain firmware/rust-toolchain.toml names, with the target, rustfmt and clippy
+# (rustup would install it on the first cargo command in firmware/, but not every rustup
+# release does), and defmt-print and flip-link (cargo install, about 1.5 minutes and half a
+# minute to build once); each installed when missing.
+FW_TOOLCHAIN=$(sed -n 's/^channel = "\(.*\)"$/\1/p' firmware/rust-toolchain.toml)
+if command -v rustup >/dev/null 2>&1; then
+    fw_have="$(rustup target list --installed --toolchain "$FW_TOOLCHAIN" 2>/dev/null || true)
+$(rustup component list --installed --toolchain "$FW_TOOLCHAIN" 2>/dev/null || true)"
+    if ! grep -qx "$TARGET" <<<"$fw_have" || ! grep -q '^rustfmt' <<<"$fw_have" \
+        || ! grep -q '^clippy' <<<"$fw_have"; then
+        step "installing the firmware's toolchain $FW_TOOLCHAIN ($TARGET, rustfmt, clippy)"
+        rustup toolchain install "$FW_TOOLCHAIN" --profile minimal \
+            --component rustfmt,clippy --target "$TARGET"
+    fi
+fi
 if ! command -v defmt-print >/dev/null 2>&1; then
     step "installing defmt-print (decodes the firmware's defmt log)"
     cargo install --locked defmt-print
+fi
+if ! command -v flip-link >/dev/null 2>&1; then
+    step "installing flip-link (links the firmware with its stack below the statics)"
+    cargo install --locked flip-link
 fi
 
 step "firmware data: small-node LUT, backgrounds, replay, expected map frames"

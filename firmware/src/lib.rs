@@ -222,15 +222,17 @@ pub fn command_line(buf: &mut [u8]) -> &[u8] {
     buf.get(..n).unwrap_or(&[])
 }
 
-/// The lowest address of the stack region, and its top, from the linker script.
+/// The lowest address of the stack region, and its top, from the linker script: cortex-m-rt's
+/// `_stack_end` and `_stack_start`. Linked by flip-link (`.cargo/config.toml`), the stack lies
+/// below the statics, from the start of RAM up to them; linked plainly, above them.
 fn stack_region() -> (usize, usize) {
     extern "C" {
-        static __euninit: u8;
+        static _stack_end: u8;
         static _stack_start: u8;
     }
     // Only the addresses of the linker symbols are taken, never their contents.
     (
-        core::ptr::addr_of!(__euninit) as usize,
+        core::ptr::addr_of!(_stack_end) as usize,
         core::ptr::addr_of!(_stack_start) as usize,
     )
 }
