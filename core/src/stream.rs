@@ -533,8 +533,9 @@ unsafe fn free_line_u16(
     for ((e, &l), &b) in entries.iter().zip(live).zip(background) {
         if abs_diff(l, b) <= tau {
             let cell = u16::from_le_bytes(*e) as usize;
+            debug_assert!(cell < map.len(), "cell {cell} out of range");
             // SAFETY: `cell <= sentinel < map.len()` by the caller's contract and the check
-            // above.
+            // above. Debug builds check it; the stream tests run it over random LUTs.
             unsafe { *map.get_unchecked_mut(cell) = FREE };
         }
     }
