@@ -155,6 +155,44 @@
 //! assert!(!verdicts.is_empty() && !verdicts.contains(&true));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! # Unsafe code
+//!
+//! The crate denies `unsafe_code`; these five sites allow it, each for speed the safe code did
+//! not reach, and each under a comment that says why it is sound. A site, what it does, why
+//! it is sound, and what would catch a violation:
+//!
+//! 1. `kernel/fast.rs`, `Plain::set_free`: the fast kernel's hot loop stores `Free` at a cell
+//!    index without a bounds check. Sound: the index is an `L_I` entry, which
+//!    [`luts::Lut::parse`] proved at most the sentinel, or the sentinel itself, and `Plain`
+//!    wraps exactly `sentinel + 1` bytes. Caught by the `debug_assert!` beside the store, which
+//!    the kernel's property tests `variants_agree_with_reference` and `wide_images_agree` run
+//!    over random LUTs in debug builds.
+//! 2. `stream.rs`, `free_line_u16` (an `unsafe fn`) and its one call in
+//!    [`stream::StreamKernel::push_line`]: the streaming kernel's inner loop stores `Free` at
+//!    the cell of each pixel's 2-byte `L_I` entry without a bounds check. Sound: the entries
+//!    of a parsed LUT's row are at most the sentinel and the map storage is `sentinel + 1`
+//!    bytes ([`map::OccupancyMap::new`]); the function returns before the loop when the map
+//!    is not longer than the sentinel. Caught by the `debug_assert!` beside the store, which
+//!    the stream's property tests `complete_frames_equal_the_frame_kernel` and
+//!    `missing_lines_give_the_map_of_the_delivered_pixels` run over random LUTs in debug
+//!    builds (Miri, `cargo +nightly miri test -p freespace-core --lib stream::`, finds no
+//!    undefined behaviour in them); the LUT side by
+//!    `out_of_range_indices_rejected_even_with_valid_crc` in `freespace-luts`.
+//! 3. `stream.rs`, `abs_diff`, only on Arm with feature `arm-dsp`: `|live - background|` in
+//!    one `usad8` instruction (inline assembly). Sound: it reads two registers and writes one,
+//!    touching no memory, stack or flags. Caught by the firmware's map frames, computed with
+//!    it, having to equal the host's byte for byte (`tests/run.sh` in QEMU), and by the
+//!    on-target test `streaming_equals_the_frame_kernel_and_evidence_fuses`.
+//! 4. `layers/active.rs`, `masks64_sse2`, only on x86-64: the free and occupied bit masks of
+//!    64 cell bytes with SSE2 compares. Sound: SSE2 is part of every x86-64 target, and the
+//!    intrinsics read no memory (the bytes come in as values). Caught by
+//!    `layers::active::tests::masks_of_cell_bytes` (equal to the portable path for every
+//!    byte value in every position).
+//! 5. `layers/blocks.rs`, `Blocks::reduce_band4_sse2`, only on x86-64: the 4 x 4 block
+//!    reduction, 16 columns at a time with SSE2 loads and byte sums. Sound: SSE2 as above, and
+//!    each unaligned load reads one 16-byte chunk of `chunks_exact(16)`. Caught by
+//!    `layers::blocks::tests::sse2_equals_reference`.
 #![cfg_attr(not(test), no_std)]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
