@@ -245,3 +245,43 @@ fn frames_that_differ_are_a_failed_check_with_exit_1() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// The README's table of the host crate names every source file in its folder's row, and
+/// names no file that is not there.
+#[test]
+fn readme_layout_table_matches_the_host_sources() {
+    let host = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(host.join("../README.md")).unwrap();
+    let mut rows = std::collections::BTreeMap::new();
+    for line in readme.lines() {
+        if let Some(rest) = line.strip_prefix("| `host/src/") {
+            let (dir, rest) = rest.split_once("` | ").unwrap();
+            let files = rest.split(" | ").next().unwrap();
+            let names: Vec<String> = files
+                .split_whitespace()
+                .map(|f| f.trim_matches('`').to_string())
+                .collect();
+            rows.insert(dir.trim_end_matches('/').to_string(), names);
+        }
+    }
+    let mut on_disk = std::collections::BTreeMap::<String, Vec<String>>::new();
+    let mut stack = vec![host.join("src")];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if matches!(p.extension().and_then(|x| x.to_str()), Some("rs" | "html")) {
+                let rel = p.parent().unwrap().strip_prefix(host.join("src")).unwrap();
+                on_disk
+                    .entry(rel.display().to_string())
+                    .or_default()
+                    .push(p.file_name().unwrap().to_string_lossy().into_owned());
+            }
+        }
+    }
+    for names in on_disk.values_mut().chain(rows.values_mut()) {
+        names.sort();
+    }
+    assert_eq!(rows, on_disk, "README layout table (left) against host/src (right)");
+}
