@@ -1,4 +1,4 @@
-//! The long-term map: what the per-frame occupancy map becomes over time (issue 7).
+//! The long-term map: what the per-frame occupancy map becomes over time.
 //!
 //! The source paper computes one binary map per frame and names, as future work (section 6),
 //! tracking footprints in map space, backgrounds that adapt to lighting and to objects taking

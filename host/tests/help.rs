@@ -283,5 +283,8 @@ fn readme_layout_table_matches_the_host_sources() {
     for names in on_disk.values_mut().chain(rows.values_mut()) {
         names.sort();
     }
-    assert_eq!(rows, on_disk, "README layout table (left) against host/src (right)");
+    assert_eq!(
+        rows, on_disk,
+        "README layout table (left) against host/src (right)"
+    );
 }

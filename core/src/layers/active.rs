@@ -1,6 +1,6 @@
 //! One pass over the cells for the temporal filter, the static layer and the obstacle mask,
-//! skipping the cells that cannot change (issue 7, "Per-frame cost of all of this": at most
-//! 20% of the kernel's time).
+//! skipping the cells that cannot change, so that the layers cost at most a fifth of the
+//! kernel's time per frame.
 //!
 //! The map is cut into words of 64 cells of a row (`cols.div_ceil(64)` words a row, the last
 //! one short), each of eight groups of eight cells. Per word the update keeps the bit masks

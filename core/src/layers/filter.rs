@@ -47,7 +47,7 @@ impl core::fmt::Display for FilterError {
 
 impl core::error::Error for FilterError {}
 
-/// Log-odds update parameters, in units of `1/`[`SCALE`] (issue 7 item 1; OctoMap's model).
+/// Log-odds update parameters, in units of `1/`[`SCALE`] (OctoMap's model).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct FilterParams {

@@ -1,6 +1,6 @@
 //! Obstacles: connected components of occupied cells (8-connected), each summarised as a
-//! record with its centroid, axis-aligned and oriented boxes, area and cell count (issue 7
-//! item 2; the footprints of the temporary cuboids `M_temp` of the second paper, section 3.1).
+//! record with its centroid, axis-aligned and oriented boxes, area and cell count (the
+//! footprints of the temporary cuboids `M_temp` of the second paper, section 3.1).
 //!
 //! Labelling works on runs: each row's maximal runs of occupied cells are found (eight bytes at a
 //! time over free space in a map, or by bit scanning in a cell mask,
