@@ -242,7 +242,7 @@ pub fn calibrate_checkerboard(
 }
 
 /// Tsai coplanar on each view, square pixels of `pixel` mm, principal point at the centre.
-fn tsai_per_view(
+pub(crate) fn tsai_per_view(
     views: &[View],
     size: (u32, u32),
     pixel: f64,

@@ -12,7 +12,7 @@ use super::{
     f_profile, noncoplanar, parity_means, simonwan, simonwan_points, synthetic, timing, tolerance,
     willson_cc_spread, willson_coplanar, Spread, TruthComparison, SPREAD_RUNS,
 };
-use crate::calibrate::tsai::{self, Method, Setup, SquareOffsets};
+use crate::calibrate::tsai::{self, Method, SquareOffsets};
 use crate::calibrate::{checkerboard, opencv, points, report, zhang, CalibrateError};
 
 /// Every figure of the check. A data set that was not found leaves its part `None`.
@@ -521,46 +521,35 @@ fn checkerboard_sensor(width: u32) -> Sensor {
     Sensor::square(f64::from(width), 1.0 / 535.915_733_961_632)
 }
 
-/// Tsai coplanar on each view, in view order.
+/// Tsai coplanar on each view, in view order ([`crate::calibrate::workflow`]'s, on the sensor
+/// of [`checkerboard_sensor`]).
 fn tsai_per_view(
     views: &[checkerboard::View],
     size: (u32, u32),
 ) -> Result<Vec<TsaiViewFigures>, CalibrateError> {
     let sensor = checkerboard_sensor(size.0);
-    let setup = Setup {
-        sensor,
-        cx: f64::from(size.0) / 2.0,
-        cy: f64::from(size.1) / 2.0,
-        sx: 1.0,
-    };
-    let mut out = Vec::with_capacity(views.len());
-    for v in views {
-        let pts = v.correspondences();
-        let outcome = match tsai::calibrate(&pts, &setup, Method::Coplanar) {
-            Ok(c) => {
-                let cam = TsaiCamera::new(c.params).map_err(|e| CalibrateError::Failed {
-                    method: "Tsai coplanar",
-                    reason: e.to_string(),
-                })?;
-                let tilt = rotation_from_rpy(c.params.rx, c.params.ry, c.params.rz)[(2, 2)]
-                    .abs()
-                    .acos()
-                    .to_degrees();
-                TsaiViewOutcome::Fit(TsaiViewFit {
-                    f_px: c.params.f / sensor.dpy,
-                    cx: c.params.cx,
-                    cy: c.params.cy,
-                    kappa1: c.params.kappa1,
-                    tilt_deg: tilt,
-                    rms_px: report::rms(&cam, &pts),
-                })
+    let fits = crate::calibrate::workflow::tsai_per_view(views, size, sensor.dpy)?;
+    Ok(fits
+        .into_iter()
+        .map(|v| {
+            let outcome = match v.result {
+                Ok((p, rms_px)) => TsaiViewOutcome::Fit(TsaiViewFit {
+                    f_px: p.f / sensor.dpy,
+                    cx: p.cx,
+                    cy: p.cy,
+                    kappa1: p.kappa1,
+                    tilt_deg: rotation_from_rpy(p.rx, p.ry, p.rz)[(2, 2)]
+                        .abs()
+                        .acos()
+                        .to_degrees(),
+                    rms_px,
+                }),
+                Err(e) => TsaiViewOutcome::Refused(e.to_string()),
+            };
+            TsaiViewFigures {
+                name: v.name,
+                outcome,
             }
-            Err(e) => TsaiViewOutcome::Refused(e.to_string()),
-        };
-        out.push(TsaiViewFigures {
-            name: v.name.clone(),
-            outcome,
-        });
-    }
-    Ok(out)
+        })
+        .collect())
 }
