@@ -1,20 +1,21 @@
 //! The freespace LUT format: what the host computes offline and the device reads from flash.
 //!
-//! One versioned little-endian binary holds the paper's two look-up tables (section 4: the
-//! image-based table `L_I` and the map-based table `L_M`), the per-cell camera coverage and the
-//! camera descriptions, closed by a CRC-32 over everything before it. [`Lut::parse`] checks the
-//! bytes once (length, magic, version, CRC, and every index against its table) and returns a
-//! zero-copy view over `&[u8]` of any alignment; after a successful check no accessor of the
-//! view panics.
+//! One versioned little-endian binary holds the paper's two look-up tables (section 4 of A.
+//! Hoover and B. D. Olsen, "A real-time occupancy map from multiple video streams": the
+//! image-based table `L_I` and the map-based table `L_M`), the per-cell camera coverage, the
+//! camera descriptions and the extra mappings, closed by a CRC-32 over everything before it.
+//! [`Lut::parse`] checks the bytes once (length, magic, version, CRC, every index against its
+//! table, and that the tables agree: see "Agreement" below) and returns a zero-copy view over
+//! `&[u8]` of any alignment; after a successful check no accessor of the view panics.
 //!
-//! # Layout (version 1)
+//! # Layout (version 2)
 //!
 //! | offset | size | field |
 //! |---|---|---|
 //! | 0 | 4 | magic `b"FSLT"` |
-//! | 4 | 2 | format version, `1` |
-//! | 6 | 1 | cell index width in bytes (2 or 4): entries of `L_I` and cells of the spill list |
-//! | 7 | 1 | pixel index width in bytes (2 or 4): entries of `L_M` and pixels of the spill list |
+//! | 4 | 2 | format version, `2` (version `1` is read too, see below) |
+//! | 6 | 1 | cell index width in bytes (2 or 4): entries of `L_I` and cells of the spill and extra lists |
+//! | 7 | 1 | pixel index width in bytes (2 or 4): entries of `L_M` and pixels of the spill and extra lists |
 //! | 8 | 2 | camera count `C` (1..=255) |
 //! | 10 | 2 | `K`, pixel slots per cell in `L_M` |
 //! | 12 | 4 | map columns |
@@ -22,18 +23,54 @@
 //! | 20 | 4 | spill count `S`: mappings that did not fit in `K` slots |
 //! | 24 | 4 | total length of the file in bytes, CRC included |
 //! | 28 | 4 | plane height `z` above the floor, i32 mm: `0` for the floor LUT |
-//! | 32 | 16 C | cameras: width u32, height u32, threshold u8, 7 reserved zero bytes |
+//! | 32 | 16 C | cameras: width u32, height u32, threshold u8, 3 reserved zero bytes, extra count u32 (see below) |
 //! | | P w_c | `L_I`: per camera, row-major, one cell index per pixel; `P` = all pixels |
 //! | | 8 R | spans: per camera row (`R` = all rows), start u32 and end u32 of the pixels whose entry is not the sentinel; outside `start..end` every entry is the sentinel |
 //! | | N | coverage: per cell, the number of cameras with a pixel on it (`N` = cells) |
 //! | | N K w_p | `L_M`: per cell, `K` global pixel ids, used slots first |
 //! | | S (w_c + w_p) | spill: `(cell, pixel)` pairs sorted by cell, then pixel |
+//! | | E (w_p + w_c) | extras: `(pixel, cell)` pairs, camera by camera, sorted by pixel, then cell; `E` = the sum of the cameras' extra counts |
 //! | | 4 | CRC-32 (ISO-HDLC) of every byte before it |
 //!
 //! A cell index equal to the cell count is the sentinel: the pixel views no map cell or lies
 //! outside the floor mask (paper, section 4.1, sentinel addressing). A pixel id is global:
 //! camera `c`'s pixel `(x, y)` is `first_pixel(c) + y * width + x`; a pixel id equal to the
 //! total pixel count is the sentinel of an unused `L_M` slot.
+//!
+//! # Extra mappings
+//!
+//! `L_I` gives each pixel the one cell under its centre. Far from a camera a pixel's footprint
+//! spans several cells, and a cell that no pixel centre falls in would get no pixel although
+//! the camera sees it. Such a cell gets an *extra* mapping of the camera: the pixel its centre
+//! projects to. The pair `(pixel, cell)` is in the extra list (never the pixel's `L_I` cell),
+//! and it is a mapping like any other: in the cell's `L_M` slots or spill list, in its
+//! coverage. The image-based kernels apply a camera's extras after (or while) walking its
+//! `L_I`: a pixel of an extra that shows no difference frees the extra's cell, so every variant
+//! computes the same map (the paper's rule: a cell is free when a pixel that views it sees the
+//! floor).
+//!
+//! # Versions
+//!
+//! Version 2 added the extra mappings: the camera record's bytes 12..16 hold its extra count
+//! and the extra list follows the spill list. A version-1 file has zero reserved bytes there
+//! and no extra list: it reads as a LUT without extras, unchanged. This crate writes version 2.
+//!
+//! # Agreement
+//!
+//! Besides every index being inside its table, [`Lut::parse`] proves that the tables describe
+//! one set of mappings, so the kernels (image-based over `L_I` and the extras, map-based over
+//! `L_M` and the spill list) may assume it and compute the same map:
+//!
+//! - per cell, the pixels of its used `L_M` slots, then those of its spill entries, are
+//!   strictly ascending;
+//! - each `(cell, pixel)` of `L_M` or the spill list is an `L_I` entry (`L_I[pixel] == cell`)
+//!   or an extra mapping, and their counts are equal, so the two are the same set;
+//! - the extra list of each camera is strictly sorted, names pixels of that camera only and
+//!   cells of the map only, never the pixel's `L_I` cell;
+//! - the coverage of a cell is the number of distinct cameras among its pixels.
+//!
+//! The check reads each table once (binary searches in the extra list aside) and allocates
+//! nothing.
 //!
 //! # Planes
 //!
@@ -47,9 +84,9 @@
 //!
 //! # Example
 //!
-//! The smallest useful LUT, written out field by field as the layout above gives them: one
-//! camera of 2 x 1 pixels over a map of 2 x 1 cells, pixel `x` viewing cell `x`. (The host
-//! builds LUTs with `encode`, feature `std`.)
+//! A small LUT, written out field by field as the layout above gives them: one camera of 2 x 1
+//! pixels over a map of 3 x 1 cells, pixel `x` viewing cell `x` and pixel 1 also viewing cell
+//! 2 by an extra mapping. (The host builds LUTs with `encode`, feature `std`.)
 //!
 //! ```
 //! use freespace_luts::{IndexWidth, Lut, LutError, CRC, MAGIC, VERSION};
@@ -60,39 +97,54 @@
 //! b.extend([2, 2]); // cell and pixel indices of 2 bytes
 //! b.extend(1u16.to_le_bytes()); // one camera
 //! b.extend(1u16.to_le_bytes()); // K = 1 pixel slot per cell
-//! for field in [2u32, 1, 0, 70, 0] {
-//!     b.extend(field.to_le_bytes()); // columns, rows, no spill, 70 bytes in all, floor
+//! for field in [3u32, 1, 0, 77, 0] {
+//!     b.extend(field.to_le_bytes()); // columns, rows, no spill, 77 bytes in all, floor
 //! }
 //! b.extend(2u32.to_le_bytes()); // camera: width,
 //! b.extend(1u32.to_le_bytes()); // height,
-//! b.extend([25, 0, 0, 0, 0, 0, 0, 0]); // threshold, reserved
+//! b.extend([25, 0, 0, 0]); // threshold, reserved,
+//! b.extend(1u32.to_le_bytes()); // one extra mapping
 //! b.extend([0u16, 1].map(u16::to_le_bytes).concat()); // L_I: pixel 0 -> cell 0, 1 -> 1
 //! b.extend([0u32, 2].map(u32::to_le_bytes).concat()); // span of row 0: pixels 0..2
-//! b.extend([1, 1]); // coverage: one camera on each cell
-//! b.extend([0u16, 1].map(u16::to_le_bytes).concat()); // L_M: cell 0 <- pixel 0, 1 <- 1
+//! b.extend([1, 1, 1]); // coverage: one camera on each cell
+//! b.extend([0u16, 1, 1].map(u16::to_le_bytes).concat()); // L_M: cells 0, 1, 2 <- 0, 1, 1
+//! b.extend([1u16, 2].map(u16::to_le_bytes).concat()); // extra: pixel 1 -> cell 2
 //! b.extend(CRC.checksum(&b).to_le_bytes());
 //!
 //! let lut = Lut::parse(&b)?;
-//! assert_eq!((lut.cols(), lut.rows(), lut.cell_sentinel()), (2, 1, 2));
+//! assert_eq!((lut.cols(), lut.rows(), lut.cell_sentinel()), (3, 1, 3));
 //! assert_eq!(lut.cell_index_width(), IndexWidth::U16);
 //! let camera = lut.camera(0).unwrap();
 //! assert_eq!((camera.width, camera.height, camera.threshold), (2, 1, 25));
 //! let l_i: Vec<u32> = lut.image_table(0).unwrap().iter().collect();
 //! assert_eq!(l_i, [0, 1]);
 //! assert_eq!(lut.row_span(0, 0), Some((0, 2)));
-//! assert_eq!(lut.map_slots(1).unwrap().get(0), Some(1));
+//! assert_eq!(lut.map_slots(2).unwrap().get(0), Some(1));
+//! let extras: Vec<(u32, u32)> = lut.extras(0).unwrap().iter().collect();
+//! assert_eq!(extras, [(1, 2)]);
 //! assert_eq!(lut.locate_pixel(1), Some((0, 1)));
 //!
 //! // Every damage is found before any table is read.
-//! assert!(matches!(Lut::parse(&b[..69]), Err(LutError::Truncated { .. })));
+//! let reseal = |b: &mut Vec<u8>| {
+//!     let crc = CRC.checksum(&b[..73]);
+//!     b[73..].copy_from_slice(&crc.to_le_bytes());
+//! };
+//! assert!(matches!(Lut::parse(&b[..76]), Err(LutError::Truncated { .. })));
 //! let mut flipped = b.clone();
 //! flipped[40] ^= 1;
 //! assert!(matches!(Lut::parse(&flipped), Err(LutError::CrcMismatch { .. })));
 //! let mut far = b.clone();
-//! far[48] = 3; // L_I entry past the sentinel cell, CRC made valid again
-//! let crc = CRC.checksum(&far[..66]);
-//! far[66..].copy_from_slice(&crc.to_le_bytes());
+//! far[48] = 4; // L_I entry past the sentinel cell, CRC made valid again
+//! reseal(&mut far);
 //! assert_eq!(Lut::parse(&far).unwrap_err(), LutError::CellIndexOutOfRange);
+//! // Tables that disagree: L_M gives cell 0 pixel 1, which views cell 1.
+//! let mut stray = b.clone();
+//! stray[63] = 1;
+//! reseal(&mut stray);
+//! assert_eq!(
+//!     Lut::parse(&stray).unwrap_err(),
+//!     LutError::StrayMapping { cell: 0, pixel: 1 }
+//! );
 //! # Ok::<(), LutError>(())
 //! ```
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
@@ -104,12 +156,22 @@ mod write;
 #[cfg(any(test, feature = "std"))]
 pub use write::{choose_k, encode, CameraTable, EncodeError, Encoded, NO_CELL};
 
-use core::fmt;
+mod agree;
+mod error;
+mod stack;
+mod table;
+
+pub use agree::Extras;
+pub use error::LutError;
+pub use stack::LutStack;
+pub use table::{IndexTable, IndexWidth};
 
 /// The magic bytes that open every LUT file.
 pub const MAGIC: [u8; 4] = *b"FSLT";
-/// The format version this crate reads and writes.
-pub const VERSION: u16 = 1;
+/// The format version this crate writes, and the newest it reads.
+pub const VERSION: u16 = 2;
+/// The oldest format version this crate reads (see "Versions" in the crate documentation).
+pub const MIN_VERSION: u16 = 1;
 /// Length of the fixed header.
 pub const HEADER_LEN: usize = 32;
 /// Length of one camera record.
@@ -125,7 +187,7 @@ pub const MAX_PLANES: usize = 8;
 /// (`freespace_core::wire`) and a saved static layer (`freespace_core::layers::statics`).
 pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
-mod field {
+pub(crate) mod field {
     use core::ops::Range;
     pub const MAGIC: Range<usize> = 0..4;
     pub const VERSION: Range<usize> = 4..6;
@@ -141,229 +203,15 @@ mod field {
     pub const CAM_WIDTH: Range<usize> = 0..4;
     pub const CAM_HEIGHT: Range<usize> = 4..8;
     pub const CAM_THRESHOLD: usize = 8;
+    /// Reserved bytes of a camera record in every version.
+    pub const CAM_RESERVED: Range<usize> = 9..12;
+    /// The extra count of a camera record (version 2; reserved zero in version 1).
+    pub const CAM_EXTRAS: Range<usize> = 12..16;
 }
 
-/// Why bytes are not a valid LUT. Each failure of the checked parse is its own variant.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[non_exhaustive]
-pub enum LutError {
-    /// Fewer bytes than the header, or than the length the header announces.
-    Truncated {
-        /// Bytes needed.
-        needed: u64,
-        /// Bytes present.
-        got: u64,
-    },
-    /// More bytes than the header announces.
-    TrailingBytes {
-        /// Bytes announced.
-        expected: u64,
-        /// Bytes present.
-        got: u64,
-    },
-    /// The file does not start with [`MAGIC`].
-    BadMagic,
-    /// A format version this build does not read.
-    UnsupportedVersion(u16),
-    /// The CRC trailer does not match the content.
-    CrcMismatch {
-        /// CRC stored in the file.
-        stored: u32,
-        /// CRC computed over the content.
-        computed: u32,
-    },
-    /// An index width other than 2 or 4, or too narrow for the sentinel it must hold.
-    BadIndexWidth(u8),
-    /// Camera count of zero or more than 255, a camera of zero size, a map of zero cells, or
-    /// sizes whose product overflows.
-    BadDimensions,
-    /// The announced length disagrees with the one the dimensions imply.
-    LengthMismatch {
-        /// Length implied by the dimensions.
-        implied: u64,
-        /// Length announced in the header.
-        announced: u64,
-    },
-    /// A reserved field is not zero.
-    ReservedNotZero,
-    /// The first record of a LUT file is not the floor (`z = 0`).
-    FloorNotFirst,
-    /// A plane record's `z` is not above the record before it.
-    PlaneOrder {
-        /// Record index in the file.
-        index: u16,
-    },
-    /// A plane record's cameras or grid differ from the floor's.
-    PlaneMismatch {
-        /// Record index in the file.
-        index: u16,
-    },
-    /// More plane records than [`MAX_PLANES`].
-    TooManyPlanes,
-    /// An `L_I` entry points past the sentinel cell.
-    CellIndexOutOfRange,
-    /// An `L_M` entry points past the sentinel pixel, or a used slot follows an unused one.
-    PixelIndexOutOfRange,
-    /// A spill entry is out of range or the list is not sorted by cell.
-    BadSpill,
-    /// A row span is out of the row, or a pixel outside its row's span views a cell.
-    BadSpan,
-}
-
-impl fmt::Display for LutError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match *self {
-            LutError::Truncated { needed, got } => {
-                write!(f, "LUT truncated: {got} bytes, at least {needed} needed")
-            }
-            LutError::TrailingBytes { expected, got } => {
-                write!(f, "LUT has {got} bytes, its header announces {expected}")
-            }
-            LutError::BadMagic => write!(f, "not a freespace LUT (bad magic)"),
-            LutError::UnsupportedVersion(v) => {
-                write!(
-                    f,
-                    "LUT format version {v} is not supported (this build reads {VERSION})"
-                )
-            }
-            LutError::CrcMismatch { stored, computed } => write!(
-                f,
-                "LUT CRC mismatch: stored {stored:#010x}, computed {computed:#010x} (corrupted)"
-            ),
-            LutError::BadIndexWidth(w) => write!(f, "LUT index width {w} is not usable"),
-            LutError::BadDimensions => write!(f, "LUT dimensions are zero, too many or overflow"),
-            LutError::LengthMismatch { implied, announced } => write!(
-                f,
-                "LUT header announces {announced} bytes, its dimensions imply {implied}"
-            ),
-            LutError::ReservedNotZero => write!(f, "LUT reserved field is not zero"),
-            LutError::FloorNotFirst => write!(f, "LUT file does not start with the floor (z = 0)"),
-            LutError::PlaneOrder { index } => {
-                write!(
-                    f,
-                    "LUT plane record {index} is not above the record before it"
-                )
-            }
-            LutError::PlaneMismatch { index } => write!(
-                f,
-                "LUT plane record {index} has other cameras or another grid than the floor"
-            ),
-            LutError::TooManyPlanes => {
-                write!(f, "LUT file has more than {MAX_PLANES} plane records")
-            }
-            LutError::CellIndexOutOfRange => write!(f, "LUT image table points outside the map"),
-            LutError::PixelIndexOutOfRange => {
-                write!(f, "LUT map table points outside the images")
-            }
-            LutError::BadSpill => write!(f, "LUT spill list is out of range or unsorted"),
-            LutError::BadSpan => write!(f, "LUT row spans disagree with the image table"),
-        }
-    }
-}
-
-impl core::error::Error for LutError {}
-
-/// Width of the entries of an index table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum IndexWidth {
-    /// Little-endian `u16` entries.
-    U16,
-    /// Little-endian `u32` entries.
-    U32,
-}
-
-impl IndexWidth {
-    /// Size of one entry in bytes.
-    pub const fn bytes(self) -> usize {
-        match self {
-            IndexWidth::U16 => 2,
-            IndexWidth::U32 => 4,
-        }
-    }
-
-    /// The narrowest width that holds every value up to and including `max`.
-    pub const fn for_max(max: u64) -> Option<IndexWidth> {
-        if max <= u16::MAX as u64 {
-            Some(IndexWidth::U16)
-        } else if max <= u32::MAX as u64 {
-            Some(IndexWidth::U32)
-        } else {
-            None
-        }
-    }
-
-    fn from_byte(b: u8) -> Option<IndexWidth> {
-        match b {
-            2 => Some(IndexWidth::U16),
-            4 => Some(IndexWidth::U32),
-            _ => None,
-        }
-    }
-}
-
-/// A read-only table of little-endian indices over bytes of any alignment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct IndexTable<'a> {
-    bytes: &'a [u8],
-    width: IndexWidth,
-}
-
-impl<'a> IndexTable<'a> {
-    fn new(bytes: &'a [u8], width: IndexWidth) -> Self {
-        IndexTable { bytes, width }
-    }
-
-    /// Width of the entries.
-    pub fn width(&self) -> IndexWidth {
-        self.width
-    }
-
-    /// Number of entries.
-    pub fn len(&self) -> usize {
-        self.bytes.len() / self.width.bytes()
-    }
-
-    /// Whether the table has no entries.
-    pub fn is_empty(&self) -> bool {
-        self.bytes.is_empty()
-    }
-
-    /// The raw little-endian bytes of the table.
-    pub fn as_bytes(&self) -> &'a [u8] {
-        self.bytes
-    }
-
-    /// Entry `i`, or `None` past the end.
-    #[inline]
-    pub fn get(&self, i: usize) -> Option<u32> {
-        let w = self.width.bytes();
-        let b = self
-            .bytes
-            .get(i.checked_mul(w)?..i.checked_mul(w)?.checked_add(w)?)?;
-        Some(match *b {
-            [a, b] => u16::from_le_bytes([a, b]) as u32,
-            [a, b, c, d] => u32::from_le_bytes([a, b, c, d]),
-            _ => return None,
-        })
-    }
-
-    /// The entries `start..end` as a table, or `None` when out of range.
-    pub fn slice(&self, start: usize, end: usize) -> Option<IndexTable<'a>> {
-        let w = self.width.bytes();
-        let bytes = self.bytes.get(start.checked_mul(w)?..end.checked_mul(w)?)?;
-        Some(IndexTable::new(bytes, self.width))
-    }
-
-    /// Iterates over the entries in order.
-    pub fn iter(&self) -> impl Iterator<Item = u32> + 'a {
-        let w = self.width;
-        self.bytes.chunks_exact(w.bytes()).map(move |c| match w {
-            IndexWidth::U16 => u16::from_le_bytes([c[0], c[1]]) as u32,
-            IndexWidth::U32 => u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
-        })
-    }
+/// Length of one extra mapping record: a pixel id and a cell index.
+fn extra_len(cw: IndexWidth, pw: IndexWidth) -> usize {
+    cw.bytes() + pw.bytes()
 }
 
 /// One camera as the LUT records it.
@@ -401,12 +249,15 @@ pub struct Lut<'a> {
     cols: u32,
     rows: u32,
     spill: u32,
+    extras: u32,
+    version: u16,
     total_pixels: u32,
     image_start: usize,
     span_start: usize,
     coverage_start: usize,
     map_start: usize,
     spill_start: usize,
+    extra_start: usize,
     end: usize,
 }
 
@@ -417,7 +268,7 @@ fn u16_at(b: &[u8], r: core::ops::Range<usize>) -> u16 {
     }
 }
 
-fn u32_at(b: &[u8], r: core::ops::Range<usize>) -> u32 {
+pub(crate) fn u32_at(b: &[u8], r: core::ops::Range<usize>) -> u32 {
     match b.get(r) {
         Some(&[a, b, c, d]) => u32::from_le_bytes([a, b, c, d]),
         _ => 0,
@@ -432,6 +283,8 @@ struct Sizes {
     coverage: u64,
     map: u64,
     spill: u64,
+    extras: u64,
+    extra_bytes: u64,
     total: u64,
 }
 
@@ -445,6 +298,7 @@ fn sizes(
 ) -> Option<Sizes> {
     let mut total_pixels: u64 = 0;
     let mut total_rows: u64 = 0;
+    let mut extras: u64 = 0;
     for rec in cameras.chunks_exact(CAMERA_LEN) {
         let w = u32_at(rec, field::CAM_WIDTH) as u64;
         let h = u32_at(rec, field::CAM_HEIGHT) as u64;
@@ -453,12 +307,14 @@ fn sizes(
         }
         total_pixels = total_pixels.checked_add(w.checked_mul(h)?)?;
         total_rows = total_rows.checked_add(h)?;
+        extras = extras.checked_add(u32_at(rec, field::CAM_EXTRAS) as u64)?;
     }
     let spans = total_rows.checked_mul(SPAN_LEN as u64)?;
     let image = total_pixels.checked_mul(cw.bytes() as u64)?;
     let coverage = cells;
     let map = cells.checked_mul(k)?.checked_mul(pw.bytes() as u64)?;
     let spill_bytes = spill.checked_mul((cw.bytes() + pw.bytes()) as u64)?;
+    let extra_bytes = extras.checked_mul(extra_len(cw, pw) as u64)?;
     let total = (HEADER_LEN as u64)
         .checked_add(cameras.len() as u64)?
         .checked_add(image)?
@@ -466,6 +322,7 @@ fn sizes(
         .checked_add(coverage)?
         .checked_add(map)?
         .checked_add(spill_bytes)?
+        .checked_add(extra_bytes)?
         .checked_add(CRC_LEN as u64)?;
     // Every offset must be addressable on the device that reads the file.
     if total > u32::MAX as u64 || total > usize::MAX as u64 {
@@ -478,13 +335,16 @@ fn sizes(
         coverage,
         map,
         spill: spill_bytes,
+        extras,
+        extra_bytes,
         total,
     })
 }
 
 impl<'a> Lut<'a> {
     /// Checks `bytes` and returns the view. Order of checks: header length, magic, version,
-    /// announced length, CRC, dimensions, then every table entry.
+    /// announced length, CRC, dimensions, then every table entry, then the agreement of the
+    /// tables (see "Agreement" in the crate documentation). Allocates nothing.
     pub fn parse(bytes: &'a [u8]) -> Result<Lut<'a>, LutError> {
         let got = bytes.len() as u64;
         if bytes.len() < HEADER_LEN + CRC_LEN {
@@ -497,7 +357,7 @@ impl<'a> Lut<'a> {
             return Err(LutError::BadMagic);
         }
         let version = u16_at(bytes, field::VERSION);
-        if version != VERSION {
+        if !(MIN_VERSION..=VERSION).contains(&version) {
             return Err(LutError::UnsupportedVersion(version));
         }
         let announced = u32_at(bytes, field::TOTAL) as u64;
@@ -565,8 +425,17 @@ impl<'a> Lut<'a> {
         if IndexWidth::for_max(s.total_pixels).is_none_or(|w| w.bytes() > pixel_width.bytes()) {
             return Err(LutError::BadIndexWidth(pw_byte));
         }
+        // Version 1 reserved the bytes that now hold the extra count: zero, no extras.
+        let reserved = if version == 1 {
+            field::CAM_RESERVED.start..field::CAM_EXTRAS.end
+        } else {
+            field::CAM_RESERVED
+        };
         for rec in cam_bytes.chunks_exact(CAMERA_LEN) {
-            if rec.get(9..16).is_none_or(|r| r.iter().any(|&b| b != 0)) {
+            if rec
+                .get(reserved.clone())
+                .is_none_or(|r| r.iter().any(|&b| b != 0))
+            {
                 return Err(LutError::ReservedNotZero);
             }
         }
@@ -576,7 +445,8 @@ impl<'a> Lut<'a> {
         let coverage_start = span_start + s.spans as usize;
         let map_start = coverage_start + s.coverage as usize;
         let spill_start = map_start + s.map as usize;
-        let end = spill_start + s.spill as usize;
+        let extra_start = spill_start + s.spill as usize;
+        let end = extra_start + s.extra_bytes as usize;
         let lut = Lut {
             bytes,
             cell_width,
@@ -586,12 +456,16 @@ impl<'a> Lut<'a> {
             cols,
             rows,
             spill,
+            // At most the file's length, which is below `u32::MAX` (checked in `sizes`).
+            extras: s.extras as u32,
+            version,
             total_pixels: s.total_pixels as u32,
             image_start,
             span_start,
             coverage_start,
             map_start,
             spill_start,
+            extra_start,
             end,
         };
         lut.check_tables()?;
@@ -651,7 +525,7 @@ impl<'a> Lut<'a> {
             }
             last = (c, p);
         }
-        Ok(())
+        agree::check(self)
     }
 
     fn section(&self, start: usize, end: usize) -> &'a [u8] {
@@ -670,6 +544,11 @@ impl<'a> Lut<'a> {
             self.section(self.map_start, self.spill_start),
             self.pixel_width,
         )
+    }
+
+    /// The format version of the file ([`MIN_VERSION`] to [`VERSION`]).
+    pub fn version(&self) -> u16 {
+        self.version
     }
 
     /// The whole file, CRC included.
@@ -841,7 +720,7 @@ impl<'a> Lut<'a> {
         let cw = self.cell_width;
         let pw = self.pixel_width;
         let rec = cw.bytes() + pw.bytes();
-        self.section(self.spill_start, self.end)
+        self.section(self.spill_start, self.extra_start)
             .chunks_exact(rec)
             .map(move |r| {
                 let (c, p) = r.split_at(cw.bytes());
@@ -850,6 +729,47 @@ impl<'a> Lut<'a> {
                     IndexTable::new(p, pw).get(0).unwrap_or(0),
                 )
             })
+    }
+
+    /// Number of extra mappings of all cameras (see "Extra mappings" in the crate
+    /// documentation).
+    pub fn extra_count(&self) -> usize {
+        self.extras as usize
+    }
+
+    /// The extra mappings of camera `c`: `(pixel offset in the camera's image, cell)` pairs,
+    /// sorted by pixel then cell, none of them the pixel's `L_I` cell. `None` past the last
+    /// camera.
+    pub fn extras(&self, c: usize) -> Option<Extras<'a>> {
+        let cam = self.camera(c)?;
+        let before: usize = self
+            .camera_records()
+            .take(c)
+            .map(|r| u32_at(r, field::CAM_EXTRAS) as usize)
+            .sum();
+        let count = self
+            .camera_records()
+            .nth(c)
+            .map_or(0, |r| u32_at(r, field::CAM_EXTRAS) as usize);
+        let rec = extra_len(self.cell_width, self.pixel_width);
+        let start = self.extra_start + before * rec;
+        let bytes = self.bytes.get(start..start + count * rec)?;
+        Some(Extras::new(
+            bytes,
+            self.pixel_width,
+            self.cell_width,
+            cam.first_pixel,
+        ))
+    }
+
+    /// The extra mappings of every camera as global `(pixel, cell)` pairs.
+    fn extras_all(&self) -> Extras<'a> {
+        Extras::new(
+            self.section(self.extra_start, self.end),
+            self.pixel_width,
+            self.cell_width,
+            0,
+        )
     }
 
     /// The camera and in-image offset of a global pixel id, or `None` for the sentinel.
@@ -866,95 +786,6 @@ impl<'a> Lut<'a> {
             first = first.wrapping_add(n);
         }
         None
-    }
-}
-
-/// A LUT file of the floor record followed by up to [`MAX_PLANES`] plane records (see
-/// "Planes" in the crate documentation), each checked by [`Lut::parse`] and checked to share
-/// the floor's cameras and grid, with `z` increasing.
-#[derive(Debug, Clone, Copy)]
-pub struct LutStack<'a> {
-    floor: Lut<'a>,
-    planes: [Option<Lut<'a>>; MAX_PLANES],
-    plane_count: usize,
-}
-
-impl<'a> LutStack<'a> {
-    /// Checks `bytes` as a floor record followed by plane records, back to back. The first
-    /// failing record's error is returned; a file of one floor record is a stack without
-    /// planes.
-    pub fn parse(bytes: &'a [u8]) -> Result<LutStack<'a>, LutError> {
-        let mut rest = bytes;
-        let mut floor: Option<Lut<'a>> = None;
-        let mut planes = [None; MAX_PLANES];
-        let mut plane_count = 0;
-        // The `z` of the last record read: each plane must lie above it.
-        let mut below = 0;
-        let mut index: u16 = 0;
-        while !rest.is_empty() || floor.is_none() {
-            // A record announces its own length; a short or absurd one is reported by the
-            // record's own parse below.
-            let announced = if rest.len() >= HEADER_LEN {
-                u32_at(rest, field::TOTAL) as usize
-            } else {
-                rest.len()
-            };
-            let len = announced.clamp(HEADER_LEN.min(rest.len()), rest.len());
-            let (record, tail) = rest.split_at(len);
-            let lut = Lut::parse(record)?;
-            match floor {
-                None => {
-                    if lut.plane_z_mm() != 0 {
-                        return Err(LutError::FloorNotFirst);
-                    }
-                    floor = Some(lut);
-                }
-                Some(f) => {
-                    if lut.plane_z_mm() <= below {
-                        return Err(LutError::PlaneOrder { index });
-                    }
-                    let same = lut.cols() == f.cols()
-                        && lut.rows() == f.rows()
-                        && lut.camera_count() == f.camera_count()
-                        && lut.cameras().zip(f.cameras()).all(|(a, b)| a == b);
-                    if !same {
-                        return Err(LutError::PlaneMismatch { index });
-                    }
-                    let slot = planes.get_mut(plane_count).ok_or(LutError::TooManyPlanes)?;
-                    *slot = Some(lut);
-                    plane_count += 1;
-                    below = lut.plane_z_mm();
-                }
-            }
-            rest = tail;
-            index = index.saturating_add(1);
-        }
-        match floor {
-            Some(floor) => Ok(LutStack {
-                floor,
-                planes,
-                plane_count,
-            }),
-            None => Err(LutError::Truncated {
-                needed: (HEADER_LEN + CRC_LEN) as u64,
-                got: 0,
-            }),
-        }
-    }
-
-    /// The floor record (`z = 0`), the paper's LUT.
-    pub fn floor(&self) -> Lut<'a> {
-        self.floor
-    }
-
-    /// The plane records, in increasing `z`.
-    pub fn planes(&self) -> impl Iterator<Item = Lut<'a>> + '_ {
-        self.planes.iter().take(self.plane_count).flatten().copied()
-    }
-
-    /// Number of plane records.
-    pub fn plane_count(&self) -> usize {
-        self.plane_count
     }
 }
 

@@ -12,12 +12,14 @@ fn tables() -> Vec<CameraTable> {
             height: 2,
             threshold: 25,
             cells: vec![0, 0, 1, NO_CELL, 4, 4],
+            extra: vec![],
         },
         CameraTable {
             width: 2,
             height: 2,
             threshold: 30,
             cells: vec![0, 1, NO_CELL, 0],
+            extra: vec![],
         },
     ]
 }
@@ -114,9 +116,13 @@ fn bad_magic_and_version() {
     b[0] = b'X';
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadMagic);
     let mut b = sample();
-    b[4] = 2;
+    b[4] = 3;
     reseal(&mut b);
-    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::UnsupportedVersion(2));
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::UnsupportedVersion(3));
+    let mut b = sample();
+    b[4] = 0;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::UnsupportedVersion(0));
 }
 
 #[test]
@@ -350,6 +356,15 @@ fn errors_display_one_line() {
         LutError::PlaneOrder { index: 2 },
         LutError::PlaneMismatch { index: 1 },
         LutError::TooManyPlanes,
+        LutError::BadExtra { camera: 1 },
+        LutError::MappingOrder { cell: 3 },
+        LutError::StrayMapping { cell: 3, pixel: 4 },
+        LutError::MappingCount { map: 1, image: 2 },
+        LutError::Coverage {
+            cell: 1,
+            stored: 2,
+            cameras: 1,
+        },
     ];
     for e in errs {
         let s = e.to_string();
@@ -382,5 +397,248 @@ proptest! {
             let _ = lut.spill_entries().count();
             let _ = lut.coverage().len();
         }
+    }
+}
+
+/// The sample's tables with extra mappings: camera 0's pixel 2 (cell 1) also views cell 2,
+/// camera 1's pixel 3 (cell 0) also views cell 2 and its pixel 1 (cell 1) cell 5.
+fn tables_with_extras() -> Vec<CameraTable> {
+    let mut t = tables();
+    t[0].extra = vec![(2, 2)];
+    t[1].extra = vec![(3, 2), (1, 5)];
+    t
+}
+
+fn sample_with_extras() -> Vec<u8> {
+    encode(3, 2, &tables_with_extras(), Some(2)).unwrap().bytes
+}
+
+#[test]
+fn extras_round_trip() {
+    let e = encode(3, 2, &tables_with_extras(), Some(2)).unwrap();
+    assert_eq!((e.mappings, e.extras), (11, 3));
+    let lut = Lut::parse(&e.bytes).unwrap();
+    assert_eq!(lut.version(), VERSION);
+    assert_eq!(lut.extra_count(), 3);
+    let x0: Vec<(u32, u32)> = lut.extras(0).unwrap().iter().collect();
+    assert_eq!(x0, vec![(2, 2)]);
+    // Sorted by pixel, offsets in the camera's image.
+    let x1: Vec<(u32, u32)> = lut.extras(1).unwrap().iter().collect();
+    assert_eq!(x1, vec![(1, 5), (3, 2)]);
+    assert!(lut.extras(2).is_none());
+    let x1 = lut.extras(1).unwrap();
+    assert_eq!(x1.pixels(2, 4).iter().collect::<Vec<_>>(), vec![(3, 2)]);
+    assert_eq!(x1.pixels(0, 2).iter().collect::<Vec<_>>(), vec![(1, 5)]);
+    assert!(x1.pixels(4, 9).is_empty());
+    assert!(x1.contains(3, 2) && !x1.contains(3, 0));
+    // Extras are mappings like any other: cell 2 <- pixels 2 (camera 0) and 9 (camera 1).
+    let s2: Vec<u32> = lut.map_slots(2).unwrap().iter().collect();
+    assert_eq!(s2, vec![2, 9]);
+    let s5: Vec<u32> = lut.map_slots(5).unwrap().iter().collect();
+    assert_eq!(s5, vec![7, 10]);
+    assert_eq!(lut.coverage(), &[2, 2, 2, 0, 1, 1]);
+    // L_I is unchanged.
+    let li: Vec<u32> = lut.image_table(1).unwrap().iter().collect();
+    assert_eq!(li, vec![0, 1, 6, 0]);
+}
+
+#[test]
+fn version_1_reads_as_no_extras() {
+    let mut b = sample();
+    b[4] = 1;
+    reseal(&mut b);
+    let lut = Lut::parse(&b).unwrap();
+    assert_eq!((lut.version(), lut.extra_count()), (1, 0));
+    assert!(lut.extras(0).unwrap().is_empty());
+    // Version 1 has no extra count: those bytes are reserved.
+    let mut b = sample_with_extras();
+    b[4] = 1;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::ReservedNotZero);
+}
+
+/// Offsets of the sample's sections (2-byte indices, two cameras of 6 and 4 pixels, 6 cells,
+/// K = 2): `(L_I, L_M, spill)`.
+fn offsets(lut: &Lut<'_>) -> (usize, usize, usize) {
+    let li = HEADER_LEN + 2 * CAMERA_LEN;
+    let map = li + lut.total_pixels() * 2 + 4 * SPAN_LEN + lut.cell_count();
+    (li, map, map + lut.cell_count() * 2 * 2)
+}
+
+fn set_u16(b: &mut [u8], at: usize, v: u16) {
+    b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+}
+
+#[test]
+fn tables_that_disagree_are_refused() {
+    let good = sample_with_extras();
+    let lut = Lut::parse(&good).unwrap();
+    let (li, map, spill) = offsets(&lut);
+    let extra = spill + lut.spill_count() * 4;
+    // L_M gives cell 4 pixel 1, whose L_I entry is cell 0: slots [4, 5] become [1, 5].
+    let mut b = good.clone();
+    set_u16(&mut b, map + 4 * 4, 1);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::StrayMapping { cell: 4, pixel: 1 }
+    );
+    // Cell 4's slots in descending order.
+    let mut b = good.clone();
+    set_u16(&mut b, map + 4 * 4, 5);
+    set_u16(&mut b, map + 4 * 4 + 2, 4);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::MappingOrder { cell: 4 }
+    );
+    // L_M forgets a mapping of L_I: cell 0's slots [0, 1] become [0, sentinel] (its spill
+    // entries keep both cameras on it).
+    let mut b = good.clone();
+    set_u16(&mut b, map + 2, lut.pixel_sentinel() as u16);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::MappingCount { map: 10, image: 11 }
+    );
+    // The same with a pixel inside its row's span: camera 1's pixel 1 -> cell 3 instead of
+    // cell 1 leaves cell 1's L_M naming a pixel that no longer views it.
+    let mut b = good.clone();
+    set_u16(&mut b, li + 7 * 2, 3);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::StrayMapping { cell: 1, pixel: 7 }
+    );
+    // Coverage that does not count the cameras.
+    let mut b = good.clone();
+    b[map - lut.cell_count() + 2] = 1;
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::Coverage {
+            cell: 2,
+            stored: 1,
+            cameras: 2
+        }
+    );
+    // An extra whose cell is the pixel's own L_I cell: camera 0's (2, 2) -> (2, 1).
+    let mut b = good.clone();
+    set_u16(&mut b, extra + 2, 1);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::BadExtra { camera: 0 }
+    );
+    // Camera 1's extras out of order: (7, 5), (9, 2) -> (9, 2), (7, 5).
+    let mut b = good.clone();
+    let x = extra + 4;
+    let (first, second) = (b[x..x + 4].to_vec(), b[x + 4..x + 8].to_vec());
+    b[x..x + 4].copy_from_slice(&second);
+    b[x + 4..x + 8].copy_from_slice(&first);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::BadExtra { camera: 1 }
+    );
+    // An extra of camera 0 naming a pixel of camera 1.
+    let mut b = good.clone();
+    set_u16(&mut b, extra, 6);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::BadExtra { camera: 0 }
+    );
+    // An extra that L_M does not hold: camera 1's (9, 2) -> (9, 3).
+    let mut b = good.clone();
+    set_u16(&mut b, extra + 8 + 2, 3);
+    reseal(&mut b);
+    assert_eq!(
+        Lut::parse(&b).unwrap_err(),
+        LutError::StrayMapping { cell: 2, pixel: 9 }
+    );
+}
+
+#[test]
+fn bad_extras_are_not_encoded() {
+    for (extra, index) in [
+        (vec![(6, 1)], 0),         // pixel outside the image
+        (vec![(0, 6)], 0),         // cell outside the map
+        (vec![(0, 0)], 0),         // the pixel's own cell
+        (vec![(3, 5), (3, 5)], 1), // twice
+    ] {
+        let mut t = tables();
+        t[0].extra = extra;
+        assert_eq!(
+            encode(3, 2, &t, None).unwrap_err(),
+            EncodeError::BadExtra { camera: 0, index }
+        );
+    }
+}
+
+/// Random tables of up to three cameras over a map of up to 5 x 4 cells, with random extras.
+fn random_tables() -> impl Strategy<Value = (u32, u32, Vec<CameraTable>)> {
+    (1u32..6, 1u32..5).prop_flat_map(|(cols, rows)| {
+        let cells = cols * rows;
+        let camera = (1u32..5, 1u32..4).prop_flat_map(move |(w, h)| {
+            let n = (w * h) as usize;
+            let cell = prop_oneof![Just(NO_CELL), 0..cells];
+            (
+                proptest::collection::vec(cell, n),
+                proptest::collection::vec((0..w * h, 0..cells), 0..8),
+            )
+                .prop_map(move |(cells, extra)| {
+                    let mut extra: Vec<(u32, u32)> = extra
+                        .into_iter()
+                        .filter(|&(p, c)| cells[p as usize] != c)
+                        .collect();
+                    extra.sort_unstable();
+                    extra.dedup();
+                    CameraTable {
+                        width: w,
+                        height: h,
+                        threshold: 20,
+                        cells,
+                        extra,
+                    }
+                })
+        });
+        (
+            Just(cols),
+            Just(rows),
+            proptest::collection::vec(camera, 1..4),
+        )
+    })
+}
+
+proptest! {
+    /// Whatever the tables and `K`, the encoder's output passes the agreement check, and its
+    /// `L_M` with the spill list holds exactly the mappings of `L_I` and the extras.
+    #[test]
+    fn encoded_luts_agree((cols, rows, tables) in random_tables(), k in proptest::option::of(0u16..4)) {
+        let e = encode(cols, rows, &tables, k).unwrap();
+        let lut = Lut::parse(&e.bytes).unwrap();
+        let mut from_image = Vec::new();
+        let mut first = 0u32;
+        for t in &tables {
+            for (p, &c) in t.cells.iter().enumerate() {
+                if c != NO_CELL {
+                    from_image.push((c, first + p as u32));
+                }
+            }
+            from_image.extend(t.extra.iter().map(|&(p, c)| (c, first + p)));
+            first += t.cells.len() as u32;
+        }
+        from_image.sort_unstable();
+        let mut from_map = Vec::new();
+        for cell in 0..lut.cell_count() {
+            let slots = lut.map_slots(cell).unwrap();
+            let used = slots.iter().take_while(|&p| p != lut.pixel_sentinel());
+            from_map.extend(used.map(|p| (cell as u32, p)));
+        }
+        from_map.extend(lut.spill_entries());
+        from_map.sort_unstable();
+        prop_assert_eq!(from_map, from_image);
+        prop_assert_eq!(lut.extra_count() as u64, e.extras);
     }
 }

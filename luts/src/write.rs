@@ -17,6 +17,11 @@ pub struct CameraTable {
     pub threshold: u8,
     /// Per pixel, row-major: the linear index of the cell it views, or [`NO_CELL`].
     pub cells: Vec<u32>,
+    /// Extra mappings `(pixel offset, cell)` (see "Extra mappings" in the crate
+    /// documentation): cells this camera views that no pixel's entry of `cells` names, each
+    /// with the pixel its centre projects to. Any order; no pair twice, and never the
+    /// pixel's own entry of `cells`.
+    pub extra: Vec<(u32, u32)>,
 }
 
 /// An encoded LUT with the figures of its map table.
@@ -26,8 +31,10 @@ pub struct Encoded {
     pub bytes: Vec<u8>,
     /// `K`, the pixel slots per cell of `L_M`.
     pub k: u16,
-    /// All pixel-to-cell mappings.
+    /// All pixel-to-cell mappings, the extra mappings included.
     pub mappings: u64,
+    /// The extra mappings of all cameras.
+    pub extras: u64,
     /// Mappings held in the `K` slots; the rest are in the spill list.
     pub in_slots: u64,
 }
@@ -74,6 +81,14 @@ pub enum EncodeError {
         /// Pixel offset in the image.
         pixel: usize,
     },
+    /// Camera `camera`'s extra mapping `index` names a pixel outside the image or a cell
+    /// outside the map, repeats another, or repeats the pixel's own cell.
+    BadExtra {
+        /// Camera index.
+        camera: usize,
+        /// Index in [`CameraTable::extra`].
+        index: usize,
+    },
     /// The file would exceed 4 GiB or the pixel ids 32 bits.
     TooLarge,
 }
@@ -95,6 +110,11 @@ impl fmt::Display for EncodeError {
                     "camera {camera}: pixel {pixel} names a cell outside the map"
                 )
             }
+            EncodeError::BadExtra { camera, index } => write!(
+                f,
+                "camera {camera}: extra mapping {index} is out of range, repeated, or the \
+                 pixel's own cell"
+            ),
             EncodeError::TooLarge => write!(f, "LUT would be larger than the format allows"),
         }
     }
@@ -166,6 +186,7 @@ pub fn encode(
         }
         total_pixels += n;
     }
+    let extras = sorted_extras(cameras, cells)?;
     if total_pixels >= u32::MAX as u64 {
         return Err(EncodeError::TooLarge);
     }
@@ -174,9 +195,16 @@ pub fn encode(
 
     let mut per_cell = vec![0u32; cells];
     let mut coverage = vec![0u8; cells];
-    for cam in cameras {
+    for (cam, extra) in cameras.iter().zip(&extras) {
         let mut seen = vec![false; cells];
-        for &x in cam.cells.iter().filter(|&&x| x != NO_CELL) {
+        let extra_cells = extra.iter().map(|&(_, x)| x);
+        for x in cam
+            .cells
+            .iter()
+            .copied()
+            .filter(|&x| x != NO_CELL)
+            .chain(extra_cells)
+        {
             per_cell[x as usize] += 1;
             if !seen[x as usize] {
                 seen[x as usize] = true;
@@ -190,11 +218,19 @@ pub fn encode(
     let mut slots = vec![sentinel; cells * ku];
     let mut used = vec![0u32; cells];
     let mut spill: Vec<(u32, u32)> = Vec::new();
-    let mut pixel = 0u32;
+    let mut first = 0u32;
     let mut mappings = 0u64;
-    for cam in cameras {
-        for &x in &cam.cells {
-            if x != NO_CELL {
+    // Pixels in ascending global order, each with its `L_I` cell and then its extra cells, so
+    // that every cell's slots and spill entries come out ascending.
+    for (cam, extra) in cameras.iter().zip(&extras) {
+        let mut extra = extra.iter().peekable();
+        for (offset, &x) in cam.cells.iter().enumerate() {
+            let pixel = first + offset as u32;
+            let here = core::iter::from_fn(|| extra.next_if(|e| e.0 as usize == offset));
+            for x in core::iter::once(x)
+                .filter(|&x| x != NO_CELL)
+                .chain(here.map(|e| e.1))
+            {
                 mappings += 1;
                 let u = &mut used[x as usize];
                 if (*u as usize) < ku {
@@ -204,9 +240,10 @@ pub fn encode(
                     spill.push((x, pixel));
                 }
             }
-            pixel += 1;
         }
+        first += cam.cells.len() as u32;
     }
+    let extra_count: u64 = extras.iter().map(|e| e.len() as u64).sum();
     spill.sort_unstable();
     let in_slots = mappings - spill.len() as u64;
 
@@ -218,6 +255,7 @@ pub fn encode(
         + cells as u64
         + (cells * ku * pw.bytes()) as u64
         + spill.len() as u64 * (cw.bytes() + pw.bytes()) as u64
+        + extra_count * (cw.bytes() + pw.bytes()) as u64
         + 4;
     if total > u32::MAX as u64 {
         return Err(EncodeError::TooLarge);
@@ -234,11 +272,12 @@ pub fn encode(
     out.extend_from_slice(&(spill.len() as u32).to_le_bytes());
     out.extend_from_slice(&(total as u32).to_le_bytes());
     out.extend_from_slice(&0u32.to_le_bytes());
-    for cam in cameras {
+    for (cam, extra) in cameras.iter().zip(&extras) {
         out.extend_from_slice(&cam.width.to_le_bytes());
         out.extend_from_slice(&cam.height.to_le_bytes());
         out.push(cam.threshold);
-        out.extend_from_slice(&[0u8; 7]);
+        out.extend_from_slice(&[0u8; 3]);
+        out.extend_from_slice(&(extra.len() as u32).to_le_bytes());
     }
     let put = |out: &mut Vec<u8>, w: IndexWidth, v: u32| match w {
         IndexWidth::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
@@ -270,6 +309,14 @@ pub fn encode(
         put(&mut out, cw, c);
         put(&mut out, pw, p);
     }
+    let mut first = 0u32;
+    for (cam, extra) in cameras.iter().zip(&extras) {
+        for &(p, c) in extra {
+            put(&mut out, pw, first + p);
+            put(&mut out, cw, c);
+        }
+        first += cam.cells.len() as u32;
+    }
     let crc = CRC.checksum(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     debug_assert_eq!(out.len() as u64, total);
@@ -277,6 +324,35 @@ pub fn encode(
         bytes: out,
         k,
         mappings,
+        extras: extra_count,
         in_slots,
     })
+}
+
+/// Every camera's extra mappings checked (pixel inside the image, cell inside the map, not
+/// the pixel's own cell, no pair twice) and sorted by pixel then cell.
+fn sorted_extras(
+    cameras: &[CameraTable],
+    cells: usize,
+) -> Result<Vec<Vec<(u32, u32)>>, EncodeError> {
+    let mut out = Vec::with_capacity(cameras.len());
+    for (camera, cam) in cameras.iter().enumerate() {
+        let bad = |index| EncodeError::BadExtra { camera, index };
+        for (index, &(p, c)) in cam.extra.iter().enumerate() {
+            let own = cam.cells.get(p as usize);
+            if own.is_none() || c as usize >= cells || own == Some(&c) {
+                return Err(bad(index));
+            }
+        }
+        let mut order: Vec<usize> = (0..cam.extra.len()).collect();
+        order.sort_unstable_by_key(|&i| cam.extra[i]);
+        if let Some(w) = order
+            .windows(2)
+            .find(|w| cam.extra[w[0]] == cam.extra[w[1]])
+        {
+            return Err(bad(w[1].max(w[0])));
+        }
+        out.push(order.into_iter().map(|i| cam.extra[i]).collect());
+    }
+    Ok(out)
 }

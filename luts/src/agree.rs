@@ -1,0 +1,223 @@
+//! The extra mappings' view ([`Extras`]) and the check that the tables of a LUT agree (see
+//! "Agreement" in the crate documentation), run by [`Lut::parse`] after every index was found
+//! inside its table.
+//!
+//! May use the crate's table views only; allocates nothing (the check runs on the device).
+
+use crate::{IndexTable, IndexWidth, Lut, LutError};
+
+/// The extra mappings of one camera (or, inside the crate, of all cameras): `(pixel, cell)`
+/// pairs sorted by pixel then cell, read from bytes of any alignment. Pixels are offsets in
+/// the camera's image (row-major, `y * width + x`). Built by [`Lut::extras`]; no method
+/// panics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Extras<'a> {
+    bytes: &'a [u8],
+    pixel_width: IndexWidth,
+    cell_width: IndexWidth,
+    first_pixel: u32,
+}
+
+impl<'a> Extras<'a> {
+    pub(crate) fn new(
+        bytes: &'a [u8],
+        pixel_width: IndexWidth,
+        cell_width: IndexWidth,
+        first_pixel: u32,
+    ) -> Self {
+        Extras {
+            bytes,
+            pixel_width,
+            cell_width,
+            first_pixel,
+        }
+    }
+
+    fn record_len(&self) -> usize {
+        self.pixel_width.bytes() + self.cell_width.bytes()
+    }
+
+    /// Number of extra mappings.
+    pub fn len(&self) -> usize {
+        self.bytes.len() / self.record_len()
+    }
+
+    /// The raw little-endian records: global pixel id, then cell index.
+    pub fn as_bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Extra mapping `i` as `(pixel offset, cell)`, or `None` past the end.
+    #[inline]
+    pub fn get(&self, i: usize) -> Option<(u32, u32)> {
+        let n = self.record_len();
+        let rec = self
+            .bytes
+            .get(i.checked_mul(n)?..i.checked_mul(n)?.checked_add(n)?)?;
+        let (p, c) = rec.split_at(self.pixel_width.bytes());
+        let pixel = IndexTable::new(p, self.pixel_width).get(0)?;
+        let cell = IndexTable::new(c, self.cell_width).get(0)?;
+        Some((pixel.wrapping_sub(self.first_pixel), cell))
+    }
+
+    /// Iterates over the `(pixel offset, cell)` pairs in order.
+    pub fn iter(&self) -> impl Iterator<Item = (u32, u32)> + 'a {
+        let view = *self;
+        (0..view.len()).filter_map(move |i| view.get(i))
+    }
+
+    /// The first index whose pair is not below `key`.
+    fn lower_bound(&self, key: (u32, u32)) -> usize {
+        let (mut lo, mut hi) = (0, self.len());
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            match self.get(mid) {
+                Some(e) if e < key => lo = mid + 1,
+                _ => hi = mid,
+            }
+        }
+        lo
+    }
+
+    /// The extra mappings whose pixel offset is in `start..end` (a binary search): for
+    /// example the pixels of one image row, `y * width..(y + 1) * width`.
+    pub fn pixels(&self, start: u32, end: u32) -> Extras<'a> {
+        let a = self.lower_bound((start, 0));
+        let b = self.lower_bound((end, 0)).max(a);
+        let n = self.record_len();
+        Extras {
+            bytes: self.bytes.get(a * n..b * n).unwrap_or(&[]),
+            ..*self
+        }
+    }
+
+    /// Whether `(pixel, cell)` is one of the mappings (a binary search).
+    pub fn contains(&self, pixel: u32, cell: u32) -> bool {
+        self.get(self.lower_bound((pixel, cell))) == Some((pixel, cell))
+    }
+}
+
+/// The walk over one cell's pixels in `L_M` order: ascending, each one of `L_I` or the
+/// extras, counting distinct cameras.
+struct CellWalk<'t, 'a> {
+    cell: u32,
+    image: IndexTable<'a>,
+    extras: Extras<'a>,
+    /// Per camera, one past its last global pixel id.
+    ends: &'t [u32],
+    prev: Option<u32>,
+    cameras: u16,
+    last_camera: usize,
+    mappings: u64,
+}
+
+impl CellWalk<'_, '_> {
+    fn visit(&mut self, pixel: u32) -> Result<(), LutError> {
+        let cell = self.cell;
+        if self.prev.is_some_and(|q| pixel <= q) {
+            return Err(LutError::MappingOrder { cell });
+        }
+        self.prev = Some(pixel);
+        if self.image.get(pixel as usize) != Some(cell) && !self.extras.contains(pixel, cell) {
+            return Err(LutError::StrayMapping { cell, pixel });
+        }
+        let camera = self.ends.partition_point(|&e| e <= pixel);
+        if camera != self.last_camera {
+            self.last_camera = camera;
+            self.cameras = self.cameras.saturating_add(1);
+        }
+        self.mappings += 1;
+        Ok(())
+    }
+}
+
+/// Checks each camera's extra list (sorted, inside the camera and the map, never the pixel's
+/// `L_I` cell) and fills `ends` with one past each camera's last global pixel id.
+fn check_extras(lut: &Lut<'_>, ends: &mut [u32; 256]) -> Result<(), LutError> {
+    let image = lut.image_tables_all();
+    let cell_sentinel = lut.cell_sentinel();
+    let mut last: Option<(u32, u32)> = None;
+    for (c, end) in ends.iter_mut().enumerate().take(lut.camera_count()) {
+        let bad = LutError::BadExtra { camera: c as u16 };
+        let (Some(cam), Some(extras)) = (lut.camera(c), lut.extras(c)) else {
+            return Err(bad);
+        };
+        // Bounded by the checked total pixel count.
+        *end = cam.first_pixel.wrapping_add(cam.pixel_count() as u32);
+        for (offset, cell) in extras.iter() {
+            let pixel = offset.wrapping_add(cam.first_pixel);
+            if offset as usize >= cam.pixel_count()
+                || cell >= cell_sentinel
+                || image.get(pixel as usize) == Some(cell)
+                || last.is_some_and(|l| (pixel, cell) <= l)
+            {
+                return Err(bad);
+            }
+            last = Some((pixel, cell));
+        }
+    }
+    Ok(())
+}
+
+/// The agreement of `L_I`, the extras, `L_M`, the spill list and the coverage (see
+/// "Agreement" in the crate documentation). Runs after `check_tables` proved every index in
+/// range and the spill list sorted by cell.
+pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
+    let mut ends = [0u32; 256];
+    check_extras(lut, &mut ends)?;
+    let ends = ends.get(..lut.camera_count()).unwrap_or(&[]);
+    let image = lut.image_tables_all();
+    let extras = lut.extras_all();
+    let pixel_sentinel = lut.pixel_sentinel();
+    let coverage = lut.coverage();
+    let mut spill = lut.spill_entries().peekable();
+    let mut map_mappings = 0u64;
+    for cell in 0..lut.cell_count() {
+        let mut walk = CellWalk {
+            cell: cell as u32,
+            image,
+            extras,
+            ends,
+            prev: None,
+            cameras: 0,
+            last_camera: usize::MAX,
+            mappings: 0,
+        };
+        if let Some(slots) = lut.map_slots(cell) {
+            for pixel in slots.iter().take_while(|&p| p != pixel_sentinel) {
+                walk.visit(pixel)?;
+            }
+        }
+        while let Some(&(c, pixel)) = spill.peek() {
+            if c as usize != cell {
+                break;
+            }
+            spill.next();
+            walk.visit(pixel)?;
+        }
+        let stored = coverage.get(cell).copied().unwrap_or(0);
+        if u16::from(stored) != walk.cameras {
+            return Err(LutError::Coverage {
+                cell: cell as u32,
+                stored,
+                cameras: walk.cameras,
+            });
+        }
+        map_mappings += walk.mappings;
+    }
+    let cell_sentinel = lut.cell_sentinel();
+    let image_mappings =
+        image.iter().filter(|&c| c != cell_sentinel).count() as u64 + extras.len() as u64;
+    if map_mappings != image_mappings {
+        return Err(LutError::MappingCount {
+            map: map_mappings,
+            image: image_mappings,
+        });
+    }
+    Ok(())
+}
