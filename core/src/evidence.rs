@@ -142,8 +142,8 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Evidence<S> {
     }
 
     /// Adds the evidence of camera `camera` of `lut` from its live image and background
-    /// (equations 4 and 5 for that camera's pixels alone, walking its `L_I`, with the LUT's
-    /// threshold).
+    /// (equations 4 and 5 for that camera's pixels alone, walking its `L_I` and then its extra
+    /// mappings, with the LUT's threshold).
     pub fn add_camera(
         &mut self,
         lut: &Lut<'_>,
@@ -162,6 +162,11 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Evidence<S> {
         for (cell, (&l, &b)) in table.iter().zip(live.iter().zip(background)) {
             // The sentinel (cell count) is past the last cell: `mark` ignores it.
             self.mark(cell as usize, l.abs_diff(b) <= tau);
+        }
+        for (p, cell) in lut.extras(camera).into_iter().flat_map(|x| x.iter()) {
+            if let (Some(&l), Some(&b)) = (live.get(p as usize), background.get(p as usize)) {
+                self.mark(cell as usize, l.abs_diff(b) <= tau);
+            }
         }
         Ok(())
     }

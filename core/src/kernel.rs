@@ -13,6 +13,11 @@
 //! - [`Variant::Fast`]: the image-based algorithm made fast ([`fast`]): row spans skip pixels
 //!   that view no cell, lanes of pixels are compared at once, stores are branch-free.
 //!
+//! The image-based variants walk a camera's extra mappings after its `L_I` (see "Extra
+//! mappings" in [`freespace_luts`]: cells no pixel centre falls in, each given the pixel its
+//! centre projects to): an extra whose pixel shows no difference frees its cell. The
+//! map-based variant needs nothing more, the extras being in `L_M` like any other mapping.
+//!
 //! The three parallel decompositions of section 4.3-4.5 are plain functions over ranges
 //! ([`image_level`], [`pixel_level`], [`map_level`], and [`merge`]) after [`begin`]; a host
 //! runs them on threads.
@@ -20,7 +25,9 @@
 //! Contract: [`FrameSet::new`] checks the images against the LUT once; [`compute`] checks the
 //! map size. After those checks nothing here can panic or allocate: every index was proved in
 //! range by [`Lut::parse`] and every access goes through `get`, so a violation could only skip
-//! a pixel, never fault.
+//! a pixel, never fault. The variants rely on the agreement [`Lut::parse`] proves (`L_I` with
+//! the extras and `L_M` with the spill list are one set of mappings, the coverage counts their
+//! cameras) for computing the same map.
 
 use crate::luts::{IndexWidth, Lut};
 use crate::map::{Cell, OccupancyMap};
@@ -310,9 +317,42 @@ fn reset(lut: &Lut<'_>, store: &mut [u8]) {
     }
 }
 
+/// The cells of camera `c`'s extra mappings whose pixel (an offset in `start..end` of the
+/// camera's image) shows no difference (eq. 4): the cells those pixels free (eq. 5). Every
+/// cell is below the sentinel ([`Lut::parse`] proved it).
+pub(crate) fn extras_seeing_floor<'f>(
+    frames: &FrameSet<'f>,
+    c: usize,
+    start: u32,
+    end: u32,
+) -> impl Iterator<Item = u32> + 'f {
+    let extras = frames.lut.extras(c).map(|x| x.pixels(start, end));
+    let live = frames.live.get(c).copied().unwrap_or(&[]);
+    let bg = frames.background.get(c).copied().unwrap_or(&[]);
+    let tau = frames.threshold(c);
+    extras
+        .into_iter()
+        .flat_map(|x| x.iter())
+        .filter_map(
+            move |(p, cell)| match (live.get(p as usize), bg.get(p as usize)) {
+                (Some(&l), Some(&b)) if l.abs_diff(b) <= tau => Some(cell),
+                _ => None,
+            },
+        )
+}
+
+/// Marks free the cells of camera `c`'s extra mappings whose pixel shows no difference.
+fn free_extras(frames: &FrameSet<'_>, c: usize, store: &mut [u8]) {
+    for cell in extras_seeing_floor(frames, c, 0, u32::MAX) {
+        if let Some(m) = store.get_mut(cell as usize) {
+            *m = FREE;
+        }
+    }
+}
+
 /// Image-based algorithm with sentinel addressing (paper, section 4.1): for every pixel that
 /// shows no difference, mark the cell of `L_I` free; unused entries point at the sentinel cell
-/// one past the map, so no test of the mask is needed.
+/// one past the map, so no test of the mask is needed. Then the camera's extra mappings.
 fn image_sentinel(frames: &FrameSet<'_>, store: &mut [u8]) {
     let lut = frames.lut;
     for c in 0..lut.camera_count() {
@@ -328,6 +368,7 @@ fn image_sentinel(frames: &FrameSet<'_>, store: &mut [u8]) {
             IndexWidth::U16 => sentinel_loop::<U16>(table.as_bytes(), live, bg, tau, store),
             IndexWidth::U32 => sentinel_loop::<U32>(table.as_bytes(), live, bg, tau, store),
         }
+        free_extras(frames, c, store);
     }
 }
 
@@ -376,7 +417,8 @@ impl Entry for U32 {
 }
 
 /// Image-based algorithm with the mask test (paper, section 4.1, the alternative): pixels whose
-/// `L_I` entry is the sentinel are skipped by a second conditional.
+/// `L_I` entry is the sentinel are skipped by a second conditional. Then the camera's extra
+/// mappings.
 fn image_masked(frames: &FrameSet<'_>, store: &mut [u8]) {
     let lut = frames.lut;
     let sentinel = lut.cell_sentinel();
@@ -396,6 +438,7 @@ fn image_masked(frames: &FrameSet<'_>, store: &mut [u8]) {
                 }
             }
         }
+        free_extras(frames, c, store);
     }
 }
 

@@ -31,8 +31,10 @@
 //! use freespace_luts::{encode, CameraTable, NO_CELL};
 //!
 //! let cameras = [
-//!     CameraTable { width: 4, height: 1, threshold: 10, cells: vec![0, 1, 2, NO_CELL] },
-//!     CameraTable { width: 2, height: 1, threshold: 10, cells: vec![1, 2] },
+//!     CameraTable {
+//!         width: 4, height: 1, threshold: 10, cells: vec![0, 1, 2, NO_CELL], extra: vec![],
+//!     },
+//!     CameraTable { width: 2, height: 1, threshold: 10, cells: vec![1, 2], extra: vec![] },
 //! ];
 //! let bytes = encode(4, 1, &cameras, None)?.bytes;
 //! let lut = Lut::parse(&bytes)?;
@@ -74,8 +76,10 @@
 //! use freespace_luts::{encode, CameraTable, NO_CELL};
 //!
 //! # let cameras = [
-//! #     CameraTable { width: 4, height: 1, threshold: 10, cells: vec![0, 1, 2, NO_CELL] },
-//! #     CameraTable { width: 2, height: 1, threshold: 10, cells: vec![1, 2] },
+//! #     CameraTable {
+//! #         width: 4, height: 1, threshold: 10, cells: vec![0, 1, 2, NO_CELL], extra: vec![],
+//! #     },
+//! #     CameraTable { width: 2, height: 1, threshold: 10, cells: vec![1, 2], extra: vec![] },
 //! # ];
 //! # let bytes = encode(4, 1, &cameras, None)?.bytes;
 //! let lut = Lut::parse(&bytes)?;
@@ -199,6 +203,7 @@
 
 pub mod camera;
 pub mod capture;
+pub mod difference;
 pub mod evidence;
 pub mod kernel;
 pub mod layers;

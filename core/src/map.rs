@@ -21,9 +21,10 @@ pub struct Grid {
 }
 
 impl Grid {
-    /// Number of cells, `cols * rows`.
+    /// Number of cells, `cols * rows` (saturating at `usize::MAX` where it does not fit, as
+    /// on a 32-bit target from 2^32 cells).
     pub fn cell_count(&self) -> usize {
-        self.cols as usize * self.rows as usize
+        (self.cols as usize).saturating_mul(self.rows as usize)
     }
 
     /// The cell containing the floor point `(x, y)`, as `(col, row)`, or `None` outside the grid
@@ -99,11 +100,30 @@ pub enum MapError {
         /// Bytes given.
         got: usize,
     },
+    /// `cols * rows + 1` does not fit a `usize` (on a 32-bit target, from 2^32 cells).
+    TooLarge {
+        /// Map columns.
+        cols: u32,
+        /// Map rows.
+        rows: u32,
+    },
+}
+
+/// `cols * rows + 1`, the storage bytes of a map, when it fits a `usize`.
+fn storage_len(cols: u32, rows: u32) -> Result<usize, MapError> {
+    (cols as usize)
+        .checked_mul(rows as usize)
+        .and_then(|n| n.checked_add(1))
+        .ok_or(MapError::TooLarge { cols, rows })
 }
 
 impl core::fmt::Display for MapError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
+            MapError::TooLarge { cols, rows } => write!(
+                f,
+                "a map of {cols}x{rows} cells is larger than this target's memory can address"
+            ),
             MapError::StorageSize { expected, got } => write!(
                 f,
                 "map storage holds {got} bytes, a map of this size needs {expected} (cells + 1 sentinel)"
@@ -132,7 +152,7 @@ pub struct OccupancyMap<S> {
 impl<S: AsRef<[u8]> + AsMut<[u8]>> OccupancyMap<S> {
     /// Wraps `storage` (exactly `cols * rows + 1` bytes) as a map with every cell unknown.
     pub fn new(cols: u32, rows: u32, mut storage: S) -> Result<Self, MapError> {
-        let expected = cols as usize * rows as usize + 1;
+        let expected = storage_len(cols, rows)?;
         let got = storage.as_ref().len();
         if got != expected {
             return Err(MapError::StorageSize { expected, got });
@@ -148,7 +168,7 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> OccupancyMap<S> {
     /// Wraps `storage` (exactly `cols * rows + 1` bytes) keeping its content: byte `i` is the
     /// state of cell `i` as [`Cell::from_byte`] reads it, the last byte is the sentinel.
     pub fn from_storage(cols: u32, rows: u32, storage: S) -> Result<Self, MapError> {
-        let expected = cols as usize * rows as usize + 1;
+        let expected = storage_len(cols, rows)?;
         let got = storage.as_ref().len();
         if got != expected {
             return Err(MapError::StorageSize { expected, got });

@@ -3,10 +3,12 @@
 //!
 //! A device never holds a whole image: each line is differenced against the same row of its
 //! camera's background (in flash) as soon as it arrives, and every pixel that still sees the
-//! floor marks the cell of its `L_I` entry free. Lines of different cameras may arrive
-//! interleaved in any order. The map is double buffered: [`StreamKernel::finish_frame`] closes
-//! the map being built and publishes it ([`StreamKernel::map`]) while the next frame is built in
-//! the other buffer.
+//! floor marks the cell of its `L_I` entry free; then the camera's extra mappings whose pixel
+//! is in the line (see "Extra mappings" in [`freespace_luts`], found by a binary search in the
+//! camera's sorted extra list, so lines may come in any order) free their cells the same way.
+//! Lines of different cameras may arrive interleaved in any order. The map is double
+//! buffered: [`StreamKernel::finish_frame`] closes the map being built and publishes it
+//! ([`StreamKernel::map`]) while the next frame is built in the other buffer.
 //!
 //! # Missing lines and cameras
 //!
@@ -349,6 +351,7 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
         }
         r?;
         let width_bytes = self.lut.cell_index_width();
+        let lut = self.lut;
         let store = self.build.storage_mut();
         let Some(cam) = self.cams.get_mut(camera) else {
             return Err(LineError::Camera(camera));
@@ -370,6 +373,19 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
                 };
             }
             IndexWidth::U32 => free_line_u32(table, pixels, bg, cam.threshold, store),
+        }
+        if let Some(extras) = lut.extras(camera) {
+            let tau = cam.threshold as u32;
+            for (p, cell) in extras.pixels(start as u32, end as u32).iter() {
+                let x = (p as usize).wrapping_sub(start);
+                if let (Some(&l), Some(&b)) = (pixels.get(x), bg.get(x)) {
+                    if abs_diff(l, b) <= tau {
+                        if let Some(m) = store.get_mut(cell as usize) {
+                            *m = FREE;
+                        }
+                    }
+                }
+            }
         }
         if let Some(word) = cam.rows.get_mut(row / 32) {
             *word |= 1 << (row % 32);
@@ -432,15 +448,26 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
     /// Recomputes "seen" from the delivered lines only (the degraded path, once per frame).
     fn fall_back(&mut self) {
         let w = self.lut.cell_index_width();
+        let lut = self.lut;
         let store = self.build.storage_mut();
         for m in store.iter_mut() {
             if *m != FREE {
                 *m = UNKNOWN;
             }
         }
-        for cam in self.cams.iter().take(self.cameras) {
+        for (c, cam) in self.cams.iter().enumerate().take(self.cameras) {
             if cam.width == 0 {
                 continue;
+            }
+            for (p, cell) in lut.extras(c).into_iter().flat_map(|x| x.iter()) {
+                if !cam.has_row(p as usize / cam.width) {
+                    continue;
+                }
+                if let Some(m) = store.get_mut(cell as usize) {
+                    if *m == UNKNOWN {
+                        *m = OCCUPIED;
+                    }
+                }
             }
             let row_bytes = cam.width * w.bytes();
             for (row, entries) in cam.table.chunks_exact(row_bytes).enumerate() {

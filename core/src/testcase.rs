@@ -1,5 +1,5 @@
-//! Random sites for the tests of the streaming kernel, evidence and wire format: LUTs with
-//! cameras of random sizes, masked pixels, backgrounds and live images.
+//! Random sites for the tests of the kernels, streaming kernel, evidence and wire format: LUTs
+//! with cameras of random sizes, masked pixels, extra mappings, backgrounds and live images.
 
 use crate::kernel::{compute, FrameSet, Variant};
 use crate::luts::{encode, CameraTable, Lut, NO_CELL};
@@ -12,6 +12,24 @@ pub fn row_map(cells: &[u8]) -> OccupancyMap<Vec<u8>> {
     let mut v = cells.to_vec();
     v.push(Cell::Unknown as u8);
     OccupancyMap::from_storage(cells.len() as u32, 1, v).unwrap()
+}
+
+/// Valid extra mappings of a camera from random `(pixel, cell)` pairs: those naming the
+/// pixel's own cell dropped, sorted, no pair twice.
+pub fn extras_of(cells: &[u32], raw: Vec<(u32, u32)>) -> Vec<(u32, u32)> {
+    let mut extra: Vec<(u32, u32)> = raw
+        .into_iter()
+        .filter(|&(p, c)| cells.get(p as usize).is_some_and(|&own| own != c))
+        .collect();
+    extra.sort_unstable();
+    extra.dedup();
+    extra
+}
+
+/// A strategy of up to `n / 2 + 2` random extra pairs for a camera of `n` pixels and a map of
+/// `cells` cells (filter them with [`extras_of`]).
+pub fn raw_extras(n: u32, cells: u32) -> impl Strategy<Value = Vec<(u32, u32)>> {
+    proptest::collection::vec((0..n, 0..cells), 0..(n as usize / 2 + 2))
 }
 
 /// One random site and frame.
@@ -52,7 +70,8 @@ impl Case {
         let mut seen = vec![false; cells];
         let mut free = vec![false; cells];
         for (c, t) in self.tables.iter().enumerate() {
-            for (p, &cell) in t.cells.iter().enumerate() {
+            let extra = t.extra.iter().map(|&(p, cell)| (p as usize, cell));
+            for (p, cell) in t.cells.iter().copied().enumerate().chain(extra) {
                 if cell == NO_CELL || !delivered(c, p / t.width as usize) {
                     continue;
                 }
@@ -81,8 +100,9 @@ pub fn case() -> impl Strategy<Value = Case> {
                 proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cells], n),
                 proptest::collection::vec(any::<u8>(), n),
                 proptest::collection::vec(-80i16..80, n),
+                raw_extras(w * h, cells),
             )
-                .prop_map(move |(cells, bg, delta)| {
+                .prop_map(move |(cells, bg, delta, raw)| {
                     let live: Vec<u8> = bg
                         .iter()
                         .zip(&delta)
@@ -93,6 +113,7 @@ pub fn case() -> impl Strategy<Value = Case> {
                             width: w,
                             height: h,
                             threshold: tau,
+                            extra: extras_of(&cells, raw),
                             cells,
                         },
                         bg,

@@ -23,8 +23,12 @@
 //!   LEB128 varint `v` for a run of `64 + v` cells. The runs cover exactly `cols * rows` cells.
 //!
 //! Decoding checks, in order: COBS, length, magic ([`WireError::Foreign`]), CRC, version,
-//! header, and the whole payload; a [`MapFrame`] that parsed cannot fail afterwards except
-//! against a map of another size. Nothing here allocates or panics.
+//! header, the map size against the receiver's [`SizeLimit`], and the whole payload; a
+//! [`MapFrame`] that parsed cannot fail afterwards except against a map of another size.
+//! Run-length encoding lets a few bytes claim billions of cells, so a receiver that collects
+//! the cells says which sizes it takes ([`MapFrame::decode_limited`],
+//! [`Deframer::with_limit`]) and a frame beyond them is rejected before any cell is looked at.
+//! Nothing here allocates or panics.
 
 use crate::map::{Cell, OccupancyMap};
 use freespace_luts::CRC;
@@ -126,6 +130,50 @@ pub enum WireError {
     },
     /// The [`Deframer`]'s buffer overflowed; the bytes up to the next delimiter were dropped.
     Overflow,
+    /// The frame's map has more cells than the receiver takes ([`SizeLimit::AtMost`]).
+    TooLarge {
+        /// `(cols, rows)` of the frame.
+        frame: (u32, u32),
+        /// The most cells the receiver takes.
+        max_cells: u32,
+    },
+}
+
+/// The map sizes a receiver takes, checked right after the header and before the payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum SizeLimit {
+    /// Any map of at most this many cells ([`WireError::TooLarge`] otherwise).
+    AtMost(u32),
+    /// Only a map of these columns and rows ([`WireError::MapSize`] otherwise).
+    Exactly {
+        /// Map columns.
+        cols: u32,
+        /// Map rows.
+        rows: u32,
+    },
+}
+
+impl SizeLimit {
+    /// The widest limit: every map the format can describe (at most `u32::MAX` cells).
+    pub const ANY: SizeLimit = SizeLimit::AtMost(u32::MAX);
+
+    fn check(self, cols: u32, rows: u32) -> Result<(), WireError> {
+        let cells = cols as u64 * rows as u64;
+        match self {
+            SizeLimit::AtMost(max) if cells > max as u64 => Err(WireError::TooLarge {
+                frame: (cols, rows),
+                max_cells: max,
+            }),
+            SizeLimit::Exactly { cols: c, rows: r } if (c, r) != (cols, rows) => {
+                Err(WireError::MapSize {
+                    frame: (cols, rows),
+                    map: (c, r),
+                })
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 impl core::fmt::Display for WireError {
@@ -156,6 +204,11 @@ impl core::fmt::Display for WireError {
                 frame.0, frame.1, map.0, map.1
             ),
             WireError::Overflow => write!(f, "map frame longer than the receive buffer"),
+            WireError::TooLarge { frame, max_cells } => write!(
+                f,
+                "map frame is {}x{} cells, more than the {max_cells} this receiver takes",
+                frame.0, frame.1
+            ),
         }
     }
 }
@@ -336,8 +389,18 @@ pub struct MapFrame<'a> {
 
 impl<'a> MapFrame<'a> {
     /// Decodes one frame in place: `frame` holds the COBS bytes between two delimiters
-    /// (without them). Checks COBS, length, magic, CRC, version, header and payload.
+    /// (without them). Checks COBS, length, magic, CRC, version, header and payload; takes
+    /// any map size the format allows ([`SizeLimit::ANY`]).
     pub fn decode(frame: &'a mut [u8]) -> Result<MapFrame<'a>, WireError> {
+        Self::decode_limited(frame, SizeLimit::ANY)
+    }
+
+    /// [`MapFrame::decode`] for a receiver that takes only the map sizes of `limit`: the size
+    /// is checked right after the header, before the payload is read.
+    pub fn decode_limited(
+        frame: &'a mut [u8],
+        limit: SizeLimit,
+    ) -> Result<MapFrame<'a>, WireError> {
         let n = cobs_decode_in_place(frame)?;
         let raw: &'a [u8] = frame.get(..n).ok_or(WireError::Cobs)?;
         if raw.len() < MIN_FRAME_LEN {
@@ -371,6 +434,7 @@ impl<'a> MapFrame<'a> {
         if cells == 0 || cells > u32::MAX as u64 {
             return Err(WireError::Header);
         }
+        limit.check(h.cols, h.rows)?;
         let frame = MapFrame {
             header: FrameHeader {
                 meta: FrameMeta {
@@ -539,15 +603,24 @@ pub struct Deframer<B> {
     buf: B,
     len: usize,
     overflow: bool,
+    limit: SizeLimit,
 }
 
 impl<B: AsRef<[u8]> + AsMut<[u8]>> Deframer<B> {
-    /// A deframer over `buf`, waiting for the first frame.
+    /// A deframer over `buf`, waiting for the first frame; takes any map size
+    /// ([`SizeLimit::ANY`]).
     pub fn new(buf: B) -> Self {
+        Self::with_limit(buf, SizeLimit::ANY)
+    }
+
+    /// A deframer over `buf` that decodes frames with [`MapFrame::decode_limited`]: a frame of
+    /// a map size outside `limit` is an error before its cells are read.
+    pub fn with_limit(buf: B, limit: SizeLimit) -> Self {
         Deframer {
             buf,
             len: 0,
             overflow: false,
+            limit,
         }
     }
 
@@ -573,8 +646,9 @@ impl<B: AsRef<[u8]> + AsMut<[u8]>> Deframer<B> {
         if len == 0 {
             return None;
         }
+        let limit = self.limit;
         let frame = self.buf.as_mut().get_mut(..len)?;
-        Some(MapFrame::decode(frame))
+        Some(MapFrame::decode_limited(frame, limit))
     }
 }
 

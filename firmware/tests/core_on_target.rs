@@ -2,8 +2,9 @@
 //! embedded LUT's checked view, the streaming kernel against the frame-based kernel, evidence
 //! fusion, the wire format's round trip and rejection of corrupt frames, and the long-term
 //! layers (blocks against a plain reference, filter, static layer, obstacles, tracking) in
-//! fixed storage; and the firmware's uptime clock across SysTick wraps. A failed assertion
-//! exits QEMU with status 1.
+//! fixed storage; map and layer sizes whose product overflows 32 bits as typed errors; and
+//! the firmware's uptime clock across SysTick wraps. A failed assertion exits QEMU with
+//! status 1.
 #![no_std]
 #![no_main]
 
@@ -15,9 +16,9 @@ use freespace_core::layers::active::ActiveUpdate;
 use freespace_core::layers::blocks::{BlockRule, Blocks};
 use freespace_core::layers::filter::{FilterParams, TemporalFilter};
 use freespace_core::layers::obstacles::ObstacleSet;
-use freespace_core::layers::statics::StaticLayer;
+use freespace_core::layers::statics::{StaticError, StaticLayer};
 use freespace_core::layers::tracking::{TrackParams, Tracker};
-use freespace_core::map::{Cell, Grid, OccupancyMap};
+use freespace_core::map::{Cell, Grid, MapError, OccupancyMap};
 use freespace_core::stream::StreamKernel;
 use freespace_core::wire::{self, Deframer, FrameMeta, WireError};
 use freespace_firmware::{
@@ -32,8 +33,10 @@ fn lut() -> Lut<'static> {
     defmt::unwrap!(Lut::parse(LUT))
 }
 
-/// Live images: the backgrounds with a dark box in every camera (a different place each).
-fn live() -> &'static mut [u8; CAMERAS * PIXELS] {
+/// Live images: the backgrounds with a dark box in every camera (a different place each), and
+/// an object on a patch of floor that every camera sees wholly (so some cells are occupied
+/// whatever pixels the LUT gives them).
+fn live(lut: &Lut<'_>) -> &'static mut [u8; CAMERAS * PIXELS] {
     let live =
         defmt::unwrap!(cortex_m::singleton!(: [u8; CAMERAS * PIXELS] = [0; CAMERAS * PIXELS]));
     live.copy_from_slice(BACKGROUNDS);
@@ -41,6 +44,24 @@ fn live() -> &'static mut [u8; CAMERAS * PIXELS] {
         for y in 100 + 10 * c..150 + 10 * c {
             for x in 120..180 + 5 * c {
                 live[c * PIXELS + y * WIDTH + x] = 30;
+            }
+        }
+    }
+    // An object on the floor: every pixel of every camera on cells 70..90 x 50..70, by `L_I`
+    // or an extra mapping, differs from its background by 128.
+    let on_object =
+        |cell: u32| (70..90).contains(&(cell % COLS)) && (50..70).contains(&(cell / COLS));
+    for c in 0..CAMERAS {
+        let table = lut
+            .image_table(c)
+            .into_iter()
+            .flat_map(|t| t.iter().enumerate());
+        let extras = lut.extras(c).into_iter().flat_map(|x| x.iter());
+        let extras = extras.map(|(p, cell)| (p as usize, cell));
+        for (p, _) in table.chain(extras).filter(|&(_, cell)| on_object(cell)) {
+            let i = c * PIXELS + p;
+            if let (Some(v), Some(&b)) = (live.get_mut(i), BACKGROUNDS.get(i)) {
+                *v = b ^ 0x80;
             }
         }
     }
@@ -126,7 +147,7 @@ mod tests {
     fn streaming_equals_the_frame_kernel_and_evidence_fuses() {
         let lut = lut();
         let bg = backgrounds();
-        let live = live();
+        let live = live(&lut);
         let l: [&[u8]; CAMERAS] = core::array::from_fn(|c| &live[c * PIXELS..(c + 1) * PIXELS]);
         let frames = defmt::unwrap!(FrameSet::new(&lut, &l, &bg));
         let (want, build, front) = defmt::unwrap!(cortex_m::singleton!(:
@@ -359,5 +380,42 @@ mod tests {
         }
         defmt::assert!(sa.static_count() > 0);
         defmt::assert!(skipped > 0);
+    }
+
+    #[test]
+    fn sizes_whose_product_overflows_32_bits_are_typed_errors() {
+        // 65536 x 65536 cells is 2^32: a 32-bit product wraps to 0, so storage of one byte
+        // (0 cells + the sentinel) or of no words would pass for such a map or layer.
+        let big = 65_536u32;
+        defmt::assert_eq!(
+            OccupancyMap::new(big, big, [0u8; 1]).err(),
+            Some(MapError::TooLarge {
+                cols: big,
+                rows: big
+            })
+        );
+        defmt::assert_eq!(
+            StaticLayer::new(big, big, 5, 5, [0u16; 0]).err(),
+            Some(StaticError::TooLarge {
+                cols: big,
+                rows: big
+            })
+        );
+        // A saved record that claims the overflowing size, with a valid CRC.
+        let mut rec = [0u8; 20];
+        rec[..4].copy_from_slice(&freespace_core::layers::statics::MAGIC);
+        rec[4..6].copy_from_slice(&freespace_core::layers::statics::VERSION.to_le_bytes());
+        rec[8..12].copy_from_slice(&big.to_le_bytes());
+        rec[12..16].copy_from_slice(&big.to_le_bytes());
+        let crc = freespace_luts::CRC.checksum(&rec[..16]);
+        rec[16..].copy_from_slice(&crc.to_le_bytes());
+        let mut layer = defmt::unwrap!(StaticLayer::new(4, 4, 5, 5, [0u16; 16]));
+        defmt::assert_eq!(
+            layer.load(&rec).err(),
+            Some(StaticError::TooLarge {
+                cols: big,
+                rows: big
+            })
+        );
     }
 }

@@ -33,7 +33,7 @@ trait FreeStore {
 ///
 /// Invariant: `cells.len() == sentinel + 1` for the LUT of the frames it is used with, so every
 /// index `span` can produce (an `L_I` entry, which `Lut::parse` proved `<= sentinel`, or the
-/// sentinel itself) is in range.
+/// sentinel itself) and every cell of an extra mapping (proved `< sentinel`) is in range.
 struct Plain<'a> {
     cells: &'a mut [u8],
 }
@@ -98,7 +98,8 @@ fn span<E: Entry, S: FreeStore>(
     }
 }
 
-/// Runs `span` over rows `rows` of camera `c`, skipping the pixels outside the rows' spans.
+/// Runs `span` over rows `rows` of camera `c`, skipping the pixels outside the rows' spans,
+/// then the camera's extra mappings whose pixel lies in those rows.
 ///
 /// Spans of consecutive rows closer than [`LANES`] pixels (in row-major order) are joined, and
 /// every run is widened to a whole number of lanes where the image allows. Pixels added this
@@ -160,6 +161,12 @@ fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, 
     }
     if let Some((a, b)) = current {
         run(a, b);
+    }
+    // Row ranges are clamped to the image, whose pixel count fits a u32 (`Lut::parse`).
+    let (first, last) = (rows.start * cam.width, rows.end * cam.width);
+    for cell in super::extras_seeing_floor(frames, c, first, last) {
+        // An extra's cell is below the sentinel (`Lut::parse`), as `Plain` requires.
+        store.set_free(cell);
     }
 }
 

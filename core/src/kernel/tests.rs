@@ -3,15 +3,18 @@
 
 use super::*;
 use crate::luts::{encode, CameraTable, NO_CELL};
+use crate::testcase::{extras_of, raw_extras};
 use proptest::prelude::*;
 use std::vec::Vec;
 
-/// Equation 5 written out on the raw tables, without the LUT format.
+/// Equation 5 written out on the raw tables, without the LUT format: every pixel's `L_I` cell
+/// and its extra cells.
 fn reference(cells: usize, tables: &[CameraTable], live: &[Vec<u8>], bg: &[Vec<u8>]) -> Vec<Cell> {
     let mut viewed = vec![false; cells];
     let mut free = vec![false; cells];
     for (c, t) in tables.iter().enumerate() {
-        for (p, &cell) in t.cells.iter().enumerate() {
+        let extra = t.extra.iter().map(|&(p, cell)| (p as usize, cell));
+        for (p, cell) in t.cells.iter().copied().enumerate().chain(extra) {
             if cell == NO_CELL {
                 continue;
             }
@@ -129,8 +132,9 @@ fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
                     proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cells], n),
                     proptest::collection::vec(any::<u8>(), n),
                     proptest::collection::vec(-80i16..80, n),
+                    raw_extras(w * h, cells),
                 )
-                    .prop_map(move |(cells, bg, delta)| {
+                    .prop_map(move |(cells, bg, delta, raw)| {
                         let live = bg
                             .iter()
                             .zip(&delta)
@@ -141,6 +145,7 @@ fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
                                 width: w,
                                 height: h,
                                 threshold: tau,
+                                extra: extras_of(&cells, raw),
                                 cells,
                             },
                             live,
@@ -215,6 +220,11 @@ fn decompositions_on_threads() {
             height: 6,
             threshold: 20,
             cells: (0..384u32).map(|p| (p * 7 + c) % 20).collect(),
+            // Each camera's pixel 5 + 64 k also views cell 19 - k (pixel rows 0..6).
+            extra: (0..6u32)
+                .map(|k| (5 + 64 * k, 19 - k))
+                .filter(|&(p, cell)| (p * 7 + c) % 20 != cell)
+                .collect(),
         })
         .collect();
     let bytes = encode(5, 4, &tables, None).unwrap().bytes;
@@ -262,12 +272,14 @@ fn small() -> (Vec<u8>, Vec<Vec<u8>>, Vec<Vec<u8>>) {
             height: 2,
             threshold: 10,
             cells: vec![0, 1, NO_CELL, 1],
+            extra: vec![],
         },
         CameraTable {
             width: 2,
             height: 1,
             threshold: 10,
             cells: vec![1, 2],
+            extra: vec![],
         },
     ];
     let bytes = encode(2, 2, &tables, Some(1)).unwrap().bytes;
@@ -353,4 +365,36 @@ fn frame_errors() {
             got: (4, 1)
         }
     );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+    /// A LUT damaged anywhere, its CRC made valid again, is refused by `Lut::parse` or gives
+    /// the same map from every variant: the parse proves the tables agree.
+    #[test]
+    fn damaged_luts_that_parse_give_one_map(
+        c in case(),
+        damage in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..4),
+    ) {
+        let mut bytes = encode(c.cols, c.rows, &c.tables, c.k).unwrap().bytes;
+        let body = bytes.len() - 4;
+        for (at, v) in damage {
+            bytes[at % body] = v;
+        }
+        let crc = crate::luts::CRC.checksum(&bytes[..body]);
+        bytes[body..].copy_from_slice(&crc.to_le_bytes());
+        let Ok(lut) = Lut::parse(&bytes) else {
+            return Ok(());
+        };
+        // A damaged camera size leaves frames that do not fit: nothing to compare.
+        let fits = lut.camera_count() == c.live.len()
+            && lut.cameras().zip(&c.live).all(|(cam, l)| cam.pixel_count() == l.len());
+        if !fits {
+            return Ok(());
+        }
+        let first = run(&lut, &c.live, &c.bg, Variant::ImageSentinel);
+        for v in Variant::ALL {
+            prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &first, "variant {}", v.name());
+        }
+    }
 }

@@ -61,6 +61,20 @@ pub enum StaticError {
     BadRecord,
     /// The record's CRC does not match its content.
     CrcMismatch,
+    /// `cols * rows` does not fit a `usize` (on a 32-bit target, from 2^32 cells).
+    TooLarge {
+        /// Map columns.
+        cols: u32,
+        /// Map rows.
+        rows: u32,
+    },
+}
+
+/// `cols * rows` when it fits a `usize`.
+fn cells_of(cols: u32, rows: u32) -> Result<usize, StaticError> {
+    (cols as usize)
+        .checked_mul(rows as usize)
+        .ok_or(StaticError::TooLarge { cols, rows })
 }
 
 impl core::fmt::Display for StaticError {
@@ -77,6 +91,11 @@ impl core::fmt::Display for StaticError {
             }
             StaticError::BadRecord => write!(f, "not a saved static layer of this version"),
             StaticError::CrcMismatch => write!(f, "saved static layer is corrupted (CRC)"),
+            StaticError::TooLarge { cols, rows } => write!(
+                f,
+                "a static layer of {cols}x{rows} cells is larger than this target's memory can \
+                 address"
+            ),
         }
     }
 }
@@ -166,7 +185,7 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
         if !ok(static_frames) || !ok(release_frames) {
             return Err(StaticError::BadParams);
         }
-        let expected = cols as usize * rows as usize;
+        let expected = cells_of(cols, rows)?;
         let got = storage.as_ref().len();
         if got != expected {
             return Err(StaticError::Size { expected, got });
@@ -311,11 +330,11 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> StaticLayer<S> {
         if bytes[4..6] != VERSION.to_le_bytes() || bytes[6..8] != [0, 0] {
             return Err(StaticError::BadRecord);
         }
-        let got = u32_at(8) as usize * u32_at(12) as usize;
-        if (u32_at(8), u32_at(12)) != (self.cols, self.rows) {
+        let (cols, rows) = (u32_at(8), u32_at(12));
+        if (cols, rows) != (self.cols, self.rows) {
             return Err(StaticError::Size {
                 expected: self.cell_count(),
-                got,
+                got: cells_of(cols, rows)?,
             });
         }
         if bytes.len() != needed {
@@ -376,6 +395,69 @@ mod tests {
         l.pin_static();
         l.update(&map(&[0, 0])).unwrap();
         assert!(l.is_static(0) && l.is_pinned(0));
+    }
+
+    /// A saved record of a `cols x rows` layer with no static cell (valid CRC, any length).
+    fn record(cols: u32, rows: u32, body_bytes: usize) -> std::vec::Vec<u8> {
+        let mut r = MAGIC.to_vec();
+        r.extend_from_slice(&VERSION.to_le_bytes());
+        r.extend_from_slice(&[0, 0]);
+        r.extend_from_slice(&cols.to_le_bytes());
+        r.extend_from_slice(&rows.to_le_bytes());
+        r.resize(r.len() + body_bytes, 0);
+        let crc = CRC.checksum(&r);
+        r.extend_from_slice(&crc.to_le_bytes());
+        r
+    }
+
+    #[test]
+    fn sizes_whose_product_overflows_32_bits_are_typed_errors() {
+        // 65536 x 65537 cells is 2^32 + 65536: on a 32-bit target the product wraps to 65536,
+        // which must not pass for storage of 65536 words or a layer of 65536 cells.
+        let (c, r) = (65_536u32, 65_537u32);
+        let e = StaticLayer::new(c, r, 5, 5, vec![0u16; 65_536]).unwrap_err();
+        if usize::BITS == 32 {
+            assert_eq!(e, StaticError::TooLarge { cols: c, rows: r });
+        } else {
+            assert_eq!(
+                e,
+                StaticError::Size {
+                    expected: 65_536 * 65_537,
+                    got: 65_536
+                }
+            );
+        }
+        let e = OccupancyMap::new(c, r, vec![0u8; 65_537]).unwrap_err();
+        if usize::BITS == 32 {
+            assert_eq!(e, crate::map::MapError::TooLarge { cols: c, rows: r });
+        } else {
+            assert!(
+                matches!(e, crate::map::MapError::StorageSize { .. }),
+                "{e:?}"
+            );
+        }
+        // A record claiming the overflowing size against a 256 x 256 layer.
+        let mut l = StaticLayer::new(256, 256, 5, 5, vec![0u16; 65_536]).unwrap();
+        let bytes = record(c, r, 2 * 65_536 / 8);
+        let e = l.load(&bytes).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                StaticError::Size {
+                    expected: 65_536,
+                    ..
+                } | StaticError::TooLarge { .. }
+            ),
+            "{e:?}"
+        );
+        // The largest sizes a record can claim.
+        let e = l.load(&record(u32::MAX, u32::MAX, 16)).unwrap_err();
+        assert!(
+            matches!(e, StaticError::Size { .. } | StaticError::TooLarge { .. }),
+            "{e:?}"
+        );
+        // The record of the layer's own size still loads.
+        assert_eq!(l.load(&record(256, 256, 2 * 65_536 / 8)), Ok(()));
     }
 
     #[test]

@@ -299,3 +299,74 @@ fn long_runs_use_varints_and_cobs_handles_long_blocks() {
     assert_eq!(h.encoding, Encoding::Packed);
     assert_eq!(c, m.cells().collect::<Vec<_>>());
 }
+
+/// The raw bytes (before COBS, CRC appended) of a frame whose header claims `cols x rows`
+/// cells and whose run-length payload covers them in a handful of bytes.
+fn huge_frame(cols: u32, rows: u32) -> Vec<u8> {
+    let header = HeaderRepr {
+        site_id: 0,
+        seq: 0,
+        timestamp_us: 0,
+        cols,
+        rows,
+        encoding: Encoding::RunLength as u8,
+    };
+    let mut raw = MAGIC.to_vec();
+    raw.push(VERSION);
+    let mut head = [0u8; MAX_HEADER_LEN];
+    raw.extend_from_slice(postcard::to_slice(&header, &mut head).unwrap());
+    // One run of `64 + v` unknown cells.
+    raw.push(Cell::Unknown as u8 | 63 << 2);
+    let mut v = cols as u64 * rows as u64 - 64;
+    while v >= 0x80 {
+        raw.push((v as u8 & 0x7f) | 0x80);
+        v >>= 7;
+    }
+    raw.push(v as u8);
+    raw_frame(&raw, true)
+}
+
+#[test]
+fn a_receiver_bounds_the_map_size_before_reading_cells() {
+    // 26 bytes that claim 65535 x 65535 cells: valid for the format, far beyond a receiver.
+    let mut f = huge_frame(65_535, 65_535);
+    assert!(f.len() <= 26, "{} bytes", f.len());
+    assert_eq!(
+        MapFrame::decode(&mut f.clone()).unwrap().cell_count(),
+        65_535 * 65_535
+    );
+    assert_eq!(
+        MapFrame::decode_limited(&mut f, SizeLimit::AtMost(1 << 22)).map(|f| *f.header()),
+        Err(WireError::TooLarge {
+            frame: (65_535, 65_535),
+            max_cells: 1 << 22
+        })
+    );
+    let mut f = huge_frame(65_535, 65_535);
+    assert_eq!(
+        MapFrame::decode_limited(&mut f, SizeLimit::Exactly { cols: 4, rows: 4 })
+            .map(|f| *f.header()),
+        Err(WireError::MapSize {
+            frame: (65_535, 65_535),
+            map: (4, 4)
+        })
+    );
+    // Through a deframer with a limit; a frame of the expected size still decodes after it.
+    let good = encode(&map_of(4, 4, &[1; 16]), 3);
+    let mut stream = huge_frame(65_535, 65_535);
+    stream.push(0);
+    stream.extend_from_slice(&good);
+    let mut d = Deframer::with_limit(
+        vec![0u8; max_frame_len(16)],
+        SizeLimit::Exactly { cols: 4, rows: 4 },
+    );
+    let got: Vec<_> = stream
+        .iter()
+        .filter_map(|&b| d.push(b).map(|r| r.map(|f| f.header().meta.seq)))
+        .collect();
+    assert!(matches!(got[0], Err(WireError::MapSize { .. })), "{got:?}");
+    assert_eq!(got[1], Ok(3));
+    // A limit at the size itself lets the frame through.
+    let mut f = huge_frame(100, 100);
+    assert!(MapFrame::decode_limited(&mut f, SizeLimit::AtMost(10_000)).is_ok());
+}
