@@ -35,6 +35,7 @@ fn options(site: &Path, rec: &Path, out: &Path, lut: &Path) -> LiveOptions {
         take_background: false,
         background_frames: 5,
         hold: false,
+        maps: live::MapFiles::default(),
     }
 }
 
@@ -319,5 +320,121 @@ fn the_live_page_in_headless_chromium() {
     assert!(
         differ > 100,
         "{differ} map pixels changed between the captures"
+    );
+}
+
+/// Replays the recording of `setup` as fast as it goes, repeated, for `frames` map frames.
+fn fast_repeat(site: &Site, rec: &Path, out: &Path, lut: &Path, frames: u64) -> LiveOptions {
+    let mut o = options(&site.path, rec, out, lut);
+    o.source = SourceSpec::Replay {
+        dir: rec.to_path_buf(),
+        fast: true,
+        repeat: true,
+    };
+    o.frames = Some(frames);
+    o
+}
+
+#[test]
+fn a_polling_reader_never_sees_a_partial_status_and_the_map_files_stay_bounded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (site, lut_path, rec, _) = setup(tmp.path(), 3, 10.0);
+    let out = tmp.path().join("out");
+    let mut o = fast_repeat(&site, &rec, &out, &lut_path, 60);
+    o.maps = live::MapFiles::Last(5);
+    let done = Arc::new(AtomicBool::new(false));
+    let (d, status) = (done.clone(), out.join("status.json"));
+    let reader = std::thread::spawn(move || {
+        let (mut reads, mut bad) = (0u64, Vec::new());
+        while !d.load(Ordering::Relaxed) {
+            match std::fs::read_to_string(&status) {
+                Ok(text) => {
+                    reads += 1;
+                    if serde_json::from_str::<serde_json::Value>(&text).is_err() {
+                        bad.push(text.len());
+                    }
+                }
+                Err(e) => assert_eq!(e.kind(), std::io::ErrorKind::NotFound, "{e}"),
+            }
+        }
+        (reads, bad)
+    });
+    let s = live::run(
+        &o,
+        Arc::new(AtomicBool::new(false)),
+        &mut |_| {},
+        &mut |_| {},
+    )
+    .unwrap();
+    done.store(true, Ordering::Relaxed);
+    let (reads, bad) = reader.join().unwrap();
+    assert_eq!(s.frames, 60);
+    assert!(reads > 100, "only {reads} reads");
+    assert!(
+        bad.is_empty(),
+        "{} of {reads} reads were partial: {bad:?}",
+        bad.len()
+    );
+    let mut maps: Vec<String> = std::fs::read_dir(out.join("maps"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    maps.sort();
+    assert_eq!(
+        maps,
+        (55..60)
+            .map(|n| format!("map_{n:06}.png"))
+            .collect::<Vec<_>>()
+    );
+    // Only the latest.
+    let out2 = tmp.path().join("out2");
+    let mut o = fast_repeat(&site, &rec, &out2, &lut_path, 4);
+    o.maps = live::MapFiles::LatestOnly;
+    live::run(
+        &o,
+        Arc::new(AtomicBool::new(false)),
+        &mut |_| {},
+        &mut |_| {},
+    )
+    .unwrap();
+    let maps: Vec<_> = std::fs::read_dir(out2.join("maps")).unwrap().collect();
+    assert_eq!(maps.len(), 1);
+    assert!(out2.join("maps/latest.png").is_file());
+}
+
+#[test]
+fn an_unwritable_map_folder_is_a_warning_and_mapping_goes_on() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (site, lut_path, rec, _) = setup(tmp.path(), 3, 10.0);
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    // A folder nobody can create files in, root included: a process folder of /proc.
+    std::os::unix::fs::symlink("/proc/self", out.join("maps")).unwrap();
+    let o = fast_repeat(&site, &rec, &out, &lut_path, 20);
+    let mut lines = Vec::new();
+    let s = live::run(
+        &o,
+        Arc::new(AtomicBool::new(false)),
+        &mut |_| {},
+        &mut |l| lines.push(l.to_string()),
+    )
+    .unwrap();
+    assert_eq!(s.frames, 20);
+    assert_eq!(s.write_failures, 20);
+    // Said once, not at every frame, in the summary and in status.json.
+    let said: Vec<_> = s
+        .warnings
+        .iter()
+        .filter(|w| w.contains("map files"))
+        .collect();
+    assert_eq!(said.len(), 1, "{:?}", s.warnings);
+    assert!(said[0].contains("cannot write"), "{said:?}");
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["frame"], 19);
+    assert!(status["write_failures"].as_u64().unwrap() >= 19);
+    assert!(
+        status["warnings"].to_string().contains("map files"),
+        "{status}"
     );
 }

@@ -23,7 +23,8 @@ pub fn read_bytes(slices: &[&[u8]]) -> u64 {
 
 /// The slices the kernel reads: live, background and `L_I` of every pixel (`spans = false`,
 /// the paper's loop) or only of the pixels inside the row spans (`spans = true`, the fast
-/// kernel).
+/// kernel), and the extra mappings of every camera (the pixels they name are read again, a
+/// few bytes not counted here).
 pub(super) fn touched<'a>(
     lut: &Lut<'a>,
     live: &[&'a [u8]],
@@ -36,6 +37,9 @@ pub(super) fn touched<'a>(
             continue;
         };
         let eb = t.width().bytes();
+        if let Some(x) = lut.extras(c) {
+            out.push(x.as_bytes());
+        }
         if !spans {
             out.extend([live[c], bg[c], t.as_bytes()]);
             continue;

@@ -18,6 +18,7 @@
 //! | `measure.rs` | the figures of one configuration, LUT generation time |
 //! | `sweep.rs` | the threshold sweep and its plot |
 //! | `mod.rs` | the whole run, its report and `bench.json` |
+//! | `soak.rs` | the soak run: kernel and long-term layers for many frames, allocations, peak memory |
 //!
 //! May use [`crate::sim`], [`crate::setup`] and [`crate::progress`]; prints nothing (the
 //! figures go to the caller as [`Event`]s and in the returned [`BenchReport`]).
@@ -26,6 +27,7 @@ mod config;
 mod frames;
 mod measure;
 mod memory;
+pub mod soak;
 mod sweep;
 mod team;
 mod timing;
@@ -33,6 +35,8 @@ mod timing;
 pub use config::{configs, make_site, Config};
 pub use measure::{lutgen_seconds, run_config, ConfigResult};
 pub use memory::read_bytes;
+/// The plot font, for the other plots of the crate.
+pub(crate) use sweep::FONT;
 pub use sweep::{plot_sweep, tau_sweep, FontError, TauSweep};
 pub use team::{balanced_rows, with_team, Decomposition, Team};
 pub use timing::{time_interleaved, time_per_call};

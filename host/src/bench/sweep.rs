@@ -18,7 +18,7 @@ use std::time::Duration;
 
 /// The font of the plot's labels: DejaVu Sans (Bitstream Vera licence,
 /// `host/assets/DejaVuSans.LICENSE`).
-static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+pub(crate) static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// The bundled font could not be read as a font (a broken build, never the user's input).
 #[derive(Debug, thiserror::Error)]

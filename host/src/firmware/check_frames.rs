@@ -11,23 +11,30 @@
 
 use crate::CheckFailed;
 use freespace_core::map::Cell;
-use freespace_core::wire::{self, Deframer, FrameHeader, WireError};
+use freespace_core::wire::{self, Deframer, FrameHeader, SizeLimit, WireError};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 /// One decoded frame of a stream: header and cells, or why it was rejected.
 pub type Decoded = Result<(FrameHeader, Vec<Cell>), WireError>;
 
-/// Decodes every map frame of a byte stream (the host decoder), resynchronising after errors.
+/// The most cells a map frame of the host's stream may have (a 2048 x 2048 map).
+pub const MAX_CELLS: usize = 1 << 22;
+
+/// Decodes every map frame of a byte stream (the host decoder), resynchronising after errors;
+/// a frame of more than `max_cells` cells is an error before its cells are collected.
 pub fn decode_stream(bytes: &[u8], max_cells: usize) -> Vec<Decoded> {
-    let mut d = Deframer::new(vec![0u8; wire::max_frame_len(max_cells)]);
-    bytes
-        .iter()
-        .filter_map(|&b| {
-            d.push(b)
-                .map(|r| r.map(|f| (*f.header(), f.cells().collect())))
-        })
-        .collect()
+    let limit = SizeLimit::AtMost(u32::try_from(max_cells).unwrap_or(u32::MAX));
+    frames(bytes, max_cells, limit).collect()
+}
+
+/// The frames of `bytes` one by one, decoded with `limit` over a buffer for `max_cells` cells.
+fn frames(bytes: &[u8], max_cells: usize, limit: SizeLimit) -> impl Iterator<Item = Decoded> + '_ {
+    let mut d = Deframer::with_limit(vec![0u8; wire::max_frame_len(max_cells)], limit);
+    bytes.iter().filter_map(move |&b| {
+        d.push(b)
+            .map(|r| r.map(|f| (*f.header(), f.cells().collect())))
+    })
 }
 
 /// Why the streams could not be compared.
@@ -184,48 +191,62 @@ impl fmt::Display for Comparison {
 }
 
 /// Compares the device's stream with the host's (`expected`), frame by frame, then byte for
-/// byte. Fails only when the host's stream does not decode.
+/// byte. Fails only when the host's stream does not decode. The host's frames (at most
+/// [`MAX_CELLS`] cells each) set the map size: a device frame of another size is an error before
+/// its cells are read, and the device's frames are decoded one at a time, so a hostile device
+/// stream costs no more memory than one map.
 pub fn check(expected: &[u8], device: &[u8]) -> Result<Comparison, CheckFramesError> {
-    let cells = 1 << 22;
-    let want = decode_stream(expected, cells);
-    let got = decode_stream(device, cells);
+    let want = decode_stream(expected, MAX_CELLS);
     let mut out = Comparison {
         frames: Vec::new(),
         expected_frames: want.len(),
         device_bytes: device.len(),
         difference: None,
     };
+    let mut want_ok = Vec::with_capacity(want.len());
     for (i, w) in want.iter().enumerate() {
-        let w = w.as_ref().map_err(|e| CheckFramesError::Expected {
+        want_ok.push(w.as_ref().map_err(|e| CheckFramesError::Expected {
             index: i,
             source: *e,
-        })?;
-        let g = match got.get(i) {
+        })?);
+    }
+    let (limit, cells) = match want_ok.first() {
+        Some((h, _)) => (
+            SizeLimit::Exactly {
+                cols: h.cols,
+                rows: h.rows,
+            },
+            h.cols as usize * h.rows as usize,
+        ),
+        None => (SizeLimit::AtMost(MAX_CELLS as u32), MAX_CELLS),
+    };
+    let mut got = frames(device, cells, limit);
+    let mut device_frames = 0;
+    for (i, w) in want_ok.iter().enumerate() {
+        let g = match got.next() {
             Some(Ok(g)) => g,
             Some(Err(e)) => {
-                out.difference = Some(Difference::Undecodable {
-                    index: i,
-                    error: *e,
-                });
+                out.difference = Some(Difference::Undecodable { index: i, error: e });
                 return Ok(out);
             }
             None => {
                 out.difference = Some(Difference::Count {
-                    device: got.len(),
+                    device: i,
                     host: want.len(),
                 });
                 return Ok(out);
             }
         };
+        device_frames += 1;
         let count = |c: Cell| g.1.iter().filter(|&&x| x == c).count();
         out.frames.push(ComparedFrame {
             header: g.0,
             free: count(Cell::Free),
             occupied: count(Cell::Occupied),
             unknown: count(Cell::Unknown),
-            equal: g == w,
+            equal: &g == *w,
         });
-        if g != w {
+        if &g != *w {
             out.difference = Some(Difference::Frame {
                 index: i,
                 cells: g.1.iter().zip(&w.1).filter(|(a, b)| a != b).count(),
@@ -235,9 +256,10 @@ pub fn check(expected: &[u8], device: &[u8]) -> Result<Comparison, CheckFramesEr
             return Ok(out);
         }
     }
-    out.difference = if got.len() != want.len() {
+    device_frames += got.count();
+    out.difference = if device_frames != want.len() {
         Some(Difference::Count {
-            device: got.len(),
+            device: device_frames,
             host: want.len(),
         })
     } else if expected != device {
@@ -257,4 +279,105 @@ pub fn check_files(expected: &Path, device: &Path) -> Result<Comparison, CheckFr
         })
     };
     check(&read(expected)?, &read(device)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use freespace_core::map::OccupancyMap;
+    use freespace_core::wire::{encode_frame, FrameMeta, MAGIC, VERSION};
+
+    fn frame(cols: u32, rows: u32, seq: u32) -> Vec<u8> {
+        let cells = (cols * rows) as usize;
+        let map = OccupancyMap::new(cols, rows, vec![Cell::Free as u8; cells + 1]).unwrap();
+        let meta = FrameMeta {
+            site_id: 1,
+            seq,
+            timestamp_us: 0,
+        };
+        let mut out = vec![0u8; wire::max_frame_len(cells)];
+        let n = encode_frame(&meta, &map, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    /// A complete frame (COBS, delimiter) with a valid CRC whose header claims 65535 x 65535
+    /// cells, covered by one run-length run of a few bytes.
+    fn huge_frame() -> Vec<u8> {
+        let mut raw = MAGIC.to_vec();
+        raw.push(VERSION);
+        // site id, seq, timestamp as one-byte varints; cols, rows 65535 as varints.
+        raw.extend_from_slice(&[0, 0, 0, 0xff, 0xff, 0x03, 0xff, 0xff, 0x03, 1]);
+        raw.push(Cell::Unknown as u8 | 63 << 2);
+        let mut v = 65_535u64 * 65_535 - 64;
+        while v >= 0x80 {
+            raw.push((v as u8 & 0x7f) | 0x80);
+            v >>= 7;
+        }
+        raw.push(v as u8);
+        raw.extend_from_slice(&freespace_luts::CRC.checksum(&raw).to_le_bytes());
+        cobs(&raw)
+    }
+
+    /// COBS of `raw` (no block reaches 254 bytes here) and the delimiter.
+    fn cobs(raw: &[u8]) -> Vec<u8> {
+        let mut out = Vec::new();
+        for block in raw.split(|&b| b == 0) {
+            assert!(block.len() < 254);
+            out.push(block.len() as u8 + 1);
+            out.extend_from_slice(block);
+        }
+        out.push(0);
+        out
+    }
+
+    #[test]
+    fn a_huge_device_frame_is_rejected_before_its_cells_are_collected() {
+        let bad = huge_frame();
+        assert!(bad.len() <= 27, "{} bytes", bad.len());
+        // The frame is valid for the format: an unbounded decoder takes it.
+        let mut raw = bad[..bad.len() - 1].to_vec();
+        assert!(wire::MapFrame::decode(&mut raw).is_ok());
+        let expected = [frame(8, 4, 0), frame(8, 4, 1)].concat();
+        let t = std::time::Instant::now();
+        let c = check(&expected, &[frame(8, 4, 0), bad.clone()].concat()).unwrap();
+        assert!(t.elapsed().as_secs() < 5, "{:?}", t.elapsed());
+        assert!(
+            matches!(
+                c.difference,
+                Some(Difference::Undecodable {
+                    index: 1,
+                    error: WireError::MapSize {
+                        frame: (65_535, 65_535),
+                        map: (8, 4)
+                    }
+                })
+            ),
+            "{:?}",
+            c.difference
+        );
+        // Many of them after the expected frames are counted, not collected.
+        let mut device = expected.clone();
+        for _ in 0..1000 {
+            device.extend_from_slice(&bad);
+        }
+        let c = check(&expected, &device).unwrap();
+        assert_eq!(
+            c.difference,
+            Some(Difference::Count {
+                device: 1002,
+                host: 2
+            })
+        );
+        // As the host's stream, it is refused by the size limit.
+        assert!(matches!(
+            check(&bad, &bad),
+            Err(CheckFramesError::Expected {
+                index: 0,
+                source: WireError::TooLarge { .. }
+            })
+        ));
+        // Identical streams still pass.
+        assert_eq!(check(&expected, &expected).unwrap().difference, None);
+    }
 }

@@ -18,13 +18,20 @@
 //! that camera misses the group, exactly as a camera that dropped a frame live, and the replay
 //! goes on. [`Pacer`] replays at the recorded speed; without it groups come as fast as the
 //! caller takes them. Either way the kernel sees the same groups as in the live run.
+//!
+//! A recording may come from elsewhere, so its index is not trusted: a file named by an
+//! absolute path or with a `..` component is refused (with a warning) and never opened, a
+//! frame file must be a regular file and is read through a bounded reader of at most
+//! [`MAX_PGM_HEADER`] + width x height bytes, and a [`Pacer`] made with [`Pacer::for_fps`]
+//! skips a timestamp gap longer than [`MAX_GAP_PERIODS`] frame periods instead of sleeping
+//! through it.
 
 use crate::capture::grouping::Group;
 use crate::io::pgm;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs::{self, File};
-use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -65,6 +72,14 @@ pub struct RecordInfo {
 }
 
 const INDEX: &str = "index.csv";
+
+/// The most bytes a frame file may have before its pixels: magic, sizes, maximum value and
+/// comments of a PGM header.
+pub const MAX_PGM_HEADER: u64 = 4096;
+
+/// A gap between two groups' timestamps longer than this many frame periods is skipped by a
+/// [`Pacer::for_fps`] (with a warning) rather than slept through.
+pub const MAX_GAP_PERIODS: u64 = 5;
 const INFO: &str = "record.toml";
 const HEADER: &str = "group,camera,timestamp_us,file";
 
@@ -151,6 +166,21 @@ enum FrameFault {
     /// The file cannot be read or is not a PGM.
     #[error(transparent)]
     Pgm(#[from] pgm::PgmError),
+    /// The file cannot be opened or read, or is not a regular file.
+    #[error("{}: cannot read the file", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file holds more bytes than a frame of its camera's size.
+    #[error("{}: more than the {limit} bytes of a {width}x{height} frame", path.display())]
+    TooLong {
+        path: PathBuf,
+        limit: u64,
+        width: u32,
+        height: u32,
+    },
     /// The frame is not its camera's size.
     #[error("{}: is {width}x{height}, the recording says {want_width}x{want_height}", path.display())]
     Size {
@@ -176,9 +206,38 @@ impl FrameFault {
     }
 }
 
-/// Reads the frame at `path` of a camera `w x h`.
+/// Reads the frame at `path` of a camera `w x h`: a regular file of at most
+/// [`MAX_PGM_HEADER`] + `w * h` bytes, read through a bounded reader.
 fn read_frame(path: &Path, w: u32, h: u32) -> std::result::Result<Vec<u8>, FrameFault> {
-    let frame = pgm::read(path)?;
+    use std::io::Read;
+    let read_error = |source| FrameFault::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = File::open(path).map_err(read_error)?;
+    if !file.metadata().map_err(read_error)?.is_file() {
+        return Err(read_error(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file",
+        )));
+    }
+    let limit = MAX_PGM_HEADER + u64::from(w) * u64::from(h);
+    let mut bytes = Vec::new();
+    file.take(limit + 1)
+        .read_to_end(&mut bytes)
+        .map_err(read_error)?;
+    if bytes.len() as u64 > limit {
+        return Err(FrameFault::TooLong {
+            path: path.to_path_buf(),
+            limit,
+            width: w,
+            height: h,
+        });
+    }
+    let frame = pgm::decode(&bytes).map_err(|source| pgm::PgmError::Format {
+        path: path.to_path_buf(),
+        source,
+    })?;
     if (frame.width, frame.height) != (w, h) {
         return Err(FrameFault::Size {
             path: path.to_path_buf(),
@@ -198,6 +257,61 @@ struct Entry {
     camera: usize,
     timestamp_us: u64,
     file: String,
+}
+
+/// The lines of an `index.csv`, checked: each names a camera of the recording and a file
+/// inside it; the others are warnings.
+#[derive(Debug, Clone)]
+pub struct Index {
+    entries: Vec<Entry>,
+    /// One line per refused or unparsable index line, naming the file and the line.
+    pub warnings: Vec<String>,
+}
+
+impl Index {
+    /// Parses the text of the index `path` of a recording of `cameras` cameras; the entries
+    /// are sorted by group, then camera.
+    pub fn parse(text: &str, path: &Path, cameras: usize) -> Index {
+        let mut entries = Vec::new();
+        let mut warnings = Vec::new();
+        for (n, line) in text.lines().enumerate() {
+            if n == 0 && line.trim() == HEADER || line.trim().is_empty() {
+                continue;
+            }
+            match parse_entry(line, cameras) {
+                Some(e) if !inside_recording(&e.file) => warnings.push(format!(
+                    "{}:{}: file \"{}\" is outside the recording (an absolute path or \
+                     `..`), refused",
+                    path.display(),
+                    n + 1,
+                    e.file
+                )),
+                Some(e) => entries.push(e),
+                None => warnings.push(format!(
+                    "{}:{}: cannot parse \"{line}\", skipped",
+                    path.display(),
+                    n + 1
+                )),
+            }
+        }
+        entries.sort_by_key(|e| (e.group, e.camera));
+        Index { entries, warnings }
+    }
+
+    /// Frames the index names.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Whether the index names no frame.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// The files the index names, relative to the recording (each checked to stay inside).
+    pub fn files(&self) -> impl Iterator<Item = &str> {
+        self.entries.iter().map(|e| e.file.as_str())
+    }
 }
 
 /// Reads a recording's groups in order (see the module documentation).
@@ -230,25 +344,9 @@ impl Replay {
             );
         }
         let index_path = dir.join(INDEX);
-        let f = File::open(&index_path)
+        let text = fs::read_to_string(&index_path)
             .with_context(|| format!("{}: cannot read", index_path.display()))?;
-        let mut entries = Vec::new();
-        let mut warnings = Vec::new();
-        for (n, line) in BufReader::new(f).lines().enumerate() {
-            let line = line.with_context(|| format!("{}: cannot read", index_path.display()))?;
-            if n == 0 && line.trim() == HEADER || line.trim().is_empty() {
-                continue;
-            }
-            match parse_entry(&line, info.camera.len()) {
-                Some(e) => entries.push(e),
-                None => warnings.push(format!(
-                    "{}:{}: cannot parse \"{line}\", skipped",
-                    index_path.display(),
-                    n + 1
-                )),
-            }
-        }
-        entries.sort_by_key(|e| (e.group, e.camera));
+        let Index { entries, warnings } = Index::parse(&text, &index_path, info.camera.len());
         Ok(Replay {
             dir: dir.to_path_buf(),
             info,
@@ -325,7 +423,7 @@ fn parse_entry(line: &str, cameras: usize) -> Option<Entry> {
     let camera: usize = it.next()?.trim().parse().ok()?;
     let timestamp_us = it.next()?.trim().parse().ok()?;
     let file = it.next()?.trim().to_string();
-    if it.next().is_some() || camera >= cameras || file.is_empty() || file.contains("..") {
+    if it.next().is_some() || camera >= cameras || file.is_empty() {
         return None;
     }
     Some(Entry {
@@ -336,27 +434,66 @@ fn parse_entry(line: &str, cameras: usize) -> Option<Entry> {
     })
 }
 
+/// Whether an index's file name stays inside the recording folder: relative, no `..`
+/// component (nor `..` anywhere in the name), no root or drive prefix.
+fn inside_recording(file: &str) -> bool {
+    use std::path::Component;
+    !file.contains("..")
+        && Path::new(file)
+            .components()
+            .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
+}
+
 /// Paces groups at their recorded speed: [`Pacer::wait`] sleeps until a group's time, relative
 /// to the first group, has come on the wall clock.
 #[derive(Debug, Default)]
 pub struct Pacer {
     start: Option<(Instant, u64)>,
+    last_us: Option<u64>,
+    max_gap_us: Option<u64>,
 }
 
 impl Pacer {
-    /// Sleeps until the group stamped `timestamp_us` is due.
-    pub fn wait(&mut self, timestamp_us: u64) {
+    /// A pacer for groups at `fps` that skips a gap longer than [`MAX_GAP_PERIODS`] frame
+    /// periods: the group after it is due at once and the pace goes on from there.
+    pub fn for_fps(fps: f64) -> Pacer {
+        let period_us = if fps.is_finite() && fps > 0.0 {
+            (1e6 / fps).ceil().min(1e12) as u64
+        } else {
+            1_000_000
+        };
+        Pacer {
+            max_gap_us: Some(period_us.max(1) * MAX_GAP_PERIODS),
+            ..Pacer::default()
+        }
+    }
+
+    /// Sleeps until the group stamped `timestamp_us` is due. Returns the gap skipped, when
+    /// the group came more than the pacer's longest gap after the one before.
+    pub fn wait(&mut self, timestamp_us: u64) -> Option<Duration> {
+        let last = self.last_us.replace(timestamp_us);
+        let gap = last.map(|l| timestamp_us.saturating_sub(l));
+        let skipped = match (gap, self.max_gap_us) {
+            (Some(gap), Some(max)) if gap > max => {
+                // Start again from this group: it is due now.
+                self.start = Some((Instant::now(), timestamp_us));
+                Some(Duration::from_micros(gap))
+            }
+            _ => None,
+        };
         let (t0, ts0) = *self.start.get_or_insert((Instant::now(), timestamp_us));
-        let due = t0 + Duration::from_micros(timestamp_us.saturating_sub(ts0));
+        let due = t0.checked_add(Duration::from_micros(timestamp_us.saturating_sub(ts0)));
         let now = Instant::now();
-        if due > now {
+        if let Some(due) = due.filter(|&d| d > now) {
             std::thread::sleep(due - now);
         }
+        skipped
     }
 
     /// Forgets the start (after a rewind).
     pub fn reset(&mut self) {
         self.start = None;
+        self.last_us = None;
     }
 }
 
@@ -504,6 +641,84 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let e = Replay::open(dir.path()).err().unwrap();
         assert!(format!("{e:#}").contains("record.toml"), "{e:#}");
+    }
+
+    #[test]
+    fn index_paths_outside_the_recording_are_refused_unopened() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recorder::create(dir.path(), 10.0, cams()).unwrap();
+        r.write(&group(0, Some(1), Some(2))).unwrap();
+        drop(r);
+        let mut idx = fs::read_to_string(dir.path().join(INDEX)).unwrap();
+        idx.push_str("1,0,100000,/etc/passwd\n");
+        idx.push_str("2,0,200000,frames/../../secret.pgm\n");
+        idx.push_str("3,1,300000,./frames/g000000_b.pgm\n");
+        fs::write(dir.path().join(INDEX), idx).unwrap();
+        let mut p = Replay::open(dir.path()).unwrap();
+        let w = p.take_warnings();
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(
+            w[0].contains("index.csv:4") && w[0].contains("/etc/passwd"),
+            "{w:?}"
+        );
+        assert!(
+            w.iter().all(|w| w.contains("outside the recording")),
+            "{w:?}"
+        );
+        // The groups left: the recorded one and the one through `./`.
+        assert_eq!(p.group_count(), 2);
+        assert!(p.next_group().unwrap().is_complete());
+        assert!(p.next_group().unwrap().frames[1].is_some());
+        assert!(p.take_warnings().is_empty());
+    }
+
+    #[test]
+    fn frames_are_read_with_a_bound_and_only_from_regular_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recorder::create(dir.path(), 10.0, cams()).unwrap();
+        for t in 0..2 {
+            r.write(&group(t * 100_000, Some(1), Some(2))).unwrap();
+        }
+        drop(r);
+        // Group 0's frame of camera a is endless zeros; group 1's is 8 GiB (sparse).
+        let zero = dir.path().join("frames/g000000_a.pgm");
+        fs::remove_file(&zero).unwrap();
+        std::os::unix::fs::symlink("/dev/zero", &zero).unwrap();
+        let big = dir.path().join("frames/g000001_a.pgm");
+        File::create(&big).unwrap().set_len(8 << 30).unwrap();
+        let t = Instant::now();
+        let mut p = Replay::open(dir.path()).unwrap();
+        let g0 = p.next_group().unwrap();
+        let g1 = p.next_group().unwrap();
+        assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
+        assert!(g0.frames[0].is_none() && g0.frames[1].is_some());
+        assert!(g1.frames[0].is_none() && g1.frames[1].is_some());
+        let w = p.take_warnings();
+        assert!(w[0].contains("not a regular file"), "{w:?}");
+        assert!(
+            w[1].contains(&format!("more than the {} bytes", MAX_PGM_HEADER + 12)),
+            "{w:?}"
+        );
+    }
+
+    #[test]
+    fn a_pacer_for_a_frame_rate_skips_long_gaps() {
+        let mut p = Pacer::for_fps(10.0);
+        let t = Instant::now();
+        assert_eq!(p.wait(0), None);
+        assert_eq!(p.wait(100_000), None);
+        // A jump of 1e5 s: skipped, not slept.
+        let jump = 100_000 + 100_000_000_000;
+        assert_eq!(p.wait(jump), Some(Duration::from_secs(100_000)));
+        assert_eq!(p.wait(jump + 100_000), None);
+        let e = t.elapsed();
+        assert!(e >= Duration::from_millis(200), "{e:?}");
+        assert!(e < Duration::from_secs(2), "{e:?}");
+        // Five periods is not a gap to skip, and the default pacer skips nothing.
+        assert_eq!(p.wait(jump + 600_000), None);
+        let mut d = Pacer::default();
+        assert_eq!(d.wait(0), None);
+        assert_eq!(d.wait(1), None);
     }
 
     #[test]

@@ -5,8 +5,11 @@
 //! maps each group with the line-buffered [`StreamKernel`] (a camera that missed the group
 //! gives no free evidence: the cells only it sees are unknown, never stale free), and
 //!
-//! * writes every map frame as `<out>/maps/map_NNNNNN.png` and the latest state as
-//!   `<out>/status.json`,
+//! * writes every map frame as `<out>/maps/map_NNNNNN.png`, keeping the last
+//!   [`output::DEFAULT_KEEP`] (`--keep N`) or only `<out>/maps/latest.png` (`--latest-only`)
+//!   ([`MapFiles`]), and the latest state as `<out>/status.json`; each file is written to a
+//!   temporary name and renamed, so readers never see a partial one, and a write that fails
+//!   (a full disk) is a warning in the status while mapping goes on,
 //! * serves a page on loopback (`http://127.0.0.1:<port>/`) showing the latest map, the camera
 //!   views, the map rate and each camera's status, refreshing as maps arrive,
 //! * optionally records the groups it maps (`--record DIR`), so a session can be replayed
@@ -21,11 +24,16 @@
 //! Stop with Ctrl-C (or `--frames N`): the recording is flushed and a summary printed.
 //!
 //! Here: the options, the loop and the backgrounds; the frame sources are in `source.rs`, the
-//! page and its server in `page.rs` (with the page's HTML in `page.html`). May use
+//! page and its server in `page.rs` (with the page's HTML in `page.html`), the files on disk
+//! and the bounded warnings in `output.rs`. May use
 //! [`crate::capture`], [`crate::io`] and [`crate::setup`].
 
+mod http;
+mod output;
 mod page;
 mod source;
+
+pub use output::{MapFiles, DEFAULT_KEEP, MAX_WARNINGS};
 
 use crate::capture::background;
 use crate::capture::grouping::Group;
@@ -99,6 +107,8 @@ pub struct LiveOptions {
     pub background_frames: usize,
     /// Keep serving the page after the source ended, until stopped.
     pub hold: bool,
+    /// Which map pictures stay in `<out>/maps/`.
+    pub maps: MapFiles,
 }
 
 /// What a run did.
@@ -114,8 +124,13 @@ pub struct LiveSummary {
     pub lost: Vec<(usize, String)>,
     /// Map frames per second over the run.
     pub maps_per_second: f64,
-    /// Warnings (bad recording entries, background quality).
+    /// Warnings (bad recording entries, background quality, failed writes): the last
+    /// [`MAX_WARNINGS`].
     pub warnings: Vec<String>,
+    /// Older warnings dropped to keep the list bounded.
+    pub warnings_dropped: u64,
+    /// Writes of map files or `status.json` that failed.
+    pub write_failures: u64,
     /// Groups skipped because mapping fell behind the cameras (live capture only).
     pub skipped: u64,
     /// Occupied cells in the last map.
@@ -191,9 +206,17 @@ pub fn run(
         None => None,
     };
 
+    let mut warnings = output::Warnings::default();
+    for w in std::mem::take(&mut summary.warnings) {
+        warnings.push(w);
+    }
     let mut mapper = Mapper {
         site: &site,
         out: &opts.out,
+        maps: opts.maps,
+        warnings,
+        map_health: Default::default(),
+        status_health: Default::default(),
         kernel,
         recorder,
         status: &status,
@@ -212,8 +235,16 @@ pub fn run(
         }
     }
     let Mapper {
-        summary, recorder, ..
+        mut summary,
+        recorder,
+        warnings,
+        map_health,
+        status_health,
+        ..
     } = mapper;
+    summary.warnings = warnings.to_vec();
+    summary.warnings_dropped = warnings.dropped();
+    summary.write_failures = map_health.failures + status_health.failures;
     status.lock().unwrap_or_else(|e| e.into_inner()).running = false;
     if opts.hold && server.is_some() {
         log("source ended; still serving the page (Ctrl-C stops)");
@@ -241,6 +272,11 @@ pub fn run(
 struct Mapper<'a> {
     site: &'a Site,
     out: &'a Path,
+    maps: MapFiles,
+    /// Every warning of the run, bounded; copied into the summary at the end.
+    warnings: output::Warnings,
+    map_health: output::WriteHealth,
+    status_health: output::WriteHealth,
     kernel: StreamKernel<'a, Vec<u8>, MAX_CAMERAS>,
     recorder: Option<Recorder>,
     status: &'a Mutex<Status>,
@@ -270,10 +306,7 @@ impl Mapper<'_> {
                 st.cameras[camera].state = "lost".into();
                 st.cameras[camera].detail = reason;
             }
-            Next::Warning(w) => {
-                log(&format!("warning: {w}"));
-                self.summary.warnings.push(w);
-            }
+            Next::Warning(w) => self.warn(w, log),
             Next::Skipped(n) => {
                 self.summary.skipped += n;
                 self.status
@@ -285,8 +318,18 @@ impl Mapper<'_> {
         }
     }
 
+    /// Logs a warning and keeps it (bounded) in the summary and the page's status.
+    fn warn(&mut self, w: String, log: &mut dyn FnMut(&str)) {
+        log(&format!("warning: {w}"));
+        self.warnings.push(w);
+        let mut st = self.status.lock().unwrap_or_else(|e| e.into_inner());
+        st.warnings = self.warnings.to_vec();
+        st.warnings_dropped = self.warnings.dropped();
+    }
+
     /// Maps one group: records it, writes the map picture, updates the summary, the page's
-    /// status and `status.json`, and logs the rate once a second.
+    /// status and `status.json`, and logs the rate once a second. A map file or
+    /// `status.json` that cannot be written is a warning; mapping goes on.
     fn map(&mut self, group: &Group<Vec<u8>>, log: &mut dyn FnMut(&str)) -> Result<()> {
         let site = self.site;
         self.kernel.begin_frame();
@@ -308,9 +351,7 @@ impl Mapper<'_> {
         // Encoded once: the same bytes go to the file and to the page.
         let mut buf = Cursor::new(Vec::new());
         picture::map_image(map, self.scale).write_to(&mut buf, ImageFormat::Png)?;
-        let map_path = self.out.join(format!("maps/map_{n:06}.png"));
-        std::fs::write(&map_path, buf.get_ref())
-            .with_context(|| format!("{}: cannot write", map_path.display()))?;
+        let written = self.maps.write(&self.out.join("maps"), n, buf.get_ref());
         summary.frames += 1;
         if group.is_complete() {
             summary.complete += 1;
@@ -326,7 +367,14 @@ impl Mapper<'_> {
             }
         }
         let unknown = map.count(Cell::Unknown);
-        self.publish(group, n, unknown, buf.into_inner(), views)?;
+        if let Some(w) = self.map_health.record("map files", written) {
+            self.warn(w, log);
+        }
+        let json = self.publish(group, n, unknown, buf.into_inner(), views)?;
+        let written = output::write_replacing(&self.out.join("status.json"), json.as_bytes());
+        if let Some(w) = self.status_health.record("status.json", written) {
+            self.warn(w, log);
+        }
         if views {
             self.last_views = Instant::now();
         }
@@ -351,8 +399,8 @@ impl Mapper<'_> {
         Ok(())
     }
 
-    /// Puts map frame `n` of `group` on the page (with the camera views when `views`) and
-    /// writes `status.json`.
+    /// Puts map frame `n` of `group` on the page (with the camera views when `views`);
+    /// returns the status as `status.json` holds it.
     fn publish(
         &self,
         group: &Group<Vec<u8>>,
@@ -360,7 +408,7 @@ impl Mapper<'_> {
         unknown: usize,
         map_png: Vec<u8>,
         views: bool,
-    ) -> Result<()> {
+    ) -> Result<String> {
         let view_png: Vec<Option<Vec<u8>>> = group
             .frames
             .iter()
@@ -379,6 +427,7 @@ impl Mapper<'_> {
         st.occupied = self.summary.occupied;
         st.unknown = unknown;
         st.map_png = Arc::new(map_png);
+        st.write_failures = self.map_health.failures + self.status_health.failures;
         for (c, f) in group.frames.iter().enumerate() {
             let cs = &mut st.cameras[c];
             if self.lost[c] {
@@ -399,9 +448,7 @@ impl Mapper<'_> {
                 st.view_png[c] = Arc::new(png);
             }
         }
-        let json = serde_json::to_string_pretty(&*st)?;
-        std::fs::write(self.out.join("status.json"), json)
-            .with_context(|| format!("{}: cannot write", self.out.display()))
+        Ok(serde_json::to_string_pretty(&*st)?)
     }
 }
 

@@ -7,18 +7,18 @@
 //! `running`, `rate`, `free`, `occupied`, `unknown`, `skipped`, and the camera table's `rows`
 //! and the camera `views`), inserted HTML-escaped where it is text.
 //!
-//! May use [`crate::setup::site`] and `tiny_http`; nothing else of the crate.
+//! The server is [`super::http`] (one client cannot stall another; only GET and HEAD).
+//!
+//! May use [`crate::setup::site`] and [`super::http`]; nothing else of the crate.
 
+use super::http::{Handler, HttpServer, Limits, Reply};
 use crate::setup::site::Site;
 use anyhow::{Context, Result};
 use image::{imageops, GrayImage, ImageFormat};
 use serde::Serialize;
 use std::io::Cursor;
-use std::net::SocketAddr;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::net::{SocketAddr, TcpListener};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
-use std::time::Duration;
 
 /// The page's template (see the module documentation).
 const TEMPLATE: &str = include_str!("page.html");
@@ -61,6 +61,12 @@ pub(super) struct Status {
     pub skipped: u64,
     /// Every camera, in site order.
     pub cameras: Vec<CameraStatus>,
+    /// The run's warnings: the last [`super::MAX_WARNINGS`].
+    pub warnings: Vec<String>,
+    /// Older warnings dropped to keep the list bounded.
+    pub warnings_dropped: u64,
+    /// Writes of map files or `status.json` that failed.
+    pub write_failures: u64,
     /// The latest map as PNG.
     #[serde(skip)]
     pub map_png: Arc<Vec<u8>>,
@@ -82,6 +88,9 @@ impl Status {
             unknown: cells,
             running: true,
             skipped: 0,
+            warnings: Vec::new(),
+            warnings_dropped: 0,
+            write_failures: 0,
             cameras: site
                 .cameras
                 .iter()
@@ -201,76 +210,58 @@ pub(super) fn png_gray(pixels: &[u8], w: u32, h: u32, max_w: u32) -> Vec<u8> {
     buf.into_inner()
 }
 
-/// The page's server: a thread answering requests on loopback until [`Server::stop`].
+/// The page's server on loopback until [`Server::stop`]: [`super::http`] with its default
+/// limits, answering [`route`].
 pub(super) struct Server {
-    thread: JoinHandle<()>,
-    done: Arc<AtomicBool>,
-    addr: SocketAddr,
+    http: HttpServer,
 }
 
 impl Server {
     /// Serves the page for `status` on `127.0.0.1:port` (0: any free port).
     pub fn start(port: u16, status: Arc<Mutex<Status>>) -> Result<Server> {
-        let server = tiny_http::Server::http(("127.0.0.1", port))
-            .map_err(|e| anyhow::anyhow!(e).context(format!("cannot serve on 127.0.0.1:{port}")))?;
-        let addr = server
-            .server_addr()
-            .to_ip()
-            .context("server has no IP address")?;
-        let done = Arc::new(AtomicBool::new(false));
-        let d = done.clone();
-        let thread = std::thread::spawn(move || serve(&server, &status, &d));
-        Ok(Server { thread, done, addr })
+        let listener = TcpListener::bind(("127.0.0.1", port))
+            .with_context(|| format!("cannot serve on 127.0.0.1:{port}"))?;
+        let handler: Arc<Handler> = Arc::new(move |path: &str| {
+            let st = status.lock().unwrap_or_else(|e| e.into_inner()).clone();
+            route(&st, path)
+        });
+        let http = HttpServer::start(listener, Limits::default(), handler)
+            .with_context(|| format!("cannot serve on 127.0.0.1:{port}"))?;
+        Ok(Server { http })
     }
 
     /// The address it listens on.
     pub fn addr(&self) -> SocketAddr {
-        self.addr
+        self.http.addr()
     }
 
-    /// Stops serving and waits for the thread.
+    /// Stops serving and waits for the accepting thread.
     pub fn stop(self) {
-        self.done.store(true, Ordering::Relaxed);
-        let _ = self.thread.join();
+        self.http.stop();
     }
 }
 
-/// Answers requests until `done` is set (checked every 100 ms).
-fn serve(server: &tiny_http::Server, status: &Mutex<Status>, done: &AtomicBool) {
-    while !done.load(Ordering::Relaxed) {
-        let Ok(Some(req)) = server.recv_timeout(Duration::from_millis(100)) else {
-            continue;
-        };
-        let url = req.url().split('?').next().unwrap_or("/").to_string();
-        let st = status.lock().unwrap_or_else(|e| e.into_inner()).clone();
-        let (body, kind, code): (Vec<u8>, &str, u16) = match url.as_str() {
-            "/" | "/index.html" => (st.page().into_bytes(), "text/html; charset=utf-8", 200),
-            "/status.json" => (
-                serde_json::to_vec(&st).unwrap_or_default(),
-                "application/json",
-                200,
-            ),
-            "/map.png" => (st.map_png.to_vec(), "image/png", 200),
-            u => match u
-                .strip_prefix("/camera/")
-                .and_then(|s| s.strip_suffix(".png"))
-                .and_then(|s| s.parse::<usize>().ok())
-                .and_then(|c| st.view_png.get(c))
-            {
-                Some(png) => (png.to_vec(), "image/png", 200),
-                None => (b"not found".to_vec(), "text/plain", 404),
-            },
-        };
-        let header = tiny_http::Header::from_bytes(&b"Content-Type"[..], kind.as_bytes())
-            .expect("static header is valid");
-        let nocache = tiny_http::Header::from_bytes(&b"Cache-Control"[..], &b"no-store"[..])
-            .expect("static header is valid");
-        let resp = tiny_http::Response::from_data(body)
-            .with_status_code(code)
-            .with_header(header)
-            .with_header(nocache);
-        let _ = req.respond(resp);
-    }
+/// What a path answers: the page, the status, the map or a camera view.
+fn route(st: &Status, path: &str) -> Reply {
+    let (body, kind, code): (Vec<u8>, &'static str, u16) = match path {
+        "/" | "/index.html" => (st.page().into_bytes(), "text/html; charset=utf-8", 200),
+        "/status.json" => (
+            serde_json::to_vec(st).unwrap_or_default(),
+            "application/json",
+            200,
+        ),
+        "/map.png" => (st.map_png.to_vec(), "image/png", 200),
+        u => match u
+            .strip_prefix("/camera/")
+            .and_then(|s| s.strip_suffix(".png"))
+            .and_then(|s| s.parse::<usize>().ok())
+            .and_then(|c| st.view_png.get(c))
+        {
+            Some(png) => (png.to_vec(), "image/png", 200),
+            None => (b"not found".to_vec(), "text/plain", 404),
+        },
+    };
+    Reply { code, kind, body }
 }
 
 #[cfg(test)]
@@ -299,6 +290,9 @@ mod tests {
             unknown: 30,
             running: true,
             skipped: 3,
+            warnings: vec![],
+            warnings_dropped: 0,
+            write_failures: 0,
             cameras: vec![CameraStatus {
                 name: "c<1>".into(),
                 state: "lost".into(),

@@ -48,11 +48,15 @@ pub(super) trait Source {
 }
 
 /// A recording, paced or as fast as possible, optionally repeated.
+/// A paced replay skips a timestamp gap longer than a few frame periods (with a warning)
+/// instead of sleeping through it ([`Pacer::for_fps`]).
 struct ReplaySource {
     replay: Replay,
     pacer: Option<Pacer>,
     repeat: bool,
     dir: PathBuf,
+    /// A group held back while the warning about the gap before it is told.
+    pending: Option<Group<Vec<u8>>>,
 }
 
 impl Source for ReplaySource {
@@ -60,12 +64,26 @@ impl Source for ReplaySource {
         if let Some(w) = self.replay.take_warnings().into_iter().next() {
             return Next::Warning(w);
         }
+        if let Some(g) = self.pending.take() {
+            return Next::Group(g);
+        }
         match self.replay.next_group() {
             Some(g) => {
-                if let Some(p) = &mut self.pacer {
-                    p.wait(g.timestamp_us);
+                let skipped = self.pacer.as_mut().and_then(|p| p.wait(g.timestamp_us));
+                match skipped {
+                    Some(gap) => {
+                        let ts = g.timestamp_us;
+                        self.pending = Some(g);
+                        Next::Warning(format!(
+                            "{}: the recording jumps {:.3} s before the group at {ts} us, \
+                             more than {} frame periods; replaying on without waiting",
+                            self.dir.display(),
+                            gap.as_secs_f64(),
+                            crate::io::recording::MAX_GAP_PERIODS
+                        ))
+                    }
+                    None => Next::Group(g),
                 }
-                Next::Group(g)
             }
             None if self.repeat && self.replay.group_count() > 0 => {
                 self.replay.rewind();
@@ -198,11 +216,13 @@ pub(super) fn open(site: &Site, spec: &SourceSpec) -> Result<Box<dyn Source>> {
                     names(&want)
                 );
             }
+            let fps = info.fps;
             Ok(Box::new(ReplaySource {
                 replay,
-                pacer: (!fast).then(Pacer::default),
+                pacer: (!fast).then(|| Pacer::for_fps(fps)),
                 repeat: *repeat,
                 dir: dir.clone(),
+                pending: None,
             }))
         }
         #[cfg(feature = "v4l")]
@@ -266,4 +286,53 @@ fn names(c: &[(String, u32, u32)]) -> String {
         .map(|(n, w, h)| format!("{n} {w}x{h}"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::recording::{RecordedCamera, Recorder};
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn a_paced_replay_warns_about_a_long_gap_and_does_not_sleep_through_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let cams = vec![RecordedCamera {
+            name: "a".into(),
+            width: 2,
+            height: 2,
+        }];
+        let mut r = Recorder::create(dir.path(), 10.0, cams).unwrap();
+        for t in [0, 100_000, 100_000_100_000, 100_000_200_000] {
+            r.write(&Group {
+                timestamp_us: t,
+                frames: vec![Some((t, vec![7; 4]))],
+            })
+            .unwrap();
+        }
+        drop(r);
+        let replay = Replay::open(dir.path()).unwrap();
+        let mut s = ReplaySource {
+            pacer: Some(Pacer::for_fps(replay.info().fps)),
+            replay,
+            repeat: false,
+            dir: dir.path().to_path_buf(),
+            pending: None,
+        };
+        let t = Instant::now();
+        let mut seen = Vec::new();
+        loop {
+            match s.next() {
+                Next::Group(g) => seen.push(format!("group {}", g.timestamp_us)),
+                Next::Warning(w) => seen.push(w),
+                Next::End => break,
+                _ => {}
+            }
+        }
+        assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+        assert_eq!(seen.len(), 5, "{seen:?}");
+        assert_eq!(seen[1], "group 100000");
+        assert!(seen[2].contains("jumps 100000.000 s"), "{seen:?}");
+        assert_eq!(seen[3], "group 100000100000");
+    }
 }

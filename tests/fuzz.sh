@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# The fuzz targets beside the crates they test (cargo-fuzz, libFuzzer, nightly Rust; built
+# with address sanitizer, debug assertions and overflow checks):
+#   luts/fuzz: lut, lut_stack (raw bytes, and with each record's length and CRC rewritten)
+#   core/fuzz: wire_decode, deframer, wire_round_trip, static_record
+#   host/fuzz: site_toml, calibration_toml, opencv_storage, tsai_xml, recording_index
+# Installs the nightly toolchain and cargo-fuzz when missing, writes the seed corpora
+# (`cargo run -p freespace-tests --example fuzz_seeds`), then:
+#   tests/fuzz.sh                  every target for a fixed number of runs (FUZZ_RUNS, 2000)
+#   tests/fuzz.sh --long SECONDS   every core target (luts, core) for SECONDS each, or
+#                                  `--long SECONDS all` for the host's too; prints the
+#                                  executions per target
+# A finding stops the script with libFuzzer's report; the input is kept in
+# <crate>/fuzz/artifacts/<target>/ (replay: `cd <crate> && cargo +nightly fuzz run TARGET FILE`).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+mode=short
+seconds=0
+which=all
+if [ "${1:-}" = "--long" ]; then
+    mode=long
+    seconds=${2:?"--long needs a number of seconds per target"}
+    which=${3:-core}
+fi
+runs=${FUZZ_RUNS:-2000}
+
+if ! cargo +nightly --version >/dev/null 2>&1; then
+    echo "==> installing the nightly toolchain (cargo-fuzz needs it)"
+    rustup toolchain install nightly --profile minimal
+fi
+if ! cargo fuzz --help >/dev/null 2>&1; then
+    echo "==> installing cargo-fuzz"
+    cargo install cargo-fuzz --locked
+fi
+
+cargo run -q -p freespace-tests --example fuzz_seeds -- .
+
+# The fuzz builds go beside the main build, in one folder of their own (the sanitized std
+# and the shared dependencies are built once for every fuzz crate).
+fuzz_target_dir="$(cd "${CARGO_TARGET_DIR:-target}" 2>/dev/null && pwd || echo "$PWD/target")/fuzz"
+
+targets() {
+    case $1 in
+        luts) echo lut lut_stack ;;
+        core) echo wire_decode deframer wire_round_trip static_record ;;
+        host) echo site_toml calibration_toml opencv_storage tsai_xml recording_index ;;
+    esac
+}
+
+crates="luts core host"
+if [ "$mode" = long ] && [ "$which" != all ]; then
+    crates="luts core"
+fi
+
+report=()
+for crate in $crates; do
+    echo "==> building the fuzz targets of $crate"
+    (cd "$crate" && cargo +nightly fuzz build --target-dir "$fuzz_target_dir")
+    for t in $(targets "$crate"); do
+        if [ "$mode" = short ]; then
+            args=(-runs="$runs")
+        else
+            args=(-max_total_time="$seconds")
+        fi
+        log="$fuzz_target_dir/$crate-$t.log"
+        echo "==> $crate/$t: ${args[*]}"
+        if ! (cd "$crate" && cargo +nightly fuzz run --target-dir "$fuzz_target_dir" \
+            "$t" -- "${args[@]}" -print_final_stats=1) >"$log" 2>&1; then
+            tail -n 40 "$log" >&2
+            echo "error: $crate/$t found a failing input (log: $log)" >&2
+            exit 1
+        fi
+        execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
+        report+=("$crate/$t: ${execs:-?} executions")
+    done
+done
+echo "==> executions per target"
+printf '  %s\n' "${report[@]}"
