@@ -10,6 +10,8 @@
 //! * [`report`]: error statistics (distorted and undistorted image plane, object space), the
 //!   parameter listing and the residual plot.
 //! * [`opencv`]: OpenCV `FileStorage` XML / YAML files to a [`BrownParams`] camera.
+//! * [`orientation`]: whether a calibration puts the floor in front of its camera, and
+//!   calibrations made in a left-handed or z-down world converted to the project's frame.
 //! * [`checkerboard`]: inner corners of a printed checkerboard, sub-pixel refined.
 //! * [`zhang`]: Zhang's method (homographies, closed-form intrinsics, then refinement of all
 //!   views with Brown-Conrady distortion).
@@ -31,6 +33,7 @@ pub mod check;
 pub mod checkerboard;
 pub mod lm;
 pub mod opencv;
+pub mod orientation;
 pub mod points;
 pub mod report;
 pub mod synthetic;
@@ -86,6 +89,16 @@ pub enum CalibrateError {
         /// The file.
         file: PathBuf,
         /// What is wrong.
+        message: String,
+    },
+    /// An imported calibration does not see the floor: the message says why and what to try.
+    #[error("{}: camera {camera}: {message}", .file.display())]
+    FloorNotInView {
+        /// The (first) calibration file.
+        file: PathBuf,
+        /// The camera's name.
+        camera: String,
+        /// What is wrong and what to try.
         message: String,
     },
     /// Fewer points than the method needs.

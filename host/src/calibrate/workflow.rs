@@ -13,7 +13,7 @@ use freespace_core::camera::{Camera, CameraParams, Sensor, TsaiCamera, TsaiParam
 use super::checkerboard::{self, Pattern, View};
 use super::opencv::{self, ImportOptions};
 use super::tsai::{self, Method, Setup};
-use super::{points, report, zhang, CalibrateError, Correspondence};
+use super::{orientation, points, report, zhang, CalibrateError, Correspondence};
 use crate::setup::camera_file::{self, TsaiXml};
 
 /// Where the world <-> image points come from.
@@ -313,7 +313,10 @@ pub struct Imported {
 
 /// Converts OpenCV `FileStorage` files (intrinsics and extrinsics may be separate files) or
 /// one Tsai XML file (recognised by its `<Camera>` root) to the native TOML file `out`.
-/// `name` is recorded in the file (`None`: the output file stem).
+/// `name` is recorded in the file (`None`: the output file stem). The calibration is first
+/// converted from `opts.world_axes`; then a calibration that puts the floor behind the camera
+/// or out of its view is refused ([`CalibrateError::FloorNotInView`]) before anything is
+/// written.
 pub fn import_calibration(
     files: &[PathBuf],
     out: &Path,
@@ -349,6 +352,26 @@ pub fn import_calibration(
         let imp = opencv::import(files, opts)?;
         (CameraParams::Brown(imp.params), imp.image_size)
     };
+    let params = opts.world_axes.apply(&params);
+    let camera = Camera::new(params).map_err(|e| CalibrateError::Format {
+        file: first.clone(),
+        message: format!("after --world-axes {}: {e}", opts.world_axes),
+    })?;
+    // Without a stated size, the principal point is taken as the image centre.
+    let (w, h) = image_size.unwrap_or_else(|| {
+        let (cx, cy) = match params {
+            CameraParams::Brown(b) => (b.cx, b.cy),
+            CameraParams::Tsai(t) => (t.cx, t.cy),
+        };
+        ((2.0 * cx).max(2.0) as u32, (2.0 * cy).max(2.0) as u32)
+    });
+    if let Some(message) = orientation::floor_view(&camera, w, h).problem() {
+        return Err(CalibrateError::FloorNotInView {
+            file: first.clone(),
+            camera: name,
+            message,
+        });
+    }
     camera_file::write_toml(out, &params, Some(&name))?;
     Ok(Imported { params, image_size })
 }

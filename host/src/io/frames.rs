@@ -1,11 +1,18 @@
-//! Frames from image files, for `freespace map`.
+//! Frames from image files, for `freespace map`, `freespace background` and `freespace eval`.
 //!
-//! Naming inside the frames folder, for every camera `NAME` of the site file:
-//! - `NAME_background.pgm` (or `.png`): the background, taken while the floor was empty;
-//! - `NAME_0000.pgm`, `NAME_0001.pgm`, ... (or `.png`): the live frames; the digits are the
-//!   frame number, any count of digits, and every camera must have every frame number.
+//! Naming inside the frames folder, for every camera `NAME` of the site file, either flat:
+//! - `NAME_background.EXT`: the background, taken while the floor was empty;
+//! - `NAME_0000.EXT`, `NAME_0001.EXT`, ...: the live frames; the digits are the frame number,
+//!   any count of digits, and every camera must have every frame number;
 //!
-//! Images are read as 8-bit grayscale (colour images are converted to luminance).
+//! or one folder per camera, as multi-camera data sets ship them: `NAME/background.EXT` and
+//! `NAME/0000.EXT`, `NAME/0001.EXT`, ... Both may be mixed; a frame number found twice for one
+//! camera is an error.
+//!
+//! `EXT` is any format this build reads: `png`, `jpg` / `jpeg`, `pgm` / `ppm` / `pnm`, `gif`.
+//! Colour or grey, every image becomes the kernel's 8-bit luma by one rule
+//! ([`crate::io::luma::image_luma`]: BT.601 on the gamma-encoded values, the luma of JPEG and
+//! of camera YUV).
 
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
@@ -22,11 +29,20 @@ pub struct GrayFrame {
     pub pixels: Vec<u8>,
 }
 
-/// Reads an image file as 8-bit grayscale and checks its size.
+/// The image file extensions frames and backgrounds may have (lower case).
+pub const EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "pgm", "ppm", "pnm", "gif"];
+
+fn is_image(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+}
+
+/// Reads an image file as the kernel's 8-bit luma (module documentation) and checks its size.
 pub fn load_gray(path: &Path, width: u32, height: u32) -> Result<GrayFrame> {
-    let img = image::open(path)
-        .with_context(|| format!("{}: cannot read image", path.display()))?
-        .into_luma8();
+    let img = crate::io::luma::image_luma(
+        image::open(path).with_context(|| format!("{}: cannot read image", path.display()))?,
+    );
     if (img.width(), img.height()) != (width, height) {
         bail!(
             "{}: image is {}x{}, the site says {}x{}",
@@ -67,13 +83,17 @@ fn split_name<'a>(stem: &'a str, cameras: &[&str]) -> Option<(usize, &'a str)> {
     best
 }
 
-/// The background file of `camera` in `dir`, `<camera>_background.png` or `.pgm`, if there is
-/// one.
+/// The background file of `camera` in `dir`, `<camera>_background.EXT` or
+/// `<camera>/background.EXT`, if there is one.
 pub fn background_file(dir: &Path, camera: &str) -> Option<PathBuf> {
-    ["png", "pgm"]
-        .iter()
-        .map(|e| dir.join(format!("{camera}_background.{e}")))
+    EXTENSIONS.iter().find_map(|e| {
+        [
+            dir.join(format!("{camera}_background.{e}")),
+            dir.join(camera).join(format!("background.{e}")),
+        ]
+        .into_iter()
         .find(|p| p.is_file())
+    })
 }
 
 /// Writes `pixels` (row-major, `width x height`) as the background `dir/<camera>_background.png`,
@@ -103,7 +123,8 @@ pub fn find(dir: &Path, cameras: &[&str]) -> Result<FrameFiles> {
         .map(|(b, c)| {
             b.with_context(|| {
                 format!(
-                    "{}: no background for camera `{c}` (expected {c}_background.pgm or .png)",
+                    "{}: no background for camera `{c}` (expected {c}_background.png or \
+                     {c}/background.png, or another image type)",
                     dir.display()
                 )
             })
@@ -126,39 +147,70 @@ pub fn find_frames(dir: &Path, cameras: &[&str]) -> Result<Vec<(u64, Vec<PathBuf
 type Scanned = (Vec<Option<PathBuf>>, BTreeMap<u64, Vec<Option<PathBuf>>>);
 
 fn scan(dir: &Path, cameras: &[&str]) -> Result<Scanned> {
-    let entries =
-        std::fs::read_dir(dir).with_context(|| format!("{}: cannot list folder", dir.display()))?;
     let mut backgrounds: Vec<Option<PathBuf>> = vec![None; cameras.len()];
     let mut frames: BTreeMap<u64, Vec<Option<PathBuf>>> = BTreeMap::new();
-    for e in entries {
-        let path = e
-            .with_context(|| format!("{}: cannot list folder", dir.display()))?
-            .path();
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .unwrap_or("")
-            .to_ascii_lowercase();
-        if ext != "pgm" && ext != "png" {
-            continue;
-        }
-        let Some(stem) = path.file_stem().and_then(|s| s.to_str()) else {
-            continue;
-        };
-        let Some((cam, rest)) = split_name(stem, cameras) else {
-            continue;
-        };
+    let mut put = |cam: usize, rest: &str, path: &Path| -> Result<()> {
         if rest == "background" {
-            backgrounds[cam] = Some(path.clone());
+            backgrounds[cam] = Some(path.to_path_buf());
         } else if !rest.is_empty() && rest.bytes().all(|b| b.is_ascii_digit()) {
             let n: u64 = rest
                 .parse()
                 .with_context(|| format!("{}: frame number too large", path.display()))?;
             let slot = frames.entry(n).or_insert_with(|| vec![None; cameras.len()]);
-            slot[cam] = Some(path.clone());
+            if let Some(other) = &slot[cam] {
+                bail!(
+                    "{} and {}: two images of camera `{}` for frame {n}",
+                    other.display(),
+                    path.display(),
+                    cameras[cam]
+                );
+            }
+            slot[cam] = Some(path.to_path_buf());
+        }
+        Ok(())
+    };
+    for path in list(dir)? {
+        if path.is_dir() {
+            let Some(cam) = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| cameras.iter().position(|c| *c == n))
+            else {
+                continue;
+            };
+            for inner in list(&path)?.into_iter().filter(|p| is_image(p)) {
+                if let Some(stem) = inner.file_stem().and_then(|s| s.to_str()) {
+                    put(cam, stem, &inner)?;
+                }
+            }
+            continue;
+        }
+        if !is_image(&path) {
+            continue;
+        }
+        let Some(stem) = path.file_stem().and_then(|s| s.to_str()) else {
+            continue;
+        };
+        if let Some((cam, rest)) = split_name(stem, cameras) {
+            put(cam, rest, &path)?;
         }
     }
     Ok((backgrounds, frames))
+}
+
+/// The entries of a folder, sorted (so that messages do not depend on the listing order).
+fn list(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for e in
+        std::fs::read_dir(dir).with_context(|| format!("{}: cannot list folder", dir.display()))?
+    {
+        out.push(
+            e.with_context(|| format!("{}: cannot list folder", dir.display()))?
+                .path(),
+        );
+    }
+    out.sort();
+    Ok(out)
 }
 
 /// Every frame number with a file for every camera, or an error naming the first gap.
@@ -169,7 +221,7 @@ fn complete(
 ) -> Result<Vec<(u64, Vec<PathBuf>)>> {
     if frames.is_empty() {
         bail!(
-            "{}: no frames found (expected files such as {}_0000.pgm)",
+            "{}: no frames found (expected files such as {}_0000.png or {0}/0000.jpg)",
             dir.display(),
             cameras.first().unwrap_or(&"NAME")
         );
@@ -229,5 +281,41 @@ mod tests {
         assert_eq!(g.pixels, vec![9; 12]);
         let err = load_gray(&f.backgrounds[0], 5, 3).unwrap_err().to_string();
         assert!(err.contains("image is 4x3, the site says 5x3"), "{err}");
+    }
+
+    /// A data set's layout: one folder per camera of colour JPEGs, read as BT.601 luma.
+    #[test]
+    fn camera_folders_of_colour_jpegs() {
+        let dir = tempfile::tempdir().unwrap();
+        let colour = image::RgbImage::from_pixel(8, 8, image::Rgb([200, 100, 50]));
+        for cam in ["C1", "C2"] {
+            std::fs::create_dir(dir.path().join(cam)).unwrap();
+            for n in ["0000", "0001", "background"] {
+                colour
+                    .save(dir.path().join(cam).join(format!("{n}.jpg")))
+                    .unwrap();
+            }
+        }
+        let f = find(dir.path(), &["C1", "C2"]).unwrap();
+        assert_eq!(f.frames.len(), 2);
+        assert!(f.frames[1].1[1].ends_with("C2/0001.jpg"));
+        assert!(background_file(dir.path(), "C2")
+            .unwrap()
+            .ends_with("C2/background.jpg"));
+        let g = load_gray(&f.frames[0].1[0], 8, 8).unwrap();
+        // JPEG is lossy: within a few levels of the BT.601 luma of the colour.
+        let want = f64::from(crate::io::luma::rgb_luma(200, 100, 50));
+        assert!(
+            g.pixels.iter().all(|&p| (f64::from(p) - want).abs() <= 3.0),
+            "{:?}",
+            &g.pixels[..8]
+        );
+        // The same frame number twice for one camera is refused.
+        colour.save(dir.path().join("C1_0001.png")).unwrap();
+        let err = find(dir.path(), &["C1", "C2"]).unwrap_err().to_string();
+        assert!(
+            err.contains("two images of camera `C1` for frame 1"),
+            "{err}"
+        );
     }
 }

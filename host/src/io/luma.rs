@@ -4,6 +4,11 @@
 //! reduced to one byte per pixel, its luma: `GREY` is copied, `YUYV` (4:2:2, `Y0 U Y1 V`) and
 //! `NV12` (4:2:0, a Y plane followed by interleaved chroma) give their Y samples. Lines may be
 //! padded: `stride` is the bytes per line of the first plane, as V4L2's `bytesperline` reports.
+//!
+//! Image files (PNG, JPEG, PNM, GIF) reach the same luma by one rule, [`rgb_luma`]: a grey
+//! image is copied, a colour one becomes `Y' = 0.299 R' + 0.587 G' + 0.114 B'` on its
+//! gamma-encoded values (ITU-R BT.601, the luma that JPEG's YCbCr and the cameras' YUV carry), so
+//! a frame gives the same bytes whether it came as YUYV from a camera or as a JPEG of it.
 
 use std::fmt;
 
@@ -65,6 +70,28 @@ impl PixelFormat {
 impl fmt::Display for PixelFormat {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(std::str::from_utf8(&self.fourcc()).unwrap_or("????"))
+    }
+}
+
+/// The BT.601 luma of a gamma-encoded RGB pixel, `0.299 R + 0.587 G + 0.114 B` rounded, in
+/// integers (weights 77, 150, 29 out of 256: every grey `(v, v, v)` gives `v`).
+pub fn rgb_luma(r: u8, g: u8, b: u8) -> u8 {
+    ((77 * u32::from(r) + 150 * u32::from(g) + 29 * u32::from(b) + 128) >> 8) as u8
+}
+
+/// An image file's pixels as luma by the rule of the module documentation: 8-bit grey copied,
+/// deeper grey scaled to 8 bits, colour (any depth, alpha ignored) through [`rgb_luma`].
+pub fn image_luma(img: image::DynamicImage) -> image::GrayImage {
+    use image::DynamicImage as D;
+    match img {
+        D::ImageLuma8(g) => g,
+        g @ (D::ImageLuma16(_) | D::ImageLumaA8(_) | D::ImageLumaA16(_)) => g.into_luma8(),
+        other => {
+            let rgb = other.into_rgb8();
+            let (w, h) = rgb.dimensions();
+            let px = rgb.pixels().map(|p| rgb_luma(p[0], p[1], p[2])).collect();
+            image::GrayImage::from_raw(w, h, px).unwrap_or_default()
+        }
     }
 }
 
@@ -152,6 +179,21 @@ pub fn to_luma(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rgb_luma_is_bt601_and_keeps_grey() {
+        for v in 0..=255u8 {
+            assert_eq!(rgb_luma(v, v, v), v);
+        }
+        // 0.299 * 255 = 76.2, 0.587 * 255 = 149.7, 0.114 * 255 = 29.1.
+        assert_eq!(rgb_luma(255, 0, 0), 77);
+        assert_eq!(rgb_luma(0, 255, 0), 149);
+        assert_eq!(rgb_luma(0, 0, 255), 29);
+        let img = image::RgbImage::from_pixel(2, 1, image::Rgb([200, 100, 50]));
+        let g = image_luma(image::DynamicImage::ImageRgb8(img));
+        let want = (0.299f64 * 200.0 + 0.587 * 100.0 + 0.114 * 50.0).round() as u8;
+        assert_eq!(g.as_raw(), &vec![want; 2]);
+    }
 
     #[test]
     fn fourcc_round_trip_and_names() {

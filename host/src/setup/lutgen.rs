@@ -6,15 +6,24 @@
 //! the sentinel. The map-based table `L_M` keeps `K` pixel slots per cell with `K` chosen so
 //! that at least 95% of all mappings fit (section 4.2); the rest are spilled.
 //!
+//! Far from a camera one pixel's footprint spans several cells, and only the cell under its
+//! centre gets the pixel. So a camera also gets an *extra mapping* (see "Extra mappings" in
+//! [`freespace_luts`]) for each cell it has in view ([`cells_in_view`]: the cell's centre
+//! projects, rounded to the nearest pixel centre, into the image and inside the floor mask)
+//! that none of its pixels maps to: the pixel the centre projects to. Every cell a camera has
+//! in view then has a pixel of it ([`cells_without_pixel`] counts those that do not, on the
+//! encoded LUT: 0).
+//!
 //! May use [`crate::setup::site`] and [`crate::progress`]; long steps report to a
 //! [`Progress`] and nothing here writes to the terminal.
 
 use crate::progress::Progress;
+use crate::setup::limits;
 use crate::setup::site::{Site, SiteCamera};
 use freespace_core::camera::CameraModel;
 use freespace_core::map::Grid;
-use freespace_luts::{encode, CameraTable, EncodeError, Encoded, NO_CELL};
-use nalgebra::Point2;
+use freespace_luts::{encode, CameraTable, EncodeError, Encoded, Lut, NO_CELL};
+use nalgebra::{Point2, Point3};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -32,8 +41,16 @@ pub struct CameraReport {
     pub no_floor: u64,
     /// Pixels that see the floor outside the map grid.
     pub off_grid: u64,
-    /// Distinct cells this camera views.
+    /// Distinct cells this camera views, by its pixels' centres and its extra mappings.
     pub cells_viewed: u64,
+    /// Cells the camera has in view (see [`cells_in_view`]).
+    pub cells_in_view: u64,
+    /// Extra mappings: cells in view that no pixel centre falls in, each given the pixel its
+    /// centre projects to (the cells in view without a pixel before the extras).
+    pub extra_mappings: u64,
+    /// Cells in view that have no pixel of this camera in the encoded LUT (target 0), counted
+    /// on its `L_M` by [`cells_without_pixel`].
+    pub in_view_without_pixel: u64,
 }
 
 /// Figures of a generated LUT: table sizes, `K` and its coverage, per-cell coverage.
@@ -45,7 +62,7 @@ pub struct LutReport {
     pub rows: u32,
     /// `K`, pixel slots per cell of `L_M`.
     pub k: u16,
-    /// All pixel-to-cell mappings.
+    /// All pixel-to-cell mappings, the extra mappings included.
     pub mappings: u64,
     /// Share of mappings held in the `K` slots (the paper asks at least 95%).
     pub slot_coverage: f64,
@@ -59,6 +76,8 @@ pub struct LutReport {
     pub mean_pixels_per_seen_cell: f64,
     /// Per camera.
     pub cameras: Vec<CameraReport>,
+    /// Cameras that map very few pixels, one line each.
+    pub warnings: Vec<String>,
 }
 
 impl LutReport {
@@ -106,16 +125,83 @@ impl LutReport {
                 "  {}: {} pixels mapped, {} masked, {} see no floor, {} off the grid; {} cells",
                 c.name, c.mapped, c.masked, c.no_floor, c.off_grid, c.cells_viewed
             );
+            let _ = writeln!(
+                s,
+                "  {}: {} cells in view with no pixel (target 0); {} extra mappings (cells in \
+                 view that no pixel centre falls in)",
+                c.name, c.in_view_without_pixel, c.extra_mappings
+            );
         }
         s
     }
+}
+
+/// The cells of `grid` that `cam` has in view on the horizontal plane `z` mm above the floor,
+/// each with a pixel that views it: a cell whose centre projects ([`CameraModel::project`])
+/// to image coordinates whose nearest pixel centre (coordinates rounded) is inside the image
+/// and inside the camera's floor mask. `(cell, pixel offset y * width + x)`, by cell; grid
+/// rows run in parallel.
+pub fn cells_in_view(cam: &SiteCamera, grid: &Grid, z: f64) -> Vec<(u32, u32)> {
+    let (w, h) = (cam.width, cam.height);
+    let rows: Vec<Vec<(u32, u32)>> = (0..grid.rows)
+        .into_par_iter()
+        .map(|row| {
+            let mut out = Vec::new();
+            for col in 0..grid.cols {
+                let (x, y) = grid.cell_centre(col, row);
+                let Some(q) = cam.camera.project(Point3::new(x, y, z)) else {
+                    continue;
+                };
+                let (px, py) = (q.x.round(), q.y.round());
+                let inside = px >= 0.0 && py >= 0.0 && px < f64::from(w) && py < f64::from(h);
+                if !inside || !cam.mask.contains(px as u32, py as u32) {
+                    continue;
+                }
+                let cell = row * grid.cols + col;
+                out.push((cell, py as u32 * w + px as u32));
+            }
+            out
+        })
+        .collect();
+    rows.concat()
+}
+
+/// How many of `in_view` (camera `camera`'s cells in view, as [`cells_in_view`] gives them)
+/// have no pixel of that camera among their mappings in `lut`'s `L_M` and spill list (which
+/// [`freespace_luts::Lut::parse`] proved the same as `L_I` with the extras): the cells in view
+/// that the camera would leave unknown.
+pub fn cells_without_pixel(lut: &Lut<'_>, camera: usize, in_view: &[(u32, u32)]) -> u64 {
+    let Some(cam) = lut.camera(camera) else {
+        return in_view.len() as u64;
+    };
+    let mine = cam.first_pixel..cam.first_pixel + cam.pixel_count() as u32;
+    let sentinel = lut.pixel_sentinel();
+    let mut has: Vec<bool> = (0..lut.cell_count())
+        .map(|cell| {
+            lut.map_slots(cell).is_some_and(|s| {
+                s.iter()
+                    .take_while(|&p| p != sentinel)
+                    .any(|p| mine.contains(&p))
+            })
+        })
+        .collect();
+    for (cell, p) in lut.spill_entries() {
+        if mine.contains(&p) {
+            has[cell as usize] = true;
+        }
+    }
+    in_view
+        .iter()
+        .filter(|&&(cell, _)| !has.get(cell as usize).copied().unwrap_or(false))
+        .count() as u64
 }
 
 /// Traces every pixel of `cam` to its cell in `grid` on the horizontal plane `z` mm above the
 /// floor (equations 2-3; `z = 0` is the floor); rows run in parallel. For a plane, the cell is
 /// where the pixel's ray crosses it: the camera and the grid are inside the room, so whatever
 /// the ray meets beyond lies past the plane, and a pixel that shows no difference frees the
-/// plane cell it crosses.
+/// plane cell it crosses. Then every cell in view ([`cells_in_view`]) that no pixel maps to
+/// gets its extra mapping.
 pub fn camera_table(
     cam: &SiteCamera,
     grid: &Grid,
@@ -171,6 +257,16 @@ pub fn camera_table(
     for &c in cells.iter().filter(|&&c| c != NO_CELL) {
         seen[c as usize] = true;
     }
+    let in_view = cells_in_view(cam, grid, z);
+    // A cell in view is not the cell of its pixel (it has none), so the pair is a valid extra.
+    let extra: Vec<(u32, u32)> = in_view
+        .iter()
+        .filter(|&&(cell, _)| !seen[cell as usize])
+        .map(|&(cell, pixel)| (pixel, cell))
+        .collect();
+    for &(_, cell) in &extra {
+        seen[cell as usize] = true;
+    }
     let report = CameraReport {
         name: cam.name.clone(),
         mapped: counts[0],
@@ -178,12 +274,17 @@ pub fn camera_table(
         no_floor: counts[2],
         off_grid: counts[3],
         cells_viewed: seen.iter().filter(|&&s| s).count() as u64,
+        cells_in_view: in_view.len() as u64,
+        extra_mappings: extra.len() as u64,
+        // Counted on the encoded LUT by `generate`.
+        in_view_without_pixel: 0,
     };
     let table = CameraTable {
         width: w,
         height: h,
         threshold: cam.threshold,
         cells,
+        extra,
     };
     (table, report)
 }
@@ -197,15 +298,98 @@ pub fn site_tables(site: &Site, progress: &dyn Progress) -> (Vec<CameraTable>, V
         .unzip()
 }
 
+/// Below this share of its pixels mapped, a camera is reported in [`LutReport::warnings`].
+pub const FEW_MAPPED_SHARE: f64 = 0.01;
+
+/// Why a site's LUT was not generated.
+#[derive(Debug, thiserror::Error)]
+pub enum LutgenError {
+    /// The tables could not be encoded.
+    #[error("cannot encode the LUT")]
+    Encode(#[from] EncodeError),
+    /// The site's LUT would exceed a limit of the format or of this machine.
+    #[error(transparent)]
+    Limit(#[from] limits::LimitError),
+    /// The encoded LUT fails its own check (a fault of the encoder).
+    #[error("the encoded LUT does not pass its check")]
+    Check(#[source] freespace_luts::LutError),
+    /// A camera maps no pixel to the map: a LUT without it would silently leave its view unknown.
+    #[error(
+        "camera {camera}: no pixel maps to the map ({masked} masked, {no_floor} see no floor, \
+         {off_grid} see the floor off the grid){hint}"
+    )]
+    NoPixelMapped {
+        /// The camera's name.
+        camera: String,
+        /// Pixels outside the floor mask.
+        masked: u64,
+        /// Pixels whose ray never reaches the floor.
+        no_floor: u64,
+        /// Pixels that see the floor outside the grid.
+        off_grid: u64,
+        /// What the calibration's orientation suggests, with a leading `: `, or empty.
+        hint: String,
+    },
+}
+
+/// Checks every camera of `reports` maps pixels: an error for the first that maps none, a
+/// warning for each that maps fewer than [`FEW_MAPPED_SHARE`] of its pixels.
+fn check_cameras(site: &Site, reports: &[CameraReport]) -> Result<Vec<String>, LutgenError> {
+    let mut warnings = Vec::new();
+    for (cam, r) in site.cameras.iter().zip(reports) {
+        let pixels = u64::from(cam.width) * u64::from(cam.height);
+        if r.mapped == 0 {
+            let view =
+                crate::calibrate::orientation::floor_view(&cam.camera, cam.width, cam.height);
+            let hint = view
+                .problem()
+                .map_or_else(String::new, |p| format!(": {p}"));
+            let hint = if hint.is_empty() && r.off_grid > 0 {
+                ": the grid does not cover the floor this camera sees".to_string()
+            } else {
+                hint
+            };
+            return Err(LutgenError::NoPixelMapped {
+                camera: r.name.clone(),
+                masked: r.masked,
+                no_floor: r.no_floor,
+                off_grid: r.off_grid,
+                hint,
+            });
+        }
+        if (r.mapped as f64) < FEW_MAPPED_SHARE * pixels as f64 {
+            warnings.push(format!(
+                "camera {}: only {} of its {} pixels ({:.2}%) map to the map",
+                r.name,
+                r.mapped,
+                pixels,
+                100.0 * r.mapped as f64 / pixels as f64
+            ));
+        }
+    }
+    Ok(warnings)
+}
+
 /// Generates and encodes the LUT of a site; `k = None` chooses `K` for 95% of the mappings.
+/// A camera that maps no pixel is an error ([`LutgenError::NoPixelMapped`]); one that maps
+/// very few is a warning in the report.
 pub fn generate(
     site: &Site,
     k: Option<u16>,
     progress: &dyn Progress,
-) -> Result<(Encoded, LutReport), EncodeError> {
-    let (tables, cameras) = site_tables(site, progress);
+) -> Result<(Encoded, LutReport), LutgenError> {
+    limits::check_generation(site, k)?;
+    let (tables, mut cameras) = site_tables(site, progress);
+    limits::lut_size(site.grid.cols, site.grid.rows, &tables, k)?;
+    let warnings = check_cameras(site, &cameras)?;
     let encoded = encode(site.grid.cols, site.grid.rows, &tables, k)?;
-    let report = report(site.grid.cols, site.grid.rows, &tables, &encoded, cameras);
+    let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
+    for (c, (cam, r)) in site.cameras.iter().zip(&mut cameras).enumerate() {
+        let in_view = cells_in_view(cam, &site.grid, 0.0);
+        r.in_view_without_pixel = cells_without_pixel(&lut, c, &in_view);
+    }
+    let mut report = report(site.grid.cols, site.grid.rows, &tables, &encoded, cameras);
+    report.warnings = warnings;
     Ok((encoded, report))
 }
 
@@ -223,13 +407,13 @@ pub enum SiteLutError {
         source: std::io::Error,
     },
     /// The site's LUT could not be encoded.
-    #[error("{}: cannot encode LUT", .site.display())]
+    #[error("{}: cannot generate the LUT", .site.display())]
     Encode {
         /// The site file.
         site: PathBuf,
-        /// The encoder's error.
+        /// The generator's error.
         #[source]
-        source: EncodeError,
+        source: LutgenError,
     },
     /// The bytes are not a LUT file.
     #[error("{name}: invalid LUT")]
@@ -261,11 +445,48 @@ pub enum SiteLutError {
         /// The site's cameras.
         site_cameras: usize,
     },
+    /// A camera of the LUT has another image size than the site's camera.
+    #[error(
+        "{name}: the LUT is for camera {camera} at {lut_width}x{lut_height} pixels, the site \
+         says {site_width}x{site_height}: regenerate it with `freespace lutgen`"
+    )]
+    CameraSize {
+        /// The LUT file.
+        name: String,
+        /// The camera's name in the site.
+        camera: String,
+        /// The LUT's width.
+        lut_width: u32,
+        /// The LUT's height.
+        lut_height: u32,
+        /// The site's width.
+        site_width: u32,
+        /// The site's height.
+        site_height: u32,
+    },
+    /// A camera's difference threshold in the LUT is not the site's: the device would map with
+    /// the LUT's, so the host refuses rather than map with another.
+    #[error(
+        "{name}: camera {camera} has threshold {lut} in the LUT and {site} in the site file: \
+         regenerate the LUT with `freespace lutgen` (a device maps with the LUT's)"
+    )]
+    Threshold {
+        /// The LUT file.
+        name: String,
+        /// The camera's name in the site.
+        camera: String,
+        /// The LUT's threshold.
+        lut: u8,
+        /// The site's threshold.
+        site: u8,
+    },
 }
 
 /// The LUT file a tool works with: `path` if given (a file from `freespace lutgen`, with or
 /// without plane records), else the site's LUT generated now (`progress` shows it). The
-/// floor record is checked to match the site's grid and cameras; errors name the file.
+/// floor record is checked to match the site's grid, cameras, camera sizes and thresholds
+/// (the site's `threshold` is the one used: a LUT made with another is refused); errors name
+/// the file.
 pub fn site_lut(
     site: &Site,
     path: Option<&Path>,
@@ -307,6 +528,27 @@ pub fn site_lut(
             site_cameras: site.cameras.len(),
         });
     }
+    for (c, cam) in site.cameras.iter().enumerate() {
+        let Some(info) = lut.camera(c) else { continue };
+        if (info.width, info.height) != (cam.width, cam.height) {
+            return Err(SiteLutError::CameraSize {
+                name,
+                camera: cam.name.clone(),
+                lut_width: info.width,
+                lut_height: info.height,
+                site_width: cam.width,
+                site_height: cam.height,
+            });
+        }
+        if info.threshold != cam.threshold {
+            return Err(SiteLutError::Threshold {
+                name,
+                camera: cam.name.clone(),
+                lut: info.threshold,
+                site: cam.threshold,
+            });
+        }
+    }
     Ok(bytes)
 }
 
@@ -321,7 +563,7 @@ pub fn plane_record(site: &Site, z_mm: i32) -> Result<Encoded, EncodeError> {
         .collect();
     let mut per_cell = vec![0u32; site.grid.cell_count()];
     for t in &tables {
-        for &c in t.cells.iter().filter(|&&c| c != NO_CELL) {
+        for c in mapped_cells(t) {
             per_cell[c as usize] += 1;
         }
     }
@@ -331,9 +573,21 @@ pub fn plane_record(site: &Site, z_mm: i32) -> Result<Encoded, EncodeError> {
         .max()
         .unwrap_or(1)
         .clamp(1, u16::MAX as u32) as u16;
+    limits::lut_size(site.grid.cols, site.grid.rows, &tables, Some(k))
+        .map_err(|_| EncodeError::TooLarge)?;
     let mut e = encode(site.grid.cols, site.grid.rows, &tables, Some(k))?;
     e.set_plane_z(z_mm);
     Ok(e)
+}
+
+/// Every cell `t` maps a pixel to: its `L_I` entries, then its extra mappings.
+fn mapped_cells(t: &CameraTable) -> impl Iterator<Item = u32> + '_ {
+    let extra = t.extra.iter().map(|&(_, c)| c);
+    t.cells
+        .iter()
+        .copied()
+        .filter(|&c| c != NO_CELL)
+        .chain(extra)
 }
 
 /// Generates the LUT file of a site with planes: the floor record ([`generate`]), then one
@@ -344,7 +598,7 @@ pub fn generate_stack(
     k: Option<u16>,
     planes_mm: &[i32],
     progress: &dyn Progress,
-) -> Result<(Vec<u8>, LutReport), EncodeError> {
+) -> Result<(Vec<u8>, LutReport), LutgenError> {
     let (floor, report) = generate(site, k, progress)?;
     let mut bytes = floor.bytes;
     for &z in planes_mm {
@@ -365,7 +619,7 @@ fn report(
     let mut cams = vec![0u8; cells];
     for t in tables {
         let mut seen = vec![false; cells];
-        for &c in t.cells.iter().filter(|&&c| c != NO_CELL) {
+        for c in mapped_cells(t) {
             per_cell[c as usize] += 1;
             if !seen[c as usize] {
                 seen[c as usize] = true;
@@ -393,5 +647,89 @@ fn report(
             enc.mappings as f64 / seen as f64
         },
         cameras,
+        warnings: Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use freespace_core::camera::{Sensor, TsaiParams};
+    use freespace_core::kernel::{compute, FrameSet, Variant};
+    use freespace_core::map::{Cell, OccupancyMap};
+
+    /// A camera 7 m away at a grazing angle over a 1 x 1 m floor on a 1 cm grid: a pixel's
+    /// footprint there is several cells long.
+    fn distant_site() -> Site {
+        let text = r#"
+name = "far"
+[grid]
+origin_x = 0.0
+origin_y = 0.0
+cell_size = 10.0
+cols = 100
+rows = 100
+[[camera]]
+name = "far"
+calibration = "far.toml"
+width = 160
+height = 120
+"#;
+        let dir = tempfile::tempdir().unwrap();
+        let params = TsaiParams::look_at(
+            Sensor::square(160.0, 0.01),
+            4.0,
+            0.0,
+            79.5,
+            59.5,
+            1.0,
+            [500.0, -6000.0, 2500.0],
+            [500.0, 500.0, 0.0],
+        );
+        let calib = dir.path().join("far.toml");
+        std::fs::write(&calib, toml::to_string(&params).unwrap()).unwrap();
+        let path = dir.path().join("site.toml");
+        std::fs::write(&path, text).unwrap();
+        Site::load(&path).unwrap()
+    }
+
+    #[test]
+    fn every_cell_in_view_gets_a_pixel() {
+        let site = distant_site();
+        let (cam, grid) = (&site.cameras[0], &site.grid);
+        let in_view = cells_in_view(cam, grid, 0.0);
+        assert!(in_view.len() > 9000, "{} cells in view", in_view.len());
+        // Before: a LUT of the pixel centres alone leaves cells in view without a pixel.
+        let (mut table, camera) = camera_table(cam, grid, 0.0, <dyn Progress>::none());
+        table.extra.clear();
+        let before = encode(grid.cols, grid.rows, &[table], None).unwrap();
+        let before = Lut::parse(&before.bytes).unwrap();
+        let holes = cells_without_pixel(&before, 0, &in_view);
+        assert!(holes > 1000, "{holes} cells in view without a pixel");
+        assert_eq!(camera.extra_mappings, holes);
+        // After: none, and the report says so.
+        let (enc, report) = generate(&site, None, <dyn Progress>::none()).unwrap();
+        let lut = Lut::parse(&enc.bytes).unwrap();
+        assert_eq!(cells_without_pixel(&lut, 0, &in_view), 0);
+        let r = &report.cameras[0];
+        assert_eq!((r.in_view_without_pixel, r.extra_mappings), (0, holes));
+        assert_eq!(r.cells_in_view, in_view.len() as u64);
+        assert_eq!(enc.extras, holes);
+        assert!(report
+            .to_text()
+            .contains("far: 0 cells in view with no pixel"));
+        // An empty scene: every cell in view is free, by every kernel variant.
+        let bg = vec![90u8; 160 * 120];
+        let (live, bgs) = ([bg.as_slice()], [bg.as_slice()]);
+        let frames = FrameSet::new(&lut, &live, &bgs).unwrap();
+        for v in Variant::ALL {
+            let mut map = OccupancyMap::new(100, 100, vec![0u8; 100 * 100 + 1]).unwrap();
+            compute(&frames, v, &mut map).unwrap();
+            let free = in_view
+                .iter()
+                .filter(|&&(cell, _)| map.cell(cell as usize) == Some(Cell::Free))
+                .count();
+            assert_eq!(free, in_view.len(), "variant {}", v.name());
+        }
     }
 }

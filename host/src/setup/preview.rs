@@ -5,7 +5,9 @@
 //!
 //! * the pixels outside the floor mask darkened,
 //! * each pixel that views a map cell tinted by how many cameras see that cell (red: only this
-//!   one, yellow: two, green: three or more), so blind spots stand out,
+//!   one, yellow: two, green: three or more), so blind spots stand out (the cell is the one
+//!   under the pixel's centre, `L_I`; the LUT's extra mappings give a pixel further cells,
+//!   which the tint leaves out: the picture is for checking calibration and mask),
 //! * the map grid projected through the camera model: every `grid_every`-th cell line in cyan,
 //!   the map's outline in magenta.
 //!

@@ -28,6 +28,9 @@ pub struct ImportOptions {
     /// Which row of `extrinsic_parameters` to use when the files have no `rvec` / `tvec`
     /// (0-based view number).
     pub view: Option<usize>,
+    /// The frame the calibration was made in, converted to the project's when imported
+    /// (see [`crate::calibrate::orientation`]).
+    pub world_axes: crate::calibrate::orientation::WorldAxes,
 }
 
 impl Default for ImportOptions {
@@ -35,6 +38,7 @@ impl Default for ImportOptions {
         ImportOptions {
             world_unit_mm: 1.0,
             view: None,
+            world_axes: crate::calibrate::orientation::WorldAxes::IDENTITY,
         }
     }
 }

@@ -205,8 +205,12 @@ pub enum ValueError {
 /// The matrix of an `opencv-matrix` node's fields (`rows`, `cols`, `data`).
 fn matrix_from_fields(m: &[(String, Node)]) -> Result<Mat, ValueError> {
     let get = |k: &str| m.iter().find(|e| e.0 == k).map(|e| &e.1);
+    // A count is a whole number that fits a u32; the product is checked against the data
+    // before anything is sized by it.
     let dim = |k: &'static str| match get(k) {
-        Some(Node::Number(v)) if *v >= 0.0 && v.fract() == 0.0 => Ok(*v as usize),
+        Some(Node::Number(v)) if *v >= 0.0 && v.fract() == 0.0 && *v <= u32::MAX as f64 => {
+            Ok(*v as usize)
+        }
         Some(other) => Err(ValueError::BadCount {
             key: k,
             found: format!("{other:?}"),
@@ -230,7 +234,7 @@ fn matrix_from_fields(m: &[(String, Node)]) -> Result<Mat, ValueError> {
         Some(Node::Number(v)) => vec![*v],
         _ => return Err(ValueError::Missing("data")),
     };
-    if data.len() != rows * cols {
+    if rows.checked_mul(cols) != Some(data.len()) {
         return Err(ValueError::Size {
             rows,
             cols,

@@ -42,6 +42,7 @@ fn yaml_of_opencv_sample_parses() {
         &ImportOptions {
             world_unit_mm: 1000.0,
             view: Some(0),
+            ..ImportOptions::default()
         },
     )
     .unwrap();
@@ -67,6 +68,7 @@ fn separate_xml_files_import() {
         &ImportOptions {
             world_unit_mm: 10.0,
             view: None,
+            ..ImportOptions::default()
         },
     )
     .unwrap();
@@ -118,4 +120,32 @@ fn yaml_errors_name_the_line() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("c.yml:3:") && e.contains("not a number"), "{e}");
+}
+
+#[test]
+fn matrix_sizes_that_overflow_or_disagree_with_the_data_are_errors() {
+    let f = Path::new("c.yml");
+    let m = |rows: &str, cols: &str, data: &str| {
+        format!("%YAML:1.0\n---\nm: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n   data: [ {data} ]\n")
+    };
+    let e = parse(&m("1", "1e300", "1."), f).unwrap_err().to_string();
+    assert!(e.contains("opencv-matrix cols: expected a count"), "{e}");
+    // 2^32 x 2^32 with no data (the product wraps to 0 in 64 bits).
+    let e = parse(&m("4294967296", "4294967296", ""), f)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("opencv-matrix rows: expected a count"), "{e}");
+    // The largest counts: their product overflows 32 bits, and the data does not match.
+    let e = parse(&m("4294967295", "4294967295", "1."), f)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("is 4294967295x4294967295 but has 1 values"),
+        "{e}"
+    );
+    let e = parse(&m("0", "5", ""), f);
+    assert!(e.is_ok(), "{e:?}");
+    let xml = "<?xml version=\"1.0\"?>\n<opencv_storage>\n<m type_id=\"opencv-matrix\"><rows>2</rows><cols>1e300</cols><dt>d</dt><data>1. 2.</data></m>\n</opencv_storage>\n";
+    let e = parse(xml, Path::new("c.xml")).unwrap_err().to_string();
+    assert!(e.contains("expected a count"), "{e}");
 }

@@ -150,6 +150,7 @@ fn lut_from_an_imported_brown_camera() {
         &ImportOptions {
             world_unit_mm: 1000.0,
             view: None,
+            ..ImportOptions::default()
         },
         None,
     )

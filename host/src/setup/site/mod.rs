@@ -38,7 +38,8 @@
 //!   * `calibration`: the camera's calibration file (see [`crate::setup::camera_file`]), relative
 //!     to the directory of the site file unless absolute. A Tsai XML file states the image size; it
 //!     must equal `width` x `height`.
-//!   * `width`, `height`: the image size in pixels, `> 0`.
+//!   * `width`, `height`: the image size in pixels, `> 0`; all cameras together have at most
+//!     [`crate::setup::limits::MAX_PIXELS`] pixels.
 //!   * `threshold`: the background-difference threshold, `0..=255`, default
 //!     [`DEFAULT_THRESHOLD`] (the paper finds 15 to 35 useful).
 //!   * `device`, optional: the V4L2 capture device of this camera for `freespace live`
@@ -164,6 +165,16 @@ pub enum SiteError {
         /// Why it could not be read or decoded.
         #[source]
         source: Box<MaskImageError>,
+    },
+    /// The cameras have more pixels than a LUT can number (checked before anything of a
+    /// camera is loaded).
+    #[error("{}: cameras too large", .file.display())]
+    Limit {
+        /// The site file.
+        file: PathBuf,
+        /// The limit exceeded.
+        #[source]
+        source: crate::setup::limits::LimitError,
     },
 }
 

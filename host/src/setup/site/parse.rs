@@ -46,6 +46,15 @@ impl Site {
         })?;
         validate::grid(&raw.grid).map_err(|b| b.at(path))?;
         validate::camera_count(raw.camera.len()).map_err(|b| b.at(path))?;
+        crate::setup::limits::check_pixels(
+            raw.camera
+                .iter()
+                .map(|c| (c.name.as_str(), c.width, c.height)),
+        )
+        .map_err(|source| SiteError::Limit {
+            file: path.to_path_buf(),
+            source,
+        })?;
         let mut cameras: Vec<SiteCamera> = Vec::with_capacity(raw.camera.len());
         for (index, cam) in raw.camera.into_iter().enumerate() {
             let cam = camera(cam, index, &cameras, path)?;
