@@ -1,0 +1,109 @@
+//! `freespace fuse-check`: nodes and fuser end to end on a real mosquitto, with faults.
+
+use anyhow::{Context, Result};
+use freespace_host::fleet::check::{CheckOptions, CheckReport};
+use freespace_host::sim::demo;
+use std::path::PathBuf;
+
+/// Arguments of `freespace fuse-check`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Site file [default: the bundled luts/demo/site.toml; the recording is its scene].
+    #[arg(long)]
+    pub site: Option<PathBuf>,
+    /// Frames of the recording the nodes replay.
+    #[arg(long, default_value_t = 60)]
+    pub frames: u32,
+    /// Its frame rate; the nodes replay at this speed.
+    #[arg(long, default_value_t = 10.0)]
+    pub fps: f64,
+    /// Working folder (broker configuration and log, recording, every process's log)
+    /// [default: a temporary folder, removed at the end].
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+    /// Print the figures as one JSON document on standard output.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the check and prints its figures; a failed figure exits with 1.
+pub fn run(a: Args) -> Result<()> {
+    let tmp = tempfile::tempdir().context("cannot create a temporary folder")?;
+    let dir = a.dir.clone().unwrap_or_else(|| tmp.path().to_path_buf());
+    let opts = CheckOptions {
+        exe: std::env::current_exe().context("cannot find the freespace binary")?,
+        site: a.site.unwrap_or_else(demo::default_site),
+        frames: a.frames,
+        fps: a.fps,
+        dir: dir.clone(),
+    };
+    let r = freespace_host::fleet::check::run(&opts, &mut |l| eprintln!("{l}"))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        print_report(&r);
+    }
+    if r.failures.is_empty() {
+        Ok(())
+    } else {
+        if a.dir.is_none() {
+            // Keep the logs of a failed run.
+            let kept = tmp.keep();
+            eprintln!("logs kept in {}", kept.display());
+        }
+        Err(freespace_host::CheckFailed(format!("fuse-check: {}", r.failures.join("; "))).into())
+    }
+}
+
+fn print_report(r: &CheckReport) {
+    let nodes: Vec<String> = r
+        .nodes
+        .iter()
+        .map(|(n, c)| format!("{n} ({})", c.join(",")))
+        .collect();
+    println!("nodes: {} (n2 through freespace gateway)", nodes.join(", "));
+    println!(
+        "groups fused: {} of {} recorded ({} missing, {} twice)",
+        r.fused,
+        r.frames,
+        r.missing.len(),
+        r.duplicated.len()
+    );
+    println!(
+        "equal to the single-process map of all cameras: {}",
+        r.equal_all_cameras
+    );
+    if let Some((n, last)) = &r.killed {
+        println!(
+            "{n} killed after its frame {last}: {} later maps equal the map without its cameras ({} of them differ from the all-camera map); the fuser says {n} is {}",
+            r.equal_without_killed,
+            r.without_killed_differs,
+            r.killed_reported.as_deref().unwrap_or("?")
+        );
+    }
+    println!("maps that differ: {}", r.mismatched.len());
+    println!("wrong password: {}", r.wrong_password);
+    println!(
+        "forged frames under other nodes' topics: {} sent, {} reached the fuser ({} publishes denied in the broker's log)",
+        r.forged_sent, r.forged_counted, r.broker_denied
+    );
+    let (t, c, w) = r.damaged_counted;
+    println!(
+        "damaged messages counted, none fused: {t} truncated, {c} corrupt, {w} of another map size"
+    );
+    println!(
+        "stale-LUT node: {} frames rejected ({})",
+        r.stale_rejected.0, r.stale_rejected.1
+    );
+    println!(
+        "gateway for n2 (a board on a TCP link, noise injected): {} good frames read, {} published, {} bad frames counted; the board sent {} good and {} bad",
+        r.gateway_counted.0, r.gateway_counted.1, r.gateway_counted.2, r.board_served.frames, r.board_served.bad
+    );
+    println!(
+        "latency from a group's last node frame to its fused map: median {:.1} ms, p99 {:.1} ms",
+        r.fuse_latency_ms.0, r.fuse_latency_ms.1
+    );
+    if r.failures.is_empty() {
+        println!("fuse-check passed");
+    }
+}

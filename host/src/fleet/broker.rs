@@ -1,0 +1,177 @@
+//! A real mosquitto broker for tests and checks: started on a free loopback port with a
+//! generated configuration (no anonymous clients, a password file written by
+//! `mosquitto_passwd`, an ACL file), stopped when dropped. Its log is kept in its folder.
+//! Uses std only (and the `mosquitto` and `mosquitto_passwd` programs).
+
+use anyhow::{bail, Context, Result};
+use std::fmt::Write as _;
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What a user may do with a topic filter (mosquitto's ACL words).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Access {
+    /// Subscribe and receive.
+    Read,
+    /// Publish.
+    Write,
+}
+
+/// A broker user, its password and its ACL entries.
+#[derive(Debug, Clone)]
+pub struct User {
+    /// The user name.
+    pub name: String,
+    /// The password.
+    pub password: String,
+    /// Topic filters the user may read or write.
+    pub acl: Vec<(Access, String)>,
+}
+
+/// A running mosquitto.
+pub struct TestBroker {
+    child: Child,
+    /// Its loopback port.
+    pub port: u16,
+    log: PathBuf,
+}
+
+/// Finds a program on `PATH` or in the system folders Debian puts it in.
+pub fn find_program(name: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH").unwrap_or_default();
+    std::env::split_paths(&path)
+        .chain(["/usr/sbin", "/usr/bin", "/sbin"].iter().map(PathBuf::from))
+        .map(|d| d.join(name))
+        .find(|p| p.is_file())
+}
+
+fn free_port() -> Result<u16> {
+    let l = TcpListener::bind("127.0.0.1:0").context("cannot bind a loopback port")?;
+    Ok(l.local_addr()?.port())
+}
+
+impl TestBroker {
+    /// Writes the configuration into `dir` and starts mosquitto, logging everything (denied
+    /// publishes included); returns once it accepts connections.
+    pub fn start(dir: &Path, users: &[User]) -> Result<TestBroker> {
+        Self::start_logging(dir, users, "all")
+    }
+
+    /// [`TestBroker::start`] logging only errors and warnings (for load runs, where a line
+    /// per message would cost the broker more than the messages).
+    pub fn start_quiet(dir: &Path, users: &[User]) -> Result<TestBroker> {
+        Self::start_logging(dir, users, "error\nlog_type warning")
+    }
+
+    /// Password file, ACL, configuration, start and the wait for the port, in order.
+    fn start_logging(dir: &Path, users: &[User], log_type: &str) -> Result<TestBroker> {
+        let Some(mosquitto) = find_program("mosquitto") else {
+            bail!(
+                "mosquitto not found (Debian: apt-get install mosquitto; tests/run.sh installs it)"
+            );
+        };
+        let Some(passwd) = find_program("mosquitto_passwd") else {
+            bail!("mosquitto_passwd not found (it comes with the mosquitto package)");
+        };
+        let pw = dir.join("passwords");
+        let acl = dir.join("acl");
+        let _ = std::fs::remove_file(&pw);
+        for (i, u) in users.iter().enumerate() {
+            let mut cmd = Command::new(&passwd);
+            if i == 0 {
+                cmd.arg("-c");
+            }
+            let out = cmd
+                .arg("-b")
+                .arg(&pw)
+                .arg(&u.name)
+                .arg(&u.password)
+                .output()
+                .with_context(|| format!("{}: cannot run", passwd.display()))?;
+            if !out.status.success() {
+                bail!(
+                    "mosquitto_passwd failed for user {}: {}",
+                    u.name,
+                    String::from_utf8_lossy(&out.stderr).trim()
+                );
+            }
+        }
+        let mut text = String::new();
+        for u in users {
+            let _ = writeln!(text, "user {}", u.name);
+            for (a, topic) in &u.acl {
+                let word = match a {
+                    Access::Read => "read",
+                    Access::Write => "write",
+                };
+                let _ = writeln!(text, "topic {word} {topic}");
+            }
+            text.push('\n');
+        }
+        std::fs::write(&acl, text).with_context(|| format!("{}: cannot write", acl.display()))?;
+        let port = free_port()?;
+        let conf = dir.join("mosquitto.conf");
+        // `user root`: started as root, mosquitto would otherwise drop to its own user and
+        // could not read the files of this private folder. `set_tcp_nodelay`: without it the
+        // broker's small writes wait for the previous one's acknowledgement (about 40 ms).
+        let body = format!(
+            "listener {port} 127.0.0.1\nallow_anonymous false\npassword_file {}\nacl_file {}\n\
+             persistence false\nset_tcp_nodelay true\nuser root\nlog_dest stderr\nlog_type {log_type}\n",
+            pw.display(),
+            acl.display()
+        );
+        std::fs::write(&conf, body).with_context(|| format!("{}: cannot write", conf.display()))?;
+        let log = dir.join("mosquitto.log");
+        let log_file = std::fs::File::create(&log)
+            .with_context(|| format!("{}: cannot write", log.display()))?;
+        let child = Command::new(&mosquitto)
+            .arg("-c")
+            .arg(&conf)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log_file)
+            .spawn()
+            .with_context(|| format!("{}: cannot start", mosquitto.display()))?;
+        let mut broker = TestBroker { child, port, log };
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            if TcpStream::connect(("127.0.0.1", port)).is_ok() {
+                return Ok(broker);
+            }
+            if let Ok(Some(status)) = broker.child.try_wait() {
+                bail!(
+                    "mosquitto exited ({status}) at start: {}",
+                    broker.log_text().lines().last().unwrap_or("")
+                );
+            }
+            if Instant::now() > deadline {
+                bail!("mosquitto does not accept connections on port {port} after 10 s");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// `mqtt://127.0.0.1:PORT`.
+    pub fn url(&self) -> String {
+        format!("mqtt://127.0.0.1:{}", self.port)
+    }
+
+    /// The broker's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// The broker's log so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for TestBroker {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

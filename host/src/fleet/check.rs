@@ -1,0 +1,626 @@
+//! The end-to-end check of nodes and fuser (`freespace fuse-check`): a real mosquitto with a
+//! password file and an ACL, the demo site's cameras split over three `freespace node`
+//! processes replaying one recording at its recorded speed, one `freespace fuse`, and faults:
+//!
+//! - the last node is killed (SIGKILL) halfway: from the group after its last frame on, the
+//!   fused map must equal the map of the other nodes' cameras, and the fuser must name it
+//!   offline (its last will);
+//! - a client with a wrong password is refused;
+//! - a node's credentials used to publish under another node's topic and under an unknown
+//!   node's topic (all-free maps, which would show in every fused map): the ACL drops them;
+//! - damaged messages under the node's own topic (truncated, corrupted, another map size):
+//!   counted by the fuser under that node, never fused;
+//! - a fourth node with another site's LUT: rejected by name.
+//!
+//! Every fused map is compared, cell for cell, with the map one process computes from all
+//! the cameras of the same recorded frames (the fast kernel), or, after the kill, with the map
+//! of the remaining cameras (their evidence, camera by camera). Uses `broker.rs`, the session,
+//! `io::recording`, `setup::lutgen` and core's kernel, evidence and wire.
+
+use super::broker::{Access, TestBroker, User};
+use super::gateway::GatewayStatus;
+use super::mqtt::{BrokerConfig, BrokerUrl, Credentials, Event, Session, PASSWORD_ENV};
+use super::status::FuserStatus;
+use super::topics::{Incoming, NodeId, NodeTopic, Topics};
+use crate::io::recording::{render_demo, Replay};
+use crate::setup::lutgen;
+use crate::setup::site::Site;
+use anyhow::{bail, Context, Result};
+use freespace_core::map::{Cell, OccupancyMap};
+use freespace_core::wire::{encode_frame, max_frame_len, FrameMeta, MapFrame};
+use freespace_luts::LutStack;
+use rumqttc::QoS;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use verdict::{compare, judge};
+
+#[path = "check_verdict.rs"]
+mod verdict;
+
+/// What the check runs.
+#[derive(Debug, Clone)]
+pub struct CheckOptions {
+    /// The `freespace` binary that runs the nodes and the fuser.
+    pub exe: PathBuf,
+    /// The site (the demo site: the recording is rendered from its scene).
+    pub site: PathBuf,
+    /// Frames of the recording.
+    pub frames: u32,
+    /// Its frame rate (the nodes replay at this speed).
+    pub fps: f64,
+    /// Working folder (broker files, recording, logs).
+    pub dir: PathBuf,
+}
+
+/// The figures of a run.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct CheckReport {
+    /// Nodes and their cameras.
+    pub nodes: Vec<(String, Vec<String>)>,
+    /// Groups in the recording.
+    pub frames: u32,
+    /// Fused maps received.
+    pub fused: usize,
+    /// Fused maps equal to the single-process map of all cameras (groups up to the kill).
+    pub equal_all_cameras: usize,
+    /// Fused maps after the kill equal to the map of the remaining nodes' cameras.
+    pub equal_without_killed: usize,
+    /// Of those, maps that differ from the all-camera map: the killed node's cells went
+    /// unknown or occupied.
+    pub without_killed_differs: usize,
+    /// Sequence numbers of fused maps that equal neither as they should.
+    pub mismatched: Vec<u32>,
+    /// Sequence numbers fused more than once, or not at all.
+    pub duplicated: Vec<u32>,
+    /// Sequence numbers never fused.
+    pub missing: Vec<u32>,
+    /// The killed node and its last frame's sequence number.
+    pub killed: Option<(String, u32)>,
+    /// How the fuser reported the killed node: state and reason.
+    pub killed_reported: Option<String>,
+    /// The wrong password's outcome.
+    pub wrong_password: String,
+    /// Forged frames sent under other nodes' topics.
+    pub forged_sent: u64,
+    /// Of those, frames the fuser counted for the forged topics' nodes beyond their own.
+    pub forged_counted: u64,
+    /// Messages the broker denied (its log's "Denied PUBLISH" lines).
+    pub broker_denied: usize,
+    /// Damaged messages counted by the fuser: truncated, corrupt, wrong size.
+    pub damaged_counted: (u64, u64, u64),
+    /// Frames of the stale-LUT node rejected, and the fuser's reason.
+    pub stale_rejected: (u64, String),
+    /// Latency from the last node frame of a group to its fused map, at the checker: median
+    /// and 99th percentile, milliseconds.
+    pub fuse_latency_ms: (f64, f64),
+    /// What the simulated board wrote to the gateway's link: good and bad frames.
+    pub board_served: super::board::Served,
+    /// What the gateway counted: good frames, published, bad frames.
+    pub gateway_counted: (u64, u64, u64),
+    /// What failed, in words; empty when the check passed.
+    pub failures: Vec<String>,
+}
+
+fn password(user: &str) -> String {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in user
+        .bytes()
+        .chain(t.to_le_bytes())
+        .chain(std::process::id().to_le_bytes())
+    {
+        h = (h ^ b as u64).wrapping_mul(0x100000001b3);
+    }
+    format!("{h:016x}")
+}
+
+/// The users of the check's broker: the fuser, the checker (reads everything), one per node.
+fn users(site: &str, nodes: &[&str]) -> Vec<User> {
+    let base = format!("freespace/{site}");
+    let mut out = vec![
+        User {
+            name: "fuser".into(),
+            password: password("fuser"),
+            acl: vec![
+                (Access::Read, format!("{base}/node/#")),
+                (Access::Write, format!("{base}/map")),
+                (Access::Write, format!("{base}/status")),
+                (Access::Write, format!("{base}/tracks")),
+            ],
+        },
+        User {
+            name: "checker".into(),
+            password: password("checker"),
+            acl: vec![(Access::Read, format!("{base}/#"))],
+        },
+    ];
+    for n in nodes {
+        out.push(User {
+            name: n.to_string(),
+            password: password(n),
+            acl: vec![(Access::Write, format!("{base}/node/{n}/#"))],
+        });
+    }
+    out
+}
+
+/// Splits the site's cameras over three nodes in order (n1 the first share, ...).
+fn split(site: &Site) -> Vec<(String, Vec<usize>)> {
+    let n = site.cameras.len();
+    let parts = 3.min(n);
+    (0..parts)
+        .map(|k| {
+            let cams = (0..n).filter(|i| i * parts / n == k).collect();
+            (format!("n{}", k + 1), cams)
+        })
+        .collect()
+}
+
+struct Procs {
+    children: Vec<(String, Child)>,
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn(exe: &Path, args: &[String], password: &str, log: &Path) -> Result<Child> {
+    let f =
+        std::fs::File::create(log).with_context(|| format!("{}: cannot write", log.display()))?;
+    Command::new(exe)
+        .args(args)
+        .env(PASSWORD_ENV, password)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .with_context(|| format!("{}: cannot start", exe.display()))
+}
+
+/// What the checker's subscription collected.
+#[derive(Default)]
+struct Seen {
+    fused: BTreeMap<u32, Vec<(Vec<u8>, Instant)>>,
+    node_seqs: BTreeMap<String, BTreeMap<u32, Instant>>,
+    fuser_status: Option<FuserStatus>,
+    gateway_status: Option<GatewayStatus>,
+}
+
+impl Seen {
+    fn take(&mut self, topics: &Topics, topic: &str, payload: &[u8]) {
+        let now = Instant::now();
+        let decode = |payload: &[u8]| -> Option<(u32, Vec<u8>)> {
+            let mut b = payload.to_vec();
+            if b.last() == Some(&0) {
+                b.pop();
+            }
+            let f = MapFrame::decode(&mut b).ok()?;
+            Some((f.header().meta.seq, f.cells().map(|c| c as u8).collect()))
+        };
+        if topic == topics.site_map() {
+            if let Some((seq, cells)) = decode(payload) {
+                self.fused.entry(seq).or_default().push((cells, now));
+            }
+        } else if topic == topics.site_status() {
+            if let Ok(s) = serde_json::from_slice(payload) {
+                self.fuser_status = Some(s);
+            }
+        } else if let Incoming::Node(id, kind) = topics.classify(topic) {
+            match kind {
+                NodeTopic::Map => {
+                    if let Some((seq, _)) = decode(payload) {
+                        self.node_seqs
+                            .entry(id.to_string())
+                            .or_default()
+                            .entry(seq)
+                            .or_insert(now);
+                    }
+                }
+                NodeTopic::Status if id.as_str() == GATEWAY_NODE => {
+                    if let Ok(s) = serde_json::from_slice(payload) {
+                        self.gateway_status = Some(s);
+                    }
+                }
+                NodeTopic::Status => {}
+            }
+        }
+    }
+}
+
+fn drain(session: &Session, topics: &Topics, seen: &mut Seen, wait: Duration) {
+    let deadline = Instant::now() + wait;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match session
+            .events
+            .recv_timeout(left.max(Duration::from_millis(1)))
+        {
+            Ok(Event::Message { topic, payload }) => seen.take(topics, &topic, &payload),
+            Ok(_) => {}
+            Err(_) => {}
+        }
+        if Instant::now() >= deadline {
+            break;
+        }
+    }
+}
+
+/// A frame of the site's size with every cell `cell`, as forged messages carry.
+fn uniform_frame(site_id: u32, seq: u32, cols: u32, rows: u32, cell: Cell) -> Vec<u8> {
+    let cells = cols as usize * rows as usize;
+    let mut store = vec![cell as u8; cells];
+    store.push(Cell::Unknown as u8);
+    let Ok(map) = OccupancyMap::from_storage(cols, rows, store) else {
+        return Vec::new();
+    };
+    let mut out = vec![0; max_frame_len(cells)];
+    let meta = FrameMeta {
+        site_id,
+        seq,
+        timestamp_us: 0,
+    };
+    let n = encode_frame(&meta, &map, &mut out).unwrap_or(0);
+    out.truncate(n);
+    out
+}
+
+/// Runs the check (see the module documentation). Failures are in the report's `failures`;
+/// an error means the check could not run (no mosquitto, a process did not start). It is one
+/// long function on purpose: a scenario whose steps (broker, fuser, nodes, gateway, intruders,
+/// the kill) share their processes and timing reads best in order.
+pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport> {
+    let site = Site::load(&opts.site)?;
+    let topics = Topics::new(&site.name)?;
+    std::fs::create_dir_all(&opts.dir)
+        .with_context(|| format!("{}: cannot create folder", opts.dir.display()))?;
+    let dir = &opts.dir;
+    log("generating the site's LUT and a stale one (made with one more L_M slot per cell) ...");
+    let (enc, _) = lutgen::generate(&site, None, <dyn crate::Progress>::none())?;
+    let lut_path = dir.join("site.lut");
+    std::fs::write(&lut_path, &enc.bytes)?;
+    // Same grid, cameras and thresholds, so the node accepts it for the site; other bytes, so
+    // its site id (the LUT's CRC) is not the site's.
+    let (stale, _) = lutgen::generate(
+        &site,
+        Some(enc.k.saturating_add(1)),
+        <dyn crate::Progress>::none(),
+    )?;
+    let stale_path = dir.join("stale.lut");
+    std::fs::write(&stale_path, &stale.bytes)?;
+    let site_id = crate::firmware::export::site_id(&enc.bytes);
+    let rec = dir.join("recording");
+    if !rec.join("index.csv").exists() {
+        log(&format!(
+            "rendering {} frames of the demo scene ...",
+            opts.frames
+        ));
+        render_demo(&site, &rec, opts.frames, opts.fps)?;
+    }
+    let parts = split(&site);
+    let mut names: Vec<&str> = parts.iter().map(|(n, _)| n.as_str()).collect();
+    names.push("stale");
+    let users = users(&site.name, &names);
+    let pw = |u: &str| {
+        users
+            .iter()
+            .find(|x| x.name == u)
+            .map(|x| x.password.clone())
+            .unwrap_or_default()
+    };
+    let broker = TestBroker::start(dir, &users)?;
+    let url = broker.url();
+    log(&format!("mosquitto on {url} with passwords and an ACL"));
+    let cfg = |user: &str, password: &str| -> Result<BrokerConfig> {
+        Ok(BrokerConfig::new(
+            BrokerUrl::parse(&url)?,
+            Some(Credentials::new(user, password)),
+        ))
+    };
+    let checker = Session::start(&cfg("checker", &pw("checker"))?, "freespace-check", None)?;
+    checker.wait_connected(Duration::from_secs(10), log)?;
+    checker
+        .client
+        .subscribe(format!("freespace/{}/#", site.name), QoS::AtMostOnce)?;
+    let mut seen = Seen::default();
+    let site_arg = opts.site.display().to_string();
+    let lut_arg = lut_path.display().to_string();
+    let node_list: Vec<&str> = parts.iter().map(|(n, _)| n.as_str()).collect();
+    let mut procs = Procs {
+        children: Vec::new(),
+    };
+    let fuser_args: Vec<String> = [
+        "fuse",
+        &site_arg,
+        "--lut",
+        &lut_arg,
+        "--mqtt",
+        &url,
+        "--mqtt-user",
+        "fuser",
+        "--nodes",
+        &node_list.join(","),
+        "--group-timeout-ms",
+        "2000",
+        "--node-timeout-ms",
+        "5000",
+        "--status-every-ms",
+        "200",
+        "--until-all-offline",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    procs.children.push((
+        "fuser".into(),
+        spawn(&opts.exe, &fuser_args, &pw("fuser"), &dir.join("fuser.log"))?,
+    ));
+    let up = Instant::now();
+    while seen.fuser_status.is_none() {
+        if up.elapsed() > Duration::from_secs(20) {
+            bail!(
+                "the fuser published no status within 20 s (see {})",
+                dir.join("fuser.log").display()
+            );
+        }
+        drain(&checker, &topics, &mut seen, Duration::from_millis(50));
+    }
+    let mut report = CheckReport {
+        frames: opts.frames,
+        ..Default::default()
+    };
+    let rec_arg = rec.display().to_string();
+    let mut board = None;
+    let nodes_start = Instant::now();
+    for (name, cams) in &parts {
+        let cam_names: Vec<String> = cams.iter().map(|&c| site.cameras[c].name.clone()).collect();
+        report.nodes.push((name.clone(), cam_names.clone()));
+        if name == GATEWAY_NODE {
+            let frames = board_frames(&site, &enc.bytes, cams, &rec)?;
+            let (port, served) = super::board::serve(frames, opts.fps, nodes_start)?;
+            let link = format!("tcp:127.0.0.1:{port}");
+            let args: Vec<String> = [
+                "gateway",
+                "--serial",
+                &link,
+                "--site",
+                &site.name,
+                "--node-id",
+                name,
+                "--mqtt",
+                &url,
+                "--mqtt-user",
+                name,
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+            let log_path = dir.join(format!("{name}-gateway.log"));
+            procs
+                .children
+                .push((name.clone(), spawn(&opts.exe, &args, &pw(name), &log_path)?));
+            board = Some(served);
+            continue;
+        }
+        let args: Vec<String> = [
+            "node",
+            &site_arg,
+            "--lut",
+            &lut_arg,
+            "--node-id",
+            name,
+            "--cameras",
+            &cam_names.join(","),
+            "--mqtt",
+            &url,
+            "--mqtt-user",
+            name,
+            "--replay",
+            &rec_arg,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let log_path = dir.join(format!("{name}.log"));
+        procs
+            .children
+            .push((name.clone(), spawn(&opts.exe, &args, &pw(name), &log_path)?));
+    }
+    let stale_args: Vec<String> = [
+        "node",
+        &site_arg,
+        "--lut",
+        &stale_path.display().to_string(),
+        "--node-id",
+        "stale",
+        "--cameras",
+        &site.cameras[0].name,
+        "--mqtt",
+        &url,
+        "--mqtt-user",
+        "stale",
+        "--replay",
+        &rec_arg,
+        "--frames",
+        "10",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    procs.children.push((
+        "stale".into(),
+        spawn(&opts.exe, &stale_args, &pw("stale"), &dir.join("stale.log"))?,
+    ));
+    let first = &parts[0].0;
+    let victim = parts.last().map(|(n, _)| n.clone()).unwrap_or_default();
+    log(&format!(
+        "{} nodes replaying {} frames at {} fps, a stale-LUT node, one fuser; {victim} is killed halfway",
+        parts.len(),
+        opts.frames,
+        opts.fps
+    ));
+    let start = Instant::now();
+    let run_for =
+        Duration::from_secs_f64(opts.frames as f64 / opts.fps.max(0.1)) + Duration::from_secs(40);
+    let mut intruded = false;
+    let mut killed = false;
+    loop {
+        drain(&checker, &topics, &mut seen, Duration::from_millis(20));
+        let victim_seen = seen.node_seqs.get(&victim).map_or(0, |m| m.len() as u32);
+        if !intruded && seen.node_seqs.get(first).is_some_and(|m| m.len() >= 3) {
+            intruded = true;
+            intrude(
+                &mut report,
+                &cfg,
+                &pw,
+                first,
+                &parts,
+                &topics,
+                site_id,
+                &site,
+                log,
+            )?;
+        }
+        if !killed && victim_seen >= opts.frames / 2 {
+            killed = true;
+            if let Some((_, c)) = procs.children.iter_mut().find(|(n, _)| *n == victim) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+            log(&format!("killed node {victim} after {victim_seen} frames"));
+        }
+        let fuser_done = procs
+            .children
+            .iter_mut()
+            .find(|(n, _)| n == "fuser")
+            .is_some_and(|(_, c)| matches!(c.try_wait(), Ok(Some(_))));
+        if fuser_done {
+            break;
+        }
+        if start.elapsed() > run_for {
+            report.failures.push(format!(
+                "the fuser did not stop within {} s of the nodes' end",
+                run_for.as_secs()
+            ));
+            break;
+        }
+    }
+    drain(&checker, &topics, &mut seen, Duration::from_millis(500));
+    if let Some(b) = board {
+        report.board_served = b.join().unwrap_or_default();
+    }
+    report.broker_denied = broker.log_text().matches("Denied PUBLISH").count();
+    let last_victim = seen
+        .node_seqs
+        .get(&victim)
+        .and_then(|m| m.keys().next_back().copied());
+    report.killed = last_victim.map(|s| (victim.clone(), s));
+    compare(opts, &site, &enc.bytes, &parts, &seen, &mut report)?;
+    judge(&seen, &victim, first, &parts, &mut report);
+    Ok(report)
+}
+
+/// The node whose cameras are mapped by a (simulated) board and reach the broker through
+/// `freespace gateway`.
+pub const GATEWAY_NODE: &str = "n2";
+
+/// The map frames a board with the cameras `cams` sends for the recording in `rec`.
+fn board_frames(site: &Site, lut_bytes: &[u8], cams: &[usize], rec: &Path) -> Result<Vec<Vec<u8>>> {
+    let lut = LutStack::parse(lut_bytes)
+        .context("the site's LUT")?
+        .floor();
+    let bgs = super::node::node_backgrounds(site, cams, rec)?;
+    let mut mapper = super::node::NodeMapper::new(&lut, &bgs, cams.to_vec())?;
+    let site_id = crate::firmware::export::site_id(lut_bytes);
+    let mut replay = Replay::open(rec)?;
+    let mut out = Vec::new();
+    let mut buf = vec![0u8; max_frame_len(lut.cell_count())];
+    let mut seq = 0u32;
+    while let Some(g) = replay.next_group() {
+        let (map, _) = mapper.map(&g.frames);
+        let meta = FrameMeta {
+            site_id,
+            seq,
+            timestamp_us: g.timestamp_us,
+        };
+        let n = encode_frame(&meta, map, &mut buf)?;
+        out.push(buf[..n].to_vec());
+        seq += 1;
+    }
+    Ok(out)
+}
+
+/// The wrong password, forged and damaged messages.
+#[allow(clippy::too_many_arguments)]
+fn intrude(
+    report: &mut CheckReport,
+    cfg: &dyn Fn(&str, &str) -> Result<BrokerConfig>,
+    pw: &dyn Fn(&str) -> String,
+    first: &str,
+    parts: &[(String, Vec<usize>)],
+    topics: &Topics,
+    site_id: u32,
+    site: &Site,
+    log: &mut dyn FnMut(&str),
+) -> Result<()> {
+    let wrong = Session::start(
+        &cfg(first, "not-the-password")?,
+        "freespace-check-wrong",
+        None,
+    )?;
+    report.wrong_password = match wrong.wait_connected(Duration::from_secs(5), &mut |_| {}) {
+        Ok(()) => "connected (the broker accepted a wrong password)".into(),
+        Err(e) => crate::error_chain(&e),
+    };
+    drop(wrong);
+    let forger = Session::start(&cfg(first, &pw(first))?, "freespace-check-forger", None)?;
+    forger.wait_connected(Duration::from_secs(5), log)?;
+    let (cols, rows) = (site.grid.cols, site.grid.rows);
+    let mut targets = parts
+        .iter()
+        .skip(1)
+        .map(|(n, _)| node_topic(topics, n))
+        .collect::<Result<Vec<_>>>()?;
+    targets.push(node_topic(topics, "intruder")?);
+    for seq in 0..report.frames {
+        let forged = uniform_frame(site_id, seq, cols, rows, Cell::Free);
+        for t in &targets {
+            let _ = forger
+                .client
+                .publish(t.clone(), QoS::AtMostOnce, false, forged.clone());
+            report.forged_sent += 1;
+        }
+    }
+    // Damaged messages under the node's own topic.
+    let own = node_topic(topics, first)?;
+    let good = uniform_frame(site_id, u32::MAX / 2, cols, rows, Cell::Free);
+    let corrupt = super::board::damaged(&good);
+    let small = uniform_frame(site_id, u32::MAX / 2, 8, 8, Cell::Free);
+    for payload in [good[..5].to_vec(), corrupt, small] {
+        let _ = forger
+            .client
+            .publish(own.clone(), QoS::AtMostOnce, false, payload);
+    }
+    let _ = forger.client.disconnect();
+    std::thread::sleep(Duration::from_millis(300));
+    log(&format!(
+        "wrong password: {}; {} forged frames under other nodes' topics, 3 damaged under {first}'s",
+        report.wrong_password, report.forged_sent
+    ));
+    Ok(())
+}
+
+/// The map topic of node `name`.
+fn node_topic(topics: &Topics, name: &str) -> Result<String> {
+    Ok(topics.node_map(&NodeId::new(name)?))
+}
