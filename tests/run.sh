@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The project's one test command: installs what it needs, then checks formatting, lints,
-# runs every test, checks that the no_std crates build for the Cortex-M target, runs the
-# firmware in QEMU, and the capture test on the kernel's vivid V4L2 driver in a VM.
+# runs every test, runs every fuzz target a few thousand times (tests/fuzz.sh), checks that
+# the no_std crates build for the Cortex-M target, runs the firmware in QEMU, and the capture
+# test on the kernel's vivid V4L2 driver in a VM.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -37,12 +38,14 @@ if command -v rustup >/dev/null 2>&1; then
 fi
 
 # Debian packages, installed only when missing: libclang-dev (bindgen for the v4l crate),
-# chromium (the live page test), and for the vivid VM busybox-static, cpio, kmod. QEMU for
-# the firmware and the VM comes from tests/qemu.sh (apt, or Debian's packages unpacked into
-# the build directory when apt cannot install them beside the machine's own).
+# chromium (the live page test), mosquitto (the broker of the nodes-and-fuser check), and for
+# the vivid VM busybox-static, cpio, kmod. QEMU for the firmware and the VM comes from
+# tests/qemu.sh (apt, or Debian's packages unpacked into the build directory when apt cannot
+# install them beside the machine's own).
 need=()
 ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1 || need+=(libclang-dev)
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
+[ -x /usr/sbin/mosquitto ] || command -v mosquitto >/dev/null 2>&1 || need+=(mosquitto)
 [ -x /bin/busybox ] || need+=(busybox-static)
 command -v cpio >/dev/null 2>&1 || need+=(cpio)
 command -v depmod >/dev/null 2>&1 || need+=(kmod)
@@ -77,6 +80,11 @@ FREESPACE_REQUIRE_CHROMIUM=1 cargo test --workspace
 
 step "cargo test (live loop with V4L2 capture built in)"
 FREESPACE_REQUIRE_CHROMIUM=1 cargo test -p freespace-host --features v4l --test live
+
+step "nodes and fuser over MQTT on a real mosquitto (passwords, ACL, a node killed, intruders, a stale LUT)"
+cargo run -q -p freespace-host -- fuse-check
+step "fuzz targets (short runs)"
+tests/fuzz.sh
 
 step "no_std crates build for $TARGET"
 cargo build -p freespace-luts -p freespace-core --target "$TARGET"

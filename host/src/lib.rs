@@ -10,17 +10,23 @@
 //! | [`capture`] | V4L2 cameras (feature `v4l`), grouping frames by timestamp, background acquisition | `io`, `setup` |
 //! | [`live`] | the live mapping loop, its frame sources and its page on loopback | `capture`, `io`, `setup` |
 //! | [`longterm`] | the long-term layered map over host storage, its outputs, evaluation and cost | `sim`, `io`, `setup` |
+//! | [`eval`] | the detection score on an annotated data set: obstacle maps from the floor and planes, matching, MODA | `io`, `setup`, `capture`, `calibrate::orientation` |
 //! | [`sim`] | rendered scenes with ground truth, scoring, the demo | `io`, `setup`, `longterm` |
+//! | [`change`] | change tests measured on labelled video (CDnet): recall, shadow detections, F-measure, their plot | core, `bench`'s plot font |
 //! | [`bench`](mod@bench) | the kernel benchmark | `sim`, `setup` |
 //! | [`firmware`] | the firmware's data export, map frame comparison, flash and RAM budget | `sim`, `setup`, `io` |
+//! | [`fleet`] | capture nodes and the fuser over MQTT: topics, status, the end-to-end check | `io`, `setup`, `firmware` |
 //! | [`reference_data`] | where the reference data sets beside a checkout are | std |
 #![warn(missing_docs)]
 
 pub mod bench;
 pub mod calibrate;
 pub mod capture;
+pub mod change;
 pub mod check;
+pub mod eval;
 pub mod firmware;
+pub mod fleet;
 pub mod io;
 pub mod live;
 pub mod longterm;

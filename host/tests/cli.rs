@@ -580,3 +580,92 @@ fn calibrate_check_json_is_one_document_on_stdout() {
         "{err}"
     );
 }
+
+/// A copy of the demo site in `dir`, with `edit` applied to its site file.
+fn edited_demo_site(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
+    let src = demo_site().parent().unwrap().to_path_buf();
+    for e in std::fs::read_dir(&src).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, dir.join(p.file_name().unwrap())).unwrap();
+    }
+    let site = dir.join("site.toml");
+    let text = std::fs::read_to_string(&site).unwrap();
+    std::fs::write(&site, edit(text)).unwrap();
+    site
+}
+
+#[test]
+fn a_lut_of_other_thresholds_or_camera_sizes_is_refused_naming_the_lut() {
+    let dir = tempfile::tempdir().unwrap();
+    let lut = dir.path().join("demo.lut");
+    let o = freespace(&[
+        "lutgen",
+        demo_site().to_str().unwrap(),
+        "-o",
+        lut.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let frames = tempfile::tempdir().unwrap();
+
+    // The site's threshold changed after the LUT was made: the site's is the one that counts.
+    let tau = tempfile::tempdir().unwrap();
+    let site = edited_demo_site(tau.path(), |t| {
+        t.replacen("threshold = 25", "threshold = 31", 1)
+    });
+    let args = |site: &Path| {
+        let v: Vec<String> = vec![
+            "map".into(),
+            site.display().to_string(),
+            "--frames".into(),
+            frames.path().display().to_string(),
+            "--lut".into(),
+            lut.display().to_string(),
+        ];
+        v
+    };
+    let a = args(&site);
+    let o = freespace(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr_line(&o);
+    assert!(
+        e.contains("demo.lut: camera cam0 has threshold 25 in the LUT and 31 in the site file"),
+        "{e}"
+    );
+
+    // A LUT for 640x480 cameras given to a site of 320x240 ones: the LUT is named, not the frames.
+    let small = tempfile::tempdir().unwrap();
+    let site = edited_demo_site(small.path(), |t| {
+        t.replacen("width = 640\nheight = 480", "width = 320\nheight = 240", 1)
+    });
+    let a = args(&site);
+    let o = freespace(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr_line(&o);
+    assert!(
+        e.contains("demo.lut: the LUT is for camera cam0 at 640x480 pixels, the site says 320x240"),
+        "{e}"
+    );
+}
+
+#[test]
+fn lutgen_fails_naming_a_camera_that_maps_no_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    // The grid moved far away from where the cameras look.
+    let site = edited_demo_site(dir.path(), |t| {
+        t.replacen("origin_x = 0.0", "origin_x = 900000.0", 1)
+    });
+    let o = freespace(&[
+        "lutgen",
+        site.to_str().unwrap(),
+        "-o",
+        dir.path().join("x.lut").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr_line(&o);
+    assert!(e.contains("camera cam0: no pixel maps to the map"), "{e}");
+    assert!(
+        e.contains("the grid does not cover the floor this camera sees"),
+        "{e}"
+    );
+    assert!(!dir.path().join("x.lut").exists());
+}

@@ -157,6 +157,10 @@ fn error_messages_match_their_expected_files_and_exit_with_2() {
             ],
         ),
         (
+            "change-eval-missing-data",
+            vec!["change-eval".into(), "--data".into(), "/nope/cdnet".into()],
+        ),
+        (
             "check-frames-missing",
             vec![
                 "check-frames".into(),

@@ -320,6 +320,7 @@ fn main() {
         take_background: true,
         background_frames: 5,
         hold: false,
+        maps: freespace_host::live::MapFiles::default(),
     };
     let fetched = Arc::new(Mutex::new((String::new(), String::new())));
     let f2 = fetched.clone();

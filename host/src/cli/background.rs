@@ -1,5 +1,6 @@
 //! `freespace background`: every camera's background from frames of the empty floor.
 
+use super::out::outln;
 use super::progress::bar;
 use anyhow::{Context, Result};
 use freespace_host::capture::background;
@@ -44,17 +45,18 @@ pub fn run(a: Args) -> Result<()> {
             .with_context(|| format!("camera `{}`", cam.name))?;
         let p = frames::save_background(&out, &cam.name, cam.width, cam.height, &bg.pixels)?;
         pb.suspend(|| {
-            println!(
+            outln!(
                 "{}: median of {} frames, {:.2}% unstable pixels -> {}",
                 cam.name,
                 bg.frames,
                 100.0 * bg.unstable_share,
                 p.display()
-            );
+            )?;
             if let Some(w) = bg.warning() {
                 eprintln!("warning: camera `{}`: {w}", cam.name);
             }
-        });
+            Ok::<(), std::io::Error>(())
+        })?;
         pb.inc(1);
     }
     pb.finish_and_clear();

@@ -1,5 +1,6 @@
 //! `freespace bench`: the kernel benchmark.
 
+use super::out::outln;
 use super::progress::Bar;
 use anyhow::Result;
 use freespace_host::bench::{self, Event};
@@ -51,7 +52,7 @@ pub fn run(a: Args) -> Result<()> {
         if json {
             eprint!("{text}");
         } else {
-            print!("{text}");
+            super::out::text_or_exit(format_args!("{text}"));
         }
     };
     let spinner = indicatif::ProgressBar::new_spinner();
@@ -64,7 +65,7 @@ pub fn run(a: Args) -> Result<()> {
         opts.out.join("bench.json").display()
     ));
     if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?)?;
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `freespace calibrate points|checkerboard|check`: arguments, and the printing of what the
 //! library computed.
 
+use super::out::{out, outln};
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
@@ -210,41 +211,41 @@ fn run_points(a: &PointsArgs) -> Result<()> {
     };
     let out = workflow::calibrate_points(&opts)?;
     let cal = &out.calibration;
-    println!(
+    outln!(
         "{} calibration of {} points from {}",
         out.method.name(),
         out.points.len(),
         out.source.display()
-    );
-    println!("parameters:");
-    print!("{}", report::tsai_text(&cal.params));
+    )?;
+    outln!("parameters:")?;
+    out!("{}", report::tsai_text(&cal.params))?;
     if let Some(se) = &cal.std_errors {
-        println!(
+        outln!(
             "  standard errors: f {:.4} mm, kappa1 {:.3e}, Cx {:.3} px, Cy {:.3} px, Tx {:.3} mm, Ty {:.3} mm, Tz {:.3} mm, Rx {:.4} deg, Ry {:.4} deg, Rz {:.4} deg, sx {:.2e}",
             se.f, se.kappa1, se.cx, se.cy, se.tx, se.ty, se.tz,
             se.rx.to_degrees(), se.ry.to_degrees(), se.rz.to_degrees(), se.sx
-        );
+        )?;
     }
     if let Some(o) = cal.square_offsets {
         let se = o.std_errors.unwrap_or([f64::NAN; 2]);
-        println!(
+        outln!(
             "  square target: odd corners moved by dx = {:.4} mm (+-{:.4}), dy = {:.4} mm (+-{:.4}); squares {:.4} x {:.4} mm at a {:.4} x {:.4} mm pitch",
             o.dx, se[0], o.dy, se[1], o.pitch[0] + o.dx, o.pitch[1] + o.dy, 2.0 * o.pitch[0], 2.0 * o.pitch[1]
-        );
+        )?;
     }
     if !cal.converged {
         eprintln!("warning: the refinement stopped before converging; check the inputs");
     }
-    println!("errors:");
-    print!("{}", report::errors_text(&out.errors));
+    outln!("errors:")?;
+    out!("{}", report::errors_text(&out.errors))?;
     let w = &out.written;
-    println!(
+    outln!(
         "wrote {}, {} and {} (error vectors x{}, bar = 1 px)",
         w.toml.display(),
         w.xml.as_deref().unwrap_or(&w.toml).display(),
         w.residuals.display(),
         w.plot_scale
-    );
+    )?;
     Ok(())
 }
 
@@ -266,29 +267,31 @@ fn run_checkerboard(a: &CheckerboardArgs) -> Result<()> {
     };
     let cal = workflow::calibrate_checkerboard(&opts, &mut |w| eprintln!("warning: {w}"))?;
     let z = &cal.zhang;
-    println!(
+    outln!(
         "Zhang calibration from {} of {} images ({} corners each):",
         cal.views.len(),
         cal.images,
         a.cols * a.rows
-    );
-    print!(
+    )?;
+    out!(
         "{}",
         report::params_text(&CameraParams::Brown(z.intrinsics))
-    );
-    println!("RMS reprojection error {:.4} px", z.rms);
+    )?;
+    outln!("RMS reprojection error {:.4} px", z.rms)?;
     for (v, r) in cal.views.iter().zip(&z.per_view_rms) {
-        println!("  {}: RMS {r:.4} px", v.name);
+        outln!("  {}: RMS {r:.4} px", v.name)?;
     }
     if let Some(pixel) = a.tsai_pixel_mm {
-        println!("Tsai coplanar per view (square pixels of {pixel} mm):");
+        outln!("Tsai coplanar per view (square pixels of {pixel} mm):")?;
         for v in &cal.tsai {
             match &v.result {
-                Ok((p, rms)) => println!(
+                Ok((p, rms)) => {
+                    outln!(
                     "  {}: f = {:.4} mm, kappa1 = {:.4e}, Cx = {:.2}, Cy = {:.2}, RMS {rms:.4} px",
                     v.name, p.f, p.kappa1, p.cx, p.cy
-                ),
-                Err(e) => println!("  {}: {e}", v.name),
+                )?
+                }
+                Err(e) => outln!("  {}: {e}", v.name)?,
             }
         }
     }
@@ -300,13 +303,13 @@ fn run_checkerboard(a: &CheckerboardArgs) -> Result<()> {
         );
     }
     let w = workflow::write_checkerboard(&cal, a.view, &a.out)?;
-    println!(
+    outln!(
         "wrote {} (pose of {}) and {} (error vectors x{}, bar = 1 px)",
         w.toml.display(),
         cal.views[a.view].name,
         w.residuals.display(),
         w.plot_scale
-    );
+    )?;
     Ok(())
 }
 
@@ -324,9 +327,9 @@ fn run_check(data: Option<PathBuf>, json: bool) -> Result<()> {
     let figures = check::figures(shared)?;
     if json {
         eprint!("{}", figures.to_text());
-        println!("{}", figures.to_json()?);
+        outln!("{}", figures.to_json()?)?;
     } else {
-        print!("{}", figures.to_text());
+        out!("{}", figures.to_text())?;
     }
     let failures = figures.failures();
     if !failures.is_empty() {

@@ -1,5 +1,6 @@
 //! `freespace demo`: the main job on the bundled default site.
 
+use super::out::outln;
 use super::progress::bar;
 use anyhow::Result;
 use freespace_host::sim::demo;
@@ -41,7 +42,7 @@ pub fn run(a: Args) -> Result<()> {
         if a.json {
             eprintln!("{text}");
         } else {
-            println!("{text}");
+            super::out::line_or_exit(format_args!("{text}"));
         }
     };
     let pb = bar(0, "LUTs");
@@ -65,7 +66,7 @@ pub fn run(a: Args) -> Result<()> {
         opts.out.display()
     ));
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        outln!("{}", serde_json::to_string_pretty(&summary)?)?;
     }
     if summary.min_recall < 0.99 {
         return Err(CheckFailed(format!(

@@ -1,5 +1,6 @@
 //! `freespace export-firmware`, `check-frames` and `budget`: the host side of the firmware.
 
+use super::out::{out, outln};
 use anyhow::Result;
 use freespace_host::firmware::{budget, check_frames, export};
 use std::path::PathBuf;
@@ -45,7 +46,7 @@ pub struct BudgetArgs {
 /// Writes the firmware's data and prints what was written.
 pub fn run_export(a: ExportArgs) -> Result<()> {
     let site = a.site.unwrap_or_else(export::small_site);
-    println!("{}", export::export(&site, &a.dir, a.frames)?);
+    outln!("{}", export::export(&site, &a.dir, a.frames)?)?;
     Ok(())
 }
 
@@ -55,7 +56,7 @@ pub fn run_check(a: CheckArgs) -> Result<()> {
     let c = check_frames::check_files(&a.expected, &a.device)?;
     let text = c.to_string();
     if !text.is_empty() {
-        println!("{text}");
+        outln!("{text}")?;
     }
     c.verdict()?;
     Ok(())
@@ -65,9 +66,9 @@ pub fn run_check(a: CheckArgs) -> Result<()> {
 pub fn run_budget(a: BudgetArgs) -> Result<()> {
     let b = budget::budget(&a.elf, &a.data, &a.symbol)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&b)?);
+        outln!("{}", serde_json::to_string_pretty(&b)?)?;
     } else {
-        print!("{b}");
+        out!("{b}")?;
     }
     Ok(())
 }

@@ -1,8 +1,9 @@
 //! `freespace live`: capture or replay, map every frame group, serve the live page.
 
+use super::out::outln;
 use anyhow::{bail, Context, Result};
 use freespace_host::capture::background;
-use freespace_host::live::{LiveOptions, SourceSpec};
+use freespace_host::live::{LiveOptions, MapFiles, SourceSpec};
 use freespace_host::setup::site::Site;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,25 +16,27 @@ pub fn run(args: Args) -> Result<()> {
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
         .context("cannot install the Ctrl-C handler")?;
-    let s = freespace_host::live::run(&opts, stop, &mut |_| {}, &mut |l| println!("{l}"))?;
-    println!(
+    let s = freespace_host::live::run(&opts, stop, &mut |_| {}, &mut |l| {
+        super::out::line_or_exit(format_args!("{l}"))
+    })?;
+    outln!(
         "{} map frames ({} with every camera), {:.1} maps/s; maps in {}",
         s.frames,
         s.complete,
         s.maps_per_second,
         opts.out.join("maps").display()
-    );
+    )?;
     if s.skipped > 0 {
-        println!(
+        outln!(
             "{} groups skipped because mapping fell behind the cameras",
             s.skipped
-        );
+        )?;
     }
     for (c, m) in s.missed.iter().enumerate().filter(|(_, &m)| m > 0) {
-        println!("camera {c} missed {m} groups");
+        outln!("camera {c} missed {m} groups")?;
     }
     for (c, why) in &s.lost {
-        println!("camera {c} was lost: {why}");
+        outln!("camera {c} was lost: {why}")?;
     }
     Ok(())
 }
@@ -91,6 +94,14 @@ pub struct Args {
     /// Keep serving the page after a replay ended, until Ctrl-C.
     #[arg(long)]
     pub hold: bool,
+    /// Keep the map pictures of the last N map frames in maps/ of the output folder (older ones
+    /// are deleted).
+    #[arg(long, value_name = "N", default_value_t = freespace_host::live::DEFAULT_KEEP,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub keep: usize,
+    /// Keep only the latest map picture, as maps/latest.png of the output folder.
+    #[arg(long, conflicts_with = "keep")]
+    pub latest_only: bool,
 }
 
 impl Args {
@@ -164,6 +175,11 @@ impl Args {
             take_background: self.take_background,
             background_frames: self.background_frames,
             hold: self.hold,
+            maps: if self.latest_only {
+                MapFiles::LatestOnly
+            } else {
+                MapFiles::Last(self.keep)
+            },
         })
     }
 }

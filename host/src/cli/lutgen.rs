@@ -1,8 +1,10 @@
 //! `freespace lutgen`: the LUTs of a site and their figures.
 
+use super::out::{out, outln};
 use super::progress::bar;
 use anyhow::{bail, Context, Result};
 use freespace_host::io::picture;
+use freespace_host::setup::limits;
 use freespace_host::setup::lutgen::{self, LutReport};
 use freespace_host::setup::site::Site;
 use freespace_luts::LutStack;
@@ -72,11 +74,16 @@ pub fn run(a: Args) -> Result<()> {
             freespace_luts::MAX_PLANES
         );
     }
+    limits::check_generation_memory(&site, a.k, limits::available_memory())
+        .with_context(|| format!("{}: cannot generate the LUT", a.site.display()))?;
     let pb = bar(0, "pixels");
     let t = Instant::now();
     let (bytes, report) = lutgen::generate_stack(&site, a.k, planes, &pb)
-        .with_context(|| format!("{}: cannot encode the LUT", a.site.display()))?;
+        .with_context(|| format!("{}: cannot generate the LUT", a.site.display()))?;
     pb.finish_and_clear();
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     let secs = t.elapsed().as_secs_f64();
     std::fs::write(&out, &bytes).with_context(|| format!("{}: cannot write", out.display()))?;
     let stack = LutStack::parse(&bytes).context("the generated LUT does not parse")?;
@@ -115,9 +122,9 @@ pub fn run(a: Args) -> Result<()> {
             lut: out,
             coverage_png: cov_path,
         };
-        println!("{}", serde_json::to_string_pretty(&figures)?);
+        outln!("{}", serde_json::to_string_pretty(&figures)?)?;
     } else {
-        print!("{text}");
+        out!("{text}")?;
     }
     Ok(())
 }

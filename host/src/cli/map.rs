@@ -1,5 +1,6 @@
 //! `freespace map`: occupancy maps from image files.
 
+use super::out::outln;
 use super::progress::bar;
 use anyhow::{Context, Result};
 use clap::builder::PossibleValue;
@@ -133,13 +134,13 @@ pub fn run(a: Args) -> Result<()> {
                 .with_context(|| format!("{}: cannot write", wire_path.display()))?;
         }
         pb.suspend(|| {
-            println!(
+            outln!(
                 "frame {n}: {} free, {} occupied, {} unknown",
                 map.count(Cell::Free),
                 map.count(Cell::Occupied),
                 map.count(Cell::Unknown)
             )
-        });
+        })?;
         pb.inc(1);
     }
     pb.finish_and_clear();
@@ -147,12 +148,12 @@ pub fn run(a: Args) -> Result<()> {
         w.flush()
             .with_context(|| format!("{}: cannot write", wire_path.display()))?;
     }
-    println!(
+    outln!(
         "{} maps ({}) written to {}; kernel {:.0} maps/s",
         files.frames.len(),
         variant.name(),
         out.display(),
         files.frames.len() as f64 / kernel.max(1e-9)
-    );
+    )?;
     Ok(())
 }

@@ -3,23 +3,32 @@
 //! (`freespace_host`), which never writes to the terminal.
 //!
 //! Subcommands are declared in the order a user meets them: the demo, calibration and site
-//! set-up, mapping image files, live mapping, the long-term map, the benchmark, the firmware.
+//! set-up, mapping image files, live mapping, the long-term map, the benchmark, nodes and the fuser over MQTT, the firmware.
 
 use clap::Subcommand;
 
 pub mod background;
 pub mod bench;
 pub mod calibrate;
+pub mod change_eval;
 pub mod demo;
+pub mod eval;
 pub mod firmware;
+pub mod fuse;
+pub mod fuse_bench;
+pub mod fuse_check;
+pub mod gateway;
 pub mod import_calib;
 pub mod live;
 pub mod longterm;
 pub mod lutgen;
 pub mod map;
+pub mod node;
+pub mod out;
 pub mod preview;
 pub mod progress;
 pub mod record_demo;
+pub mod soak;
 
 /// Every subcommand, in workflow order.
 #[derive(Subcommand)]
@@ -46,6 +55,10 @@ pub enum Command {
     /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`, and
     /// with `--format` ROS map_server maps and wire frames.
     Map(map::Args),
+    /// Score the map on an annotated data set: floor, plane and obstacle maps of every frame,
+    /// obstacles as detections matched to the annotated people (MODA, MODP, precision,
+    /// recall), and the share of people with no obstacle near them; per-stage times.
+    Eval(eval::Args),
     /// Capture from the site's V4L2 cameras (or replay a recording), map every frame group,
     /// write the maps and serve a live page on loopback; Ctrl-C stops.
     Live(live::Args),
@@ -55,10 +68,34 @@ pub enum Command {
     /// The long-term map: tracking, heights, static layer, background adaptation on rendered
     /// sequences; prints every accuracy figure and writes layers, tracks and a ROS map.
     Longterm(longterm::Args),
+    /// Measure the change tests (luminance, colour, shadow) on a hand-labelled CDnet sequence:
+    /// per threshold, moving pixels detected, shadow pixels wrongly detected, precision and
+    /// F-measure, and the shadow test against the luminance test; `--plot` draws the curves.
+    ChangeEval(change_eval::Args),
     /// Measure the kernel: maps per second of every variant and decomposition for the paper's
     /// and other configurations, as ratios against the paper's literal loop and a plain read
     /// of the bytes touched; writes bench.json and tau.png. Use a release build.
     Bench(bench::Args),
+    /// A capture node: map some cameras of a site (replaying a recording) and publish each
+    /// map frame over MQTT, with a retained status and the last will `offline`.
+    Node(node::Args),
+    /// Forward a board's map frames (COBS-framed, from a serial device or a TCP stream) to its
+    /// node topic over MQTT; bad frames are counted in its status, never published.
+    Gateway(gateway::Args),
+    /// Fuse the map frames of a site's nodes over MQTT into the site's map: group them, OR
+    /// their evidence, publish the fused map and a status naming every node.
+    Fuse(fuse::Args),
+    /// The end-to-end check of nodes and fuser on a real mosquitto with passwords and an ACL:
+    /// fused maps against the single-process map, a node killed, intruders, a stale LUT.
+    FuseCheck(fuse_check::Args),
+    /// Measure the fuser under load: simulated nodes on a real mosquitto (fused maps per
+    /// second, latency, CPU) and its own cost per map for 8, 16, 32 nodes and three map sizes.
+    /// Use a release build.
+    FuseBench(fuse_bench::Args),
+    /// Run the streaming kernel and the long-term layers on rendered demo frames for many
+    /// frames (1,000,000 by default): allocations during the loop, peak memory, per-frame
+    /// time's median and maximum. Use a release build.
+    Soak(soak::Args),
     /// Write the firmware's data (small-node LUT, backgrounds, a replayed capture session and
     /// the map frames the device must send for it) into DIR (see `firmware/README.md`).
     ExportFirmware(firmware::ExportArgs),
@@ -80,10 +117,18 @@ impl Command {
             Command::Preview(a) => preview::run(a),
             Command::Background(a) => background::run(a),
             Command::Map(a) => map::run(a),
+            Command::Eval(a) => eval::run(a),
             Command::Live(a) => live::run(a),
             Command::RecordDemo(a) => record_demo::run(a),
             Command::Longterm(a) => longterm::run(a),
+            Command::ChangeEval(a) => change_eval::run(a),
             Command::Bench(a) => bench::run(a),
+            Command::Node(a) => node::run(a),
+            Command::Gateway(a) => gateway::run(a),
+            Command::Fuse(a) => fuse::run(a),
+            Command::FuseCheck(a) => fuse_check::run(a),
+            Command::FuseBench(a) => fuse_bench::run(a),
+            Command::Soak(a) => soak::run(a),
             Command::ExportFirmware(a) => firmware::run_export(a),
             Command::CheckFrames(a) => firmware::run_check(a),
             Command::Budget(a) => firmware::run_budget(a),

@@ -31,5 +31,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         out: a.out,
         grid_every: a.grid_every,
     };
-    preview::write_previews(&opts, &mut |l| println!("{l}")).map(|_| ())
+    preview::write_previews(&opts, &mut |l| {
+        super::out::line_or_exit(format_args!("{l}"))
+    })
+    .map(|_| ())
 }

@@ -1,5 +1,6 @@
 //! `freespace record-demo`: the demo scene as a recording for `freespace live --replay`.
 
+use super::out::outln;
 use anyhow::Result;
 use freespace_host::setup::site::Site;
 use freespace_host::sim::demo;
@@ -25,7 +26,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let site = Site::load(&a.site.unwrap_or_else(demo::default_site))?;
     freespace_host::io::recording::render_demo(&site, &a.dir, a.frames, a.fps)?;
-    println!(
+    outln!(
         "{} frames of {} cameras recorded into {}; replay with\n  freespace live {} --replay {} --backgrounds {}",
         a.frames,
         site.cameras.len(),
@@ -33,6 +34,6 @@ pub fn run(a: Args) -> Result<()> {
         site.path.display(),
         a.dir.display(),
         a.dir.display()
-    );
+    )?;
     Ok(())
 }

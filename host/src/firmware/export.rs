@@ -69,7 +69,8 @@ pub fn delivered(f: u32, c: usize, row: u32) -> bool {
     !(f == 2 && c == 1 && (80..160).contains(&row) || f == 5 && c == 3)
 }
 
-/// Equation 5 over the delivered pixels only: the host's reference for the device.
+/// Equation 5 over the delivered pixels only (each pixel's `L_I` cell and the cells of its
+/// extra mappings): the host's reference for the device.
 fn reference_map(
     lut: &Lut<'_>,
     live: &[Vec<u8>],
@@ -81,8 +82,10 @@ fn reference_map(
     let mut free = vec![false; cells];
     for (c, cam) in lut.cameras().enumerate() {
         let table = lut.image_table(c).context("camera table")?;
+        let extras = lut.extras(c).context("camera extras")?;
+        let extras = extras.iter().map(|(p, cell)| (p as usize, cell));
         let w = cam.width as usize;
-        for (p, cell) in table.iter().enumerate() {
+        for (p, cell) in table.iter().enumerate().chain(extras) {
             if cell as usize >= cells || !delivered(c, (p / w) as u32) {
                 continue;
             }

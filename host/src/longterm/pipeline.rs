@@ -414,21 +414,27 @@ impl<'a> Pipeline<'a> {
         }
     }
 
-    /// Absorbs the static objects into the backgrounds (only on request): every pixel whose
-    /// floor cell is static takes its live value, and the static cells are pinned. Returns the
-    /// pixels changed.
+    /// Absorbs the static objects into the backgrounds (only on request): every pixel with a
+    /// static floor cell (its `L_I` cell or a cell of its extra mappings) takes its live value,
+    /// and the static cells are pinned. Returns the pixels changed.
     pub fn absorb_static(&mut self, live: &[&[u8]]) -> u32 {
         let mut changed = 0;
         for (c, (bg, l)) in self.backgrounds.iter_mut().zip(live).enumerate() {
-            let Some(table) = self.lut.image_table(c) else {
+            let (Some(table), Some(extras)) = (self.lut.image_table(c), self.lut.extras(c)) else {
                 continue;
             };
             let (statics, blocks) = (&self.statics, &self.blocks);
-            changed += bg.absorb(l, |i| {
-                table
-                    .get(i)
-                    .and_then(|cell| blocks.block_of(cell as usize))
+            let is_static = |cell: u32| {
+                blocks
+                    .block_of(cell as usize)
                     .is_some_and(|b| statics.is_static(b))
+            };
+            changed += bg.absorb(l, |i| {
+                table.get(i).is_some_and(is_static)
+                    || extras
+                        .pixels(i as u32, i as u32 + 1)
+                        .iter()
+                        .any(|(_, cell)| is_static(cell))
             });
         }
         self.statics.pin_static();
@@ -527,11 +533,46 @@ mod tests {
     use crate::longterm::scenario::{refs, scene_at, Rig};
     use freespace_core::map::Cell;
 
+    /// The site's LUT file with each pixel on the cell under its centre only (no extra
+    /// mappings): the floor, then the planes of [`PLANES`], each plane with `K` its largest
+    /// pixel count of a cell as [`lutgen::plane_record`] has it.
+    fn centre_only_luts(site: &Site) -> SiteLuts {
+        let record = |z_mm: i32| {
+            let tables: Vec<freespace_luts::CameraTable> = site
+                .cameras
+                .iter()
+                .map(|c| {
+                    let none = <dyn crate::Progress>::none();
+                    let mut t = lutgen::camera_table(c, &site.grid, z_mm as f64, none).0;
+                    t.extra.clear();
+                    t
+                })
+                .collect();
+            let mut per_cell = vec![0u32; site.grid.cell_count()];
+            for &c in tables.iter().flat_map(|t| &t.cells) {
+                if let Some(n) = per_cell.get_mut(c as usize) {
+                    *n += 1;
+                }
+            }
+            let k = per_cell.iter().copied().max().unwrap_or(1).clamp(1, 65535) as u16;
+            let k = (z_mm > 0).then_some(k);
+            let mut e = freespace_luts::encode(site.grid.cols, site.grid.rows, &tables, k).unwrap();
+            e.set_plane_z(z_mm);
+            e.bytes
+        };
+        let mut bytes = record(0);
+        for &z in PLANES.iter() {
+            bytes.extend(record(z as i32));
+        }
+        SiteLuts { bytes }
+    }
+
     /// The layers of a finer kernel map are the coarser site's: 2 x 2 blocks of 25 mm kernel
     /// cells, merged by the paper's rule, equal the 50 mm site's kernel map frame by frame (the
-    /// pixels of a block are those of its cells), and so do the active layer, the obstacles
-    /// and the tracks' heights. So the accuracy figures of the 50 mm site hold for the layers
-    /// of a finer map.
+    /// pixels of a block are those of its cells, which holds for LUTs that map each pixel to
+    /// the cell under its centre: the extra mappings of the cells no pixel centre falls in
+    /// differ between the grids), and so do the active layer, the obstacles and the tracks'
+    /// heights. So the accuracy figures of the 50 mm site hold for the layers of a finer map.
     #[test]
     fn blocks_of_a_finer_map_are_the_coarser_map() {
         let dir = tempfile::tempdir().unwrap();
@@ -541,10 +582,7 @@ mod tests {
         let fine = Rig::new(320, 320, 1, &fd).unwrap();
         let coarse = Rig::new(320, 160, 1, &cd).unwrap();
         assert_eq!(fine.backgrounds, coarse.backgrounds);
-        let (lf, lc) = (
-            plane_luts(&fine.site, true).unwrap(),
-            plane_luts(&coarse.site, true).unwrap(),
-        );
+        let (lf, lc) = (centre_only_luts(&fine.site), centre_only_luts(&coarse.site));
         let opts = PipelineOptions::default();
         let mut pf = Pipeline::new(&fine.site, &lf, &fine.backgrounds, opts).unwrap();
         let mut pc = Pipeline::new(&coarse.site, &lc, &coarse.backgrounds, opts).unwrap();

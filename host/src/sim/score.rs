@@ -73,15 +73,18 @@ fn ratio(a: usize, b: usize) -> f64 {
 
 /// Which cells have their floor seen by at least one camera in this frame: a pixel whose ray
 /// reaches the floor unobstructed (`sees_floor[camera][pixel]`) sees the floor of its `L_I`
-/// cell.
+/// cell and of the cells of its extra mappings.
 pub fn floor_seen(lut: &Lut<'_>, sees_floor: &[&[bool]]) -> Vec<bool> {
     let mut seen = vec![false; lut.cell_count()];
     for (c, floor) in sees_floor.iter().enumerate() {
         let Some(table) = lut.image_table(c) else {
             continue;
         };
-        for (cell, &f) in table.iter().zip(floor.iter()) {
-            if f {
+        let extras = lut.extras(c).into_iter().flat_map(|x| x.iter());
+        let extras = extras.map(|(p, cell)| (cell, floor.get(p as usize).copied()));
+        let pixels = table.iter().zip(floor.iter().copied().map(Some));
+        for (cell, f) in pixels.chain(extras) {
+            if f == Some(true) {
                 if let Some(s) = seen.get_mut(cell as usize) {
                     *s = true;
                 }
