@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The fuzz targets beside the crates they test (cargo-fuzz, libFuzzer, nightly Rust; built
-# with address sanitizer, debug assertions and overflow checks):
+# with address sanitizer, debug assertions and overflow checks; the short runs in the dev
+# profile, which builds in a quarter of the time, the long campaign optimized):
 #   luts/fuzz: lut, lut_stack (raw bytes, and with each record's length and CRC rewritten)
 #   core/fuzz: wire_decode, deframer, wire_round_trip, static_record
 #   host/fuzz: site_toml, calibration_toml, opencv_storage, tsai_xml, recording_index
@@ -11,7 +12,8 @@
 #                                  `--long SECONDS all` for the host's too; prints the
 #                                  executions per target
 # A finding stops the script with libFuzzer's report; the input is kept in
-# <crate>/fuzz/artifacts/<target>/ (replay: `cd <crate> && cargo +nightly fuzz run TARGET FILE`).
+# <crate>/fuzz/artifacts/<target>/ (replay: `cd <crate> && cargo +nightly fuzz run --dev
+# TARGET FILE`, or without `--dev` for a finding of the long campaign).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -53,10 +55,13 @@ if [ "$mode" = long ] && [ "$which" != all ]; then
     crates="luts core"
 fi
 
+profile=(--release)
+if [ "$mode" = short ]; then profile=(--dev); fi
+
 report=()
 for crate in $crates; do
-    echo "==> building the fuzz targets of $crate"
-    (cd "$crate" && cargo +nightly fuzz build --target-dir "$fuzz_target_dir")
+    echo "==> building the fuzz targets of $crate (${profile[*]})"
+    (cd "$crate" && cargo +nightly fuzz build "${profile[@]}" --target-dir "$fuzz_target_dir")
     for t in $(targets "$crate"); do
         if [ "$mode" = short ]; then
             args=(-runs="$runs")
@@ -65,8 +70,8 @@ for crate in $crates; do
         fi
         log="$fuzz_target_dir/$crate-$t.log"
         echo "==> $crate/$t: ${args[*]}"
-        if ! (cd "$crate" && cargo +nightly fuzz run --target-dir "$fuzz_target_dir" \
-            "$t" -- "${args[@]}" -print_final_stats=1) >"$log" 2>&1; then
+        if ! (cd "$crate" && cargo +nightly fuzz run "${profile[@]}" \
+            --target-dir "$fuzz_target_dir" "$t" -- "${args[@]}" -print_final_stats=1) >"$log" 2>&1; then
             tail -n 40 "$log" >&2
             echo "error: $crate/$t found a failing input (log: $log)" >&2
             exit 1
