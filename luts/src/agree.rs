@@ -105,6 +105,7 @@ impl<'a> Extras<'a> {
 /// The walk over one cell's pixels in `L_M` order: ascending, each one of `L_I` or the
 /// extras, counting distinct cameras.
 struct CellWalk<'t, 'a> {
+    lut: &'t Lut<'a>,
     cell: u32,
     image: IndexTable<'a>,
     extras: Extras<'a>,
@@ -117,13 +118,24 @@ struct CellWalk<'t, 'a> {
 }
 
 impl CellWalk<'_, '_> {
+    /// The `L_I` cell of a global pixel id: the plain table's entry, or the compact one's.
+    fn image_cell(&self, pixel: u32) -> Option<u32> {
+        if self.lut.tables().image {
+            return self.image.get(pixel as usize);
+        }
+        let camera = self.ends.partition_point(|&e| e <= pixel);
+        let first = self.lut.camera(camera)?.first_pixel;
+        self.lut
+            .image_cell(camera, pixel.wrapping_sub(first) as usize)
+    }
+
     fn visit(&mut self, pixel: u32) -> Result<(), LutError> {
         let cell = self.cell;
         if self.prev.is_some_and(|q| pixel <= q) {
             return Err(LutError::MappingOrder { cell });
         }
         self.prev = Some(pixel);
-        if self.image.get(pixel as usize) != Some(cell) && !self.extras.contains(pixel, cell) {
+        if self.image_cell(pixel) != Some(cell) && !self.extras.contains(pixel, cell) {
             return Err(LutError::StrayMapping { cell, pixel });
         }
         let camera = self.ends.partition_point(|&e| e <= pixel);
@@ -139,7 +151,6 @@ impl CellWalk<'_, '_> {
 /// Checks each camera's extra list (sorted, inside the camera and the map, never the pixel's
 /// `L_I` cell) and fills `ends` with one past each camera's last global pixel id.
 fn check_extras(lut: &Lut<'_>, ends: &mut [u32; 256]) -> Result<(), LutError> {
-    let image = lut.image_tables_all();
     let cell_sentinel = lut.cell_sentinel();
     let mut last: Option<(u32, u32)> = None;
     for (c, end) in ends.iter_mut().enumerate().take(lut.camera_count()) {
@@ -153,7 +164,7 @@ fn check_extras(lut: &Lut<'_>, ends: &mut [u32; 256]) -> Result<(), LutError> {
             let pixel = offset.wrapping_add(cam.first_pixel);
             if offset as usize >= cam.pixel_count()
                 || cell >= cell_sentinel
-                || image.get(pixel as usize) == Some(cell)
+                || lut.image_cell(c, offset as usize) == Some(cell)
                 || last.is_some_and(|l| (pixel, cell) <= l)
             {
                 return Err(bad);
@@ -170,6 +181,9 @@ fn check_extras(lut: &Lut<'_>, ends: &mut [u32; 256]) -> Result<(), LutError> {
 pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
     let mut ends = [0u32; 256];
     check_extras(lut, &mut ends)?;
+    if !lut.tables().map {
+        return Ok(());
+    }
     let ends = ends.get(..lut.camera_count()).unwrap_or(&[]);
     let image = lut.image_tables_all();
     let extras = lut.extras_all();
@@ -179,6 +193,7 @@ pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
     let mut map_mappings = 0u64;
     for cell in 0..lut.cell_count() {
         let mut walk = CellWalk {
+            lut,
             cell: cell as u32,
             image,
             extras,
@@ -211,8 +226,8 @@ pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
         map_mappings += walk.mappings;
     }
     let cell_sentinel = lut.cell_sentinel();
-    let image_mappings =
-        image.iter().filter(|&c| c != cell_sentinel).count() as u64 + extras.len() as u64;
+    let image_cells = (0..lut.camera_count()).map(|c| image_mappings(lut, c, cell_sentinel));
+    let image_mappings = image_cells.sum::<u64>() + extras.len() as u64;
     if map_mappings != image_mappings {
         return Err(LutError::MappingCount {
             map: map_mappings,
@@ -220,4 +235,16 @@ pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
         });
     }
     Ok(())
+}
+
+/// The pixels of camera `c` whose `L_I` entry is a cell (plain or compact table).
+fn image_mappings(lut: &Lut<'_>, c: usize, cell_sentinel: u32) -> u64 {
+    if let Some(t) = lut.image_table(c) {
+        return t.iter().filter(|&x| x != cell_sentinel).count() as u64;
+    }
+    let height = lut.camera(c).map_or(0, |cam| cam.height);
+    (0..height)
+        .filter_map(|y| lut.compact_row(c, y))
+        .map(|r| r.cells().filter(|&x| x != cell_sentinel).count() as u64)
+        .sum()
 }

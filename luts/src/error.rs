@@ -71,6 +71,19 @@ pub enum LutError {
     BadSpill,
     /// A row span is out of the row, or a pixel outside its row's span views a cell.
     BadSpan,
+    /// The table bits name no `L_I`, unknown tables, or a LUT without `L_M` has slots or
+    /// spilled mappings.
+    BadTables(u8),
+    /// The compact `L_I` of a camera row is malformed: its offset is not where the row
+    /// before ended, a block runs past the section, a coded block's pixel decodes to no cell
+    /// of the map or its padding is not [`crate::compact::PAD`], a raw block names a cell
+    /// past the sentinel, or the decoded cells differ from the plain `L_I`.
+    BadCompact {
+        /// Camera index.
+        camera: u16,
+        /// Image row.
+        row: u32,
+    },
     /// A camera's extra mappings are not strictly sorted by pixel then cell, name a pixel of
     /// another camera or a cell outside the map, or repeat the pixel's `L_I` cell.
     BadExtra {
@@ -155,6 +168,15 @@ impl fmt::Display for LutError {
             }
             LutError::BadSpill => write!(f, "LUT spill list is out of range or unsorted"),
             LutError::BadSpan => write!(f, "LUT row spans disagree with the image table"),
+            LutError::BadTables(bits) => write!(
+                f,
+                "LUT table bits {bits:#05b} name no image table, an unknown table, or slots \
+                 without a map table"
+            ),
+            LutError::BadCompact { camera, row } => write!(
+                f,
+                "LUT compact image table is malformed at camera {camera}, row {row}"
+            ),
             LutError::BadExtra { camera } => write!(
                 f,
                 "LUT extra mappings of camera {camera} are unsorted, out of range or repeat the image table"

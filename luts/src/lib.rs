@@ -2,18 +2,21 @@
 //!
 //! One versioned little-endian binary holds the paper's two look-up tables (section 4 of A.
 //! Hoover and B. D. Olsen, "A real-time occupancy map from multiple video streams": the
-//! image-based table `L_I` and the map-based table `L_M`), the per-cell camera coverage, the
-//! camera descriptions and the extra mappings, closed by a CRC-32 over everything before it.
+//! image-based table `L_I` and the map-based table `L_M`), `L_I` once more in a compact
+//! encoding of about a byte per pixel ([`compact`]), the per-cell camera coverage, the camera
+//! descriptions and the extra mappings, closed by a CRC-32 over everything before it. A file
+//! may leave out the tables its reader does not use: the host's LUT holds all three, a
+//! device's only the compact `L_I` (see "Tables" below).
 //! [`Lut::parse`] checks the bytes once (length, magic, version, CRC, every index against its
 //! table, and that the tables agree: see "Agreement" below) and returns a zero-copy view over
 //! `&[u8]` of any alignment; after a successful check no accessor of the view panics.
 //!
-//! # Layout (version 2)
+//! # Layout (version 3)
 //!
 //! | offset | size | field |
 //! |---|---|---|
 //! | 0 | 4 | magic `b"FSLT"` |
-//! | 4 | 2 | format version, `2` (version `1` is read too, see below) |
+//! | 4 | 2 | format version, `3` (versions `1` and `2` are read too, see below) |
 //! | 6 | 1 | cell index width in bytes (2 or 4): entries of `L_I` and cells of the spill and extra lists |
 //! | 7 | 1 | pixel index width in bytes (2 or 4): entries of `L_M` and pixels of the spill and extra lists |
 //! | 8 | 2 | camera count `C` (1..=255) |
@@ -23,12 +26,17 @@
 //! | 20 | 4 | spill count `S`: mappings that did not fit in `K` slots |
 //! | 24 | 4 | total length of the file in bytes, CRC included |
 //! | 28 | 4 | plane height `z` above the floor, i32 mm: `0` for the floor LUT |
-//! | 32 | 16 C | cameras: width u32, height u32, threshold u8, 3 reserved zero bytes, extra count u32 (see below) |
-//! | | P w_c | `L_I`: per camera, row-major, one cell index per pixel; `P` = all pixels |
+//! | 32 | 1 | tables present: bit 0 `L_I`, bit 1 `L_M` and the spill list, bit 2 the compact `L_I`; other bits zero |
+//! | 33 | 3 | reserved, zero |
+//! | 36 | 4 | `B`, bytes of the compact `L_I`'s blocks |
+//! | 40 | 16 C | cameras: width u32, height u32, threshold u8, 3 reserved zero bytes, extra count u32 (see below) |
+//! | | P w_c | `L_I` (bit 0): per camera, row-major, one cell index per pixel; `P` = all pixels |
 //! | | 8 R | spans: per camera row (`R` = all rows), start u32 and end u32 of the pixels whose entry is not the sentinel; outside `start..end` every entry is the sentinel |
+//! | | 4 R | compact `L_I` (bit 2): per camera row, the byte offset of its first block in the blocks |
+//! | | B | compact `L_I` (bit 2): the blocks of every row in order ([`compact`]) |
 //! | | N | coverage: per cell, the number of cameras with a pixel on it (`N` = cells) |
-//! | | N K w_p | `L_M`: per cell, `K` global pixel ids, used slots first |
-//! | | S (w_c + w_p) | spill: `(cell, pixel)` pairs sorted by cell, then pixel |
+//! | | N K w_p | `L_M` (bit 1): per cell, `K` global pixel ids, used slots first |
+//! | | S (w_c + w_p) | spill (bit 1): `(cell, pixel)` pairs sorted by cell, then pixel |
 //! | | E (w_p + w_c) | extras: `(pixel, cell)` pairs, camera by camera, sorted by pixel, then cell; `E` = the sum of the cameras' extra counts |
 //! | | 4 | CRC-32 (ISO-HDLC) of every byte before it |
 //!
@@ -49,11 +57,21 @@
 //! computes the same map (the paper's rule: a cell is free when a pixel that views it sees the
 //! floor).
 //!
+//! # Tables
+//!
+//! At least one `L_I` (plain or compact) is present. Without `L_M` (bit 1 clear) `K` and the
+//! spill count are zero: such a LUT serves the image-based kernels only, which is all a device
+//! runs ([`Tables::DEVICE`], about a quarter of the bytes). When both `L_I` are present they
+//! agree pixel by pixel.
+//!
 //! # Versions
 //!
-//! Version 2 added the extra mappings: the camera record's bytes 12..16 hold its extra count
-//! and the extra list follows the spill list. A version-1 file has zero reserved bytes there
-//! and no extra list: it reads as a LUT without extras, unchanged. This crate writes version 2.
+//! Version 3 added the table bits and the compact `L_I`, and its header is 40 bytes. Version 2
+//! added the extra mappings: the camera record's bytes 12..16 hold its extra count and the
+//! extra list follows the spill list. Files of versions 1 and 2 have a 32-byte header, hold
+//! `L_I` and `L_M` and no compact `L_I`, and read unchanged (a version-1 file has zero
+//! reserved bytes where the extra count is and no extra list: a LUT without extras). This crate
+//! writes version 3; `freespace lutgen` regenerates a LUT of an older version.
 //!
 //! # Agreement
 //!
@@ -61,13 +79,16 @@
 //! one set of mappings, so the kernels (image-based over `L_I` and the extras, map-based over
 //! `L_M` and the spill list) may assume it and compute the same map:
 //!
+//! - the compact `L_I` decodes, pixel by pixel, to cells below the sentinel (or the sentinel
+//!   in a raw block), equal to the plain `L_I` when both are present;
 //! - per cell, the pixels of its used `L_M` slots, then those of its spill entries, are
 //!   strictly ascending;
 //! - each `(cell, pixel)` of `L_M` or the spill list is an `L_I` entry (`L_I[pixel] == cell`)
 //!   or an extra mapping, and their counts are equal, so the two are the same set;
 //! - the extra list of each camera is strictly sorted, names pixels of that camera only and
 //!   cells of the map only, never the pixel's `L_I` cell;
-//! - the coverage of a cell is the number of distinct cameras among its pixels.
+//! - the coverage of a cell is the number of distinct cameras among its pixels (checked where
+//!   `L_M` is present: without it the check would need a buffer per cell).
 //!
 //! The check reads each table once (binary searches in the extra list aside) and allocates
 //! nothing.
@@ -97,9 +118,11 @@
 //! b.extend([2, 2]); // cell and pixel indices of 2 bytes
 //! b.extend(1u16.to_le_bytes()); // one camera
 //! b.extend(1u16.to_le_bytes()); // K = 1 pixel slot per cell
-//! for field in [3u32, 1, 0, 77, 0] {
-//!     b.extend(field.to_le_bytes()); // columns, rows, no spill, 77 bytes in all, floor
+//! for field in [3u32, 1, 0, 85, 0] {
+//!     b.extend(field.to_le_bytes()); // columns, rows, no spill, 85 bytes in all, floor
 //! }
+//! b.extend([0b011, 0, 0, 0]); // tables: L_I and L_M, no compact L_I; reserved
+//! b.extend(0u32.to_le_bytes()); // no compact blocks
 //! b.extend(2u32.to_le_bytes()); // camera: width,
 //! b.extend(1u32.to_le_bytes()); // height,
 //! b.extend([25, 0, 0, 0]); // threshold, reserved,
@@ -126,20 +149,20 @@
 //!
 //! // Every damage is found before any table is read.
 //! let reseal = |b: &mut Vec<u8>| {
-//!     let crc = CRC.checksum(&b[..73]);
-//!     b[73..].copy_from_slice(&crc.to_le_bytes());
+//!     let crc = CRC.checksum(&b[..81]);
+//!     b[81..].copy_from_slice(&crc.to_le_bytes());
 //! };
-//! assert!(matches!(Lut::parse(&b[..76]), Err(LutError::Truncated { .. })));
+//! assert!(matches!(Lut::parse(&b[..84]), Err(LutError::Truncated { .. })));
 //! let mut flipped = b.clone();
-//! flipped[40] ^= 1;
+//! flipped[48] ^= 1;
 //! assert!(matches!(Lut::parse(&flipped), Err(LutError::CrcMismatch { .. })));
 //! let mut far = b.clone();
-//! far[48] = 4; // L_I entry past the sentinel cell, CRC made valid again
+//! far[56] = 4; // L_I entry past the sentinel cell, CRC made valid again
 //! reseal(&mut far);
 //! assert_eq!(Lut::parse(&far).unwrap_err(), LutError::CellIndexOutOfRange);
 //! // Tables that disagree: L_M gives cell 0 pixel 1, which views cell 1.
 //! let mut stray = b.clone();
-//! stray[63] = 1;
+//! stray[71] = 1;
 //! reseal(&mut stray);
 //! assert_eq!(
 //!     Lut::parse(&stray).unwrap_err(),
@@ -154,14 +177,19 @@
 #[cfg(any(test, feature = "std"))]
 mod write;
 #[cfg(any(test, feature = "std"))]
-pub use write::{choose_k, encode, CameraTable, EncodeError, Encoded, NO_CELL};
+pub use write::{
+    choose_k, compact_block_bytes, encode, encode_tables, CameraTable, CompactFigures, EncodeError,
+    Encoded, NO_CELL,
+};
 
 mod agree;
+pub mod compact;
 mod error;
 mod stack;
 mod table;
 
 pub use agree::Extras;
+pub use compact::{Block, CompactRow, RowCells};
 pub use error::LutError;
 pub use stack::LutStack;
 pub use table::{IndexTable, IndexWidth};
@@ -169,11 +197,13 @@ pub use table::{IndexTable, IndexWidth};
 /// The magic bytes that open every LUT file.
 pub const MAGIC: [u8; 4] = *b"FSLT";
 /// The format version this crate writes, and the newest it reads.
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 /// The oldest format version this crate reads (see "Versions" in the crate documentation).
 pub const MIN_VERSION: u16 = 1;
-/// Length of the fixed header.
-pub const HEADER_LEN: usize = 32;
+/// Length of the fixed header (version 3).
+pub const HEADER_LEN: usize = 40;
+/// Length of the fixed header of versions 1 and 2.
+pub const HEADER_LEN_V2: usize = 32;
 /// Length of one camera record.
 pub const CAMERA_LEN: usize = 16;
 /// Length of the CRC trailer.
@@ -200,6 +230,9 @@ pub(crate) mod field {
     pub const SPILL: Range<usize> = 20..24;
     pub const TOTAL: Range<usize> = 24..28;
     pub const PLANE_Z: Range<usize> = 28..32;
+    pub const TABLES: usize = 32;
+    pub const TABLES_RESERVED: Range<usize> = 33..36;
+    pub const COMPACT_LEN: Range<usize> = 36..40;
     pub const CAM_WIDTH: Range<usize> = 0..4;
     pub const CAM_HEIGHT: Range<usize> = 4..8;
     pub const CAM_THRESHOLD: usize = 8;
@@ -212,6 +245,100 @@ pub(crate) mod field {
 /// Length of one extra mapping record: a pixel id and a cell index.
 fn extra_len(cw: IndexWidth, pw: IndexWidth) -> usize {
     cw.bytes() + pw.bytes()
+}
+
+/// Which tables a LUT file holds (header offset 32, see "Tables" in the crate documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Tables {
+    /// The plain `L_I`, one cell index per pixel.
+    pub image: bool,
+    /// `L_M` and its spill list, for the map-based kernel.
+    pub map: bool,
+    /// The compact `L_I` ([`compact`]).
+    pub compact: bool,
+}
+
+impl Tables {
+    /// What the host reads: every table.
+    pub const HOST: Tables = Tables {
+        image: true,
+        map: true,
+        compact: true,
+    };
+    /// What a device reads: the compact `L_I` only.
+    pub const DEVICE: Tables = Tables {
+        image: false,
+        map: false,
+        compact: true,
+    };
+    /// The tables of a version 1 or 2 file.
+    const V2: Tables = Tables {
+        image: true,
+        map: true,
+        compact: false,
+    };
+
+    /// The header byte.
+    pub const fn bits(self) -> u8 {
+        self.image as u8 | (self.map as u8) << 1 | (self.compact as u8) << 2
+    }
+
+    /// The tables of a header byte, or `None` for unknown bits or no `L_I` at all.
+    pub const fn from_bits(b: u8) -> Option<Tables> {
+        let t = Tables {
+            image: b & 1 != 0,
+            map: b & 2 != 0,
+            compact: b & 4 != 0,
+        };
+        if b & !7 != 0 || !(t.image || t.compact) {
+            None
+        } else {
+            Some(t)
+        }
+    }
+}
+
+/// The cells of every pixel of one camera: [`Lut::image_cells`].
+#[derive(Debug, Clone)]
+pub struct ImageCells<'a> {
+    lut: Lut<'a>,
+    camera: usize,
+    plain: Option<IndexTable<'a>>,
+    next: usize,
+    width: u32,
+    pixels: usize,
+    row: Option<(CompactRow<'a>, compact::RowCells<'a>)>,
+}
+
+impl Iterator for ImageCells<'_> {
+    type Item = u32;
+
+    fn next(&mut self) -> Option<u32> {
+        let i = self.next;
+        if i >= self.pixels {
+            return None;
+        }
+        self.next += 1;
+        if let Some(t) = self.plain {
+            return t.get(i);
+        }
+        let w = self.width as usize;
+        let x = (i % w) as u32;
+        if x == 0 {
+            let row = self.lut.compact_row(self.camera, (i / w) as u32);
+            self.row = row.map(|r| (r, r.cells()));
+        }
+        match &mut self.row {
+            Some((r, cells)) if x >= r.start && x < r.end => cells.next(),
+            _ => Some(self.lut.cell_sentinel()),
+        }
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let n = self.pixels - self.next;
+        (n, Some(n))
+    }
 }
 
 /// One camera as the LUT records it.
@@ -251,9 +378,13 @@ pub struct Lut<'a> {
     spill: u32,
     extras: u32,
     version: u16,
+    tables: Tables,
     total_pixels: u32,
+    header_len: usize,
     image_start: usize,
     span_start: usize,
+    offsets_start: usize,
+    blocks_start: usize,
     coverage_start: usize,
     map_start: usize,
     spill_start: usize,
@@ -280,6 +411,8 @@ struct Sizes {
     total_pixels: u64,
     image: u64,
     spans: u64,
+    offsets: u64,
+    blocks: u64,
     coverage: u64,
     map: u64,
     spill: u64,
@@ -288,13 +421,17 @@ struct Sizes {
     total: u64,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn sizes(
+    header_len: usize,
     cameras: &[u8],
     cells: u64,
     k: u64,
     spill: u64,
     cw: IndexWidth,
     pw: IndexWidth,
+    tables: Tables,
+    blocks: u64,
 ) -> Option<Sizes> {
     let mut total_pixels: u64 = 0;
     let mut total_rows: u64 = 0;
@@ -310,15 +447,26 @@ fn sizes(
         extras = extras.checked_add(u32_at(rec, field::CAM_EXTRAS) as u64)?;
     }
     let spans = total_rows.checked_mul(SPAN_LEN as u64)?;
-    let image = total_pixels.checked_mul(cw.bytes() as u64)?;
+    let image = if tables.image {
+        total_pixels.checked_mul(cw.bytes() as u64)?
+    } else {
+        0
+    };
+    let (offsets, blocks) = if tables.compact {
+        (total_rows.checked_mul(4)?, blocks)
+    } else {
+        (0, 0)
+    };
     let coverage = cells;
     let map = cells.checked_mul(k)?.checked_mul(pw.bytes() as u64)?;
     let spill_bytes = spill.checked_mul((cw.bytes() + pw.bytes()) as u64)?;
     let extra_bytes = extras.checked_mul(extra_len(cw, pw) as u64)?;
-    let total = (HEADER_LEN as u64)
+    let total = (header_len as u64)
         .checked_add(cameras.len() as u64)?
         .checked_add(image)?
         .checked_add(spans)?
+        .checked_add(offsets)?
+        .checked_add(blocks)?
         .checked_add(coverage)?
         .checked_add(map)?
         .checked_add(spill_bytes)?
@@ -332,6 +480,8 @@ fn sizes(
         total_pixels,
         image,
         spans,
+        offsets,
+        blocks,
         coverage,
         map,
         spill: spill_bytes,
@@ -392,21 +542,40 @@ impl<'a> Lut<'a> {
         if cameras == 0 || cameras > 255 || cells == 0 || cells >= u32::MAX as u64 {
             return Err(LutError::BadDimensions);
         }
+        let (header_len, tables, blocks) = if version >= 3 {
+            let bits = bytes.get(field::TABLES).copied().unwrap_or(0);
+            let tables = Tables::from_bits(bits).ok_or(LutError::BadTables(bits))?;
+            if bytes
+                .get(field::TABLES_RESERVED)
+                .is_none_or(|r| r.iter().any(|&b| b != 0))
+            {
+                return Err(LutError::ReservedNotZero);
+            }
+            (HEADER_LEN, tables, u32_at(bytes, field::COMPACT_LEN) as u64)
+        } else {
+            (HEADER_LEN_V2, Tables::V2, 0)
+        };
+        if !tables.map && (k != 0 || spill != 0) {
+            return Err(LutError::BadTables(tables.bits()));
+        }
         let cam_bytes_len = cameras as usize * CAMERA_LEN;
         let cam_bytes =
             bytes
-                .get(HEADER_LEN..HEADER_LEN + cam_bytes_len)
+                .get(header_len..header_len + cam_bytes_len)
                 .ok_or(LutError::LengthMismatch {
-                    implied: (HEADER_LEN + cam_bytes_len + CRC_LEN) as u64,
+                    implied: (header_len + cam_bytes_len + CRC_LEN) as u64,
                     announced,
                 })?;
         let s = sizes(
+            header_len,
             cam_bytes,
             cells,
             k as u64,
             spill as u64,
             cell_width,
             pixel_width,
+            tables,
+            blocks,
         )
         .ok_or(LutError::BadDimensions)?;
         if s.total != announced {
@@ -440,9 +609,11 @@ impl<'a> Lut<'a> {
             }
         }
         // Every size was bounded by `u32::MAX` in `sizes`, so these sums fit a usize.
-        let image_start = HEADER_LEN + cam_bytes_len;
+        let image_start = header_len + cam_bytes_len;
         let span_start = image_start + s.image as usize;
-        let coverage_start = span_start + s.spans as usize;
+        let offsets_start = span_start + s.spans as usize;
+        let blocks_start = offsets_start + s.offsets as usize;
+        let coverage_start = blocks_start + s.blocks as usize;
         let map_start = coverage_start + s.coverage as usize;
         let spill_start = map_start + s.map as usize;
         let extra_start = spill_start + s.spill as usize;
@@ -459,9 +630,13 @@ impl<'a> Lut<'a> {
             // At most the file's length, which is below `u32::MAX` (checked in `sizes`).
             extras: s.extras as u32,
             version,
+            tables,
             total_pixels: s.total_pixels as u32,
+            header_len,
             image_start,
             span_start,
+            offsets_start,
+            blocks_start,
             coverage_start,
             map_start,
             spill_start,
@@ -478,11 +653,22 @@ impl<'a> Lut<'a> {
             return Err(LutError::CellIndexOutOfRange);
         }
         let mut spans = self
-            .section(self.span_start, self.coverage_start)
+            .section(self.span_start, self.offsets_start)
             .chunks_exact(SPAN_LEN);
         for c in 0..self.camera_count() {
-            let (Some(cam), Some(table)) = (self.camera(c), self.image_table(c)) else {
+            let Some(cam) = self.camera(c) else {
                 return Err(LutError::BadSpan);
+            };
+            let Some(table) = self.image_table(c) else {
+                // No plain `L_I`: the spans must lie in their rows; the compact `L_I` covers
+                // the spans only, so nothing outside them views a cell.
+                for _ in 0..cam.height {
+                    match spans.next().map(|s| (u32_at(s, 0..4), u32_at(s, 4..8))) {
+                        Some((start, end)) if start <= end && end <= cam.width => {}
+                        _ => return Err(LutError::BadSpan),
+                    }
+                }
+                continue;
             };
             let w = cam.width as usize;
             for entries in table.as_bytes().chunks_exact(w * table.width().bytes()) {
@@ -524,6 +710,9 @@ impl<'a> Lut<'a> {
                 return Err(LutError::BadSpill);
             }
             last = (c, p);
+        }
+        if self.tables.compact {
+            compact::check(self)?;
         }
         agree::check(self)
     }
@@ -632,8 +821,93 @@ impl<'a> Lut<'a> {
     }
 
     fn camera_records(&self) -> core::slice::ChunksExact<'a, u8> {
-        self.section(HEADER_LEN, self.image_start)
+        self.section(self.header_len, self.image_start)
             .chunks_exact(CAMERA_LEN)
+    }
+
+    /// Index of camera `c`'s first row among all cameras' rows.
+    fn first_row(&self, c: usize) -> usize {
+        self.camera_records()
+            .take(c)
+            .map(|r| u32_at(r, field::CAM_HEIGHT) as usize)
+            .sum()
+    }
+
+    /// The compact `L_I` of row `row` of camera `c` ([`compact`]): `None` past the last
+    /// camera or row, or when the file holds no compact `L_I`.
+    pub fn compact_row(&self, c: usize, row: u32) -> Option<CompactRow<'a>> {
+        if !self.tables.compact {
+            return None;
+        }
+        let (start, end) = self.row_span(c, row)?;
+        let r = self.first_row(c) + row as usize;
+        let at = self.offsets_start + r * 4;
+        let offset = u32_at(self.bytes, at..at + 4) as usize;
+        let raw_bound =
+            compact::blocks_of((end - start) as usize) * compact::block_len(true, self.cell_width);
+        let blocks = self.section(self.blocks_start, self.coverage_start);
+        // The row's blocks are its first `blocks_of(span)` blocks from `offset`; the parse
+        // proved they are there. Give the iterator at most that many bytes.
+        let bytes = blocks.get(offset..).unwrap_or(&[]);
+        let bytes = bytes.get(..raw_bound.min(bytes.len())).unwrap_or(&[]);
+        Some(CompactRow {
+            start,
+            end,
+            bytes,
+            width: self.cell_width,
+            cols: self.cols,
+        })
+    }
+
+    /// The cell of every pixel of camera `c`, row-major (the sentinel for a pixel that views
+    /// none), from the plain `L_I` or else the compact one: what a loop over all pixels reads.
+    /// `None` past the last camera.
+    pub fn image_cells(&self, c: usize) -> Option<ImageCells<'a>> {
+        let cam = self.camera(c)?;
+        Some(ImageCells {
+            lut: *self,
+            camera: c,
+            plain: self.image_table(c),
+            next: 0,
+            width: cam.width,
+            pixels: cam.pixel_count(),
+            row: None,
+        })
+    }
+
+    /// Bytes of the compact `L_I`'s blocks (header offset 36; 0 without a compact `L_I`).
+    pub fn compact_block_bytes(&self) -> usize {
+        self.coverage_start - self.blocks_start
+    }
+
+    /// Byte offset of the first block of row `row` of camera `c` in the compact `L_I`.
+    pub(crate) fn compact_offset(&self, c: usize, row: u32) -> Option<usize> {
+        let cam = self.camera(c)?;
+        if !self.tables.compact || row >= cam.height {
+            return None;
+        }
+        let at = self.offsets_start + (self.first_row(c) + row as usize) * 4;
+        Some(u32_at(self.bytes, at..at + 4) as usize)
+    }
+
+    /// The cell pixel `offset` (row-major in its image) of camera `c` views, from the plain
+    /// `L_I` or else the compact one: the sentinel for a pixel that views none, `None` past
+    /// the image.
+    pub fn image_cell(&self, c: usize, offset: usize) -> Option<u32> {
+        if let Some(t) = self.image_table(c) {
+            return t.get(offset);
+        }
+        let cam = self.camera(c)?;
+        let w = cam.width as usize;
+        if offset >= cam.pixel_count() {
+            return None;
+        }
+        let (y, x) = (offset / w, (offset % w) as u32);
+        let row = self.compact_row(c, y as u32)?;
+        if x < row.start || x >= row.end {
+            return Some(self.cell_sentinel());
+        }
+        row.cells().nth((x - row.start) as usize)
     }
 
     /// Iterates over the cameras in order.
@@ -642,8 +916,18 @@ impl<'a> Lut<'a> {
         (0..lut.camera_count()).filter_map(move |c| lut.camera(c))
     }
 
-    /// `L_I` of camera `c`: one cell index per pixel, row-major (paper, section 4.1).
+    /// The tables the file holds.
+    pub fn tables(&self) -> Tables {
+        self.tables
+    }
+
+    /// `L_I` of camera `c`: one cell index per pixel, row-major (paper, section 4.1). `None`
+    /// past the last camera, or when the file holds only the compact `L_I` (then see
+    /// [`Lut::image_cell`] and [`Lut::compact_row`]).
     pub fn image_table(&self, c: usize) -> Option<IndexTable<'a>> {
+        if !self.tables.image {
+            return None;
+        }
         let cam = self.camera(c)?;
         let start = cam.first_pixel as usize;
         self.image_tables_all()
@@ -658,11 +942,7 @@ impl<'a> Lut<'a> {
         if row >= cam.height {
             return None;
         }
-        let mut first_row = 0usize;
-        for prev in self.camera_records().take(c) {
-            first_row += u32_at(prev, field::CAM_HEIGHT) as usize;
-        }
-        let at = self.span_start + (first_row + row as usize) * SPAN_LEN;
+        let at = self.span_start + (self.first_row(c) + row as usize) * SPAN_LEN;
         let s = self.bytes.get(at..at + SPAN_LEN)?;
         Some((u32_at(s, 0..4), u32_at(s, 4..8)))
     }

@@ -24,8 +24,29 @@ fn tables() -> Vec<CameraTable> {
     ]
 }
 
+/// The plain tables only: the layout the offset-based tests below patch.
+const PLAIN: Tables = Tables {
+    image: true,
+    map: true,
+    compact: false,
+};
+
 fn sample() -> Vec<u8> {
-    encode(3, 2, &tables(), Some(2)).unwrap().bytes
+    encode_tables(3, 2, &tables(), Some(2), PLAIN)
+        .unwrap()
+        .bytes
+}
+
+/// A version-3 file with the plain tables as a file of `version` (1 or 2): the 32-byte
+/// header of those versions, the length and the CRC rewritten.
+fn downgrade(b: &[u8], version: u16) -> Vec<u8> {
+    assert_eq!(b[32], PLAIN.bits());
+    let mut out = [&b[..32], &b[40..]].concat();
+    out[4..6].copy_from_slice(&version.to_le_bytes());
+    let n = out.len() as u32;
+    out[24..28].copy_from_slice(&n.to_le_bytes());
+    reseal(&mut out);
+    out
 }
 
 /// Rewrites the CRC so that a deliberate header change is seen by the later checks.
@@ -116,9 +137,9 @@ fn bad_magic_and_version() {
     b[0] = b'X';
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadMagic);
     let mut b = sample();
-    b[4] = 3;
+    b[4] = 4;
     reseal(&mut b);
-    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::UnsupportedVersion(3));
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::UnsupportedVersion(4));
     let mut b = sample();
     b[4] = 0;
     reseal(&mut b);
@@ -205,9 +226,24 @@ fn dimension_errors() {
     reseal(&mut b);
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadIndexWidth(3));
     let mut b = good.clone();
-    b[32 + 9] = 1;
+    b[HEADER_LEN + 9] = 1;
     reseal(&mut b);
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::ReservedNotZero);
+    let mut b = good.clone();
+    b[33] = 1;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::ReservedNotZero);
+    // Table bits: none of the two L_I, an unknown table, slots without L_M.
+    for bits in [0b010, 0b1011] {
+        let mut b = good.clone();
+        b[32] = bits;
+        reseal(&mut b);
+        assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadTables(bits));
+    }
+    let mut b = good.clone();
+    b[32] = 0b001;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), LutError::BadTables(0b001));
 }
 
 /// The sample's tables encoded as the record of plane `z`.
@@ -410,7 +446,9 @@ fn tables_with_extras() -> Vec<CameraTable> {
 }
 
 fn sample_with_extras() -> Vec<u8> {
-    encode(3, 2, &tables_with_extras(), Some(2)).unwrap().bytes
+    encode_tables(3, 2, &tables_with_extras(), Some(2), PLAIN)
+        .unwrap()
+        .bytes
 }
 
 #[test]
@@ -444,22 +482,31 @@ fn extras_round_trip() {
 
 #[test]
 fn version_1_reads_as_no_extras() {
-    let mut b = sample();
-    b[4] = 1;
-    reseal(&mut b);
+    let b = downgrade(&sample(), 1);
     let lut = Lut::parse(&b).unwrap();
     assert_eq!((lut.version(), lut.extra_count()), (1, 0));
     assert!(lut.extras(0).unwrap().is_empty());
+    assert_eq!(lut.tables(), PLAIN);
     // Version 1 has no extra count: those bytes are reserved.
-    let mut b = sample_with_extras();
-    b[4] = 1;
-    reseal(&mut b);
+    let b = downgrade(&sample_with_extras(), 1);
     assert_eq!(Lut::parse(&b).unwrap_err(), LutError::ReservedNotZero);
+    // Version 2 reads its extras, and the same tables as version 3.
+    let b = downgrade(&sample_with_extras(), 2);
+    let v2 = Lut::parse(&b).unwrap();
+    let good = sample_with_extras();
+    let v3 = Lut::parse(&good).unwrap();
+    assert_eq!((v2.version(), v2.extra_count()), (2, 3));
+    for c in 0..2 {
+        assert_eq!(v2.image_table(c), v3.image_table(c));
+        assert_eq!(v2.extras(c), v3.extras(c));
+    }
+    assert_eq!(v2.map_table(), v3.map_table());
 }
 
 /// Offsets of the sample's sections (2-byte indices, two cameras of 6 and 4 pixels, 6 cells,
 /// K = 2): `(L_I, L_M, spill)`.
 fn offsets(lut: &Lut<'_>) -> (usize, usize, usize) {
+    assert_eq!(lut.tables(), PLAIN);
     let li = HEADER_LEN + 2 * CAMERA_LEN;
     let map = li + lut.total_pixels() * 2 + 4 * SPAN_LEN + lut.cell_count();
     (li, map, map + lut.cell_count() * 2 * 2)
@@ -640,5 +687,202 @@ proptest! {
         from_map.sort_unstable();
         prop_assert_eq!(from_map, from_image);
         prop_assert_eq!(lut.extra_count() as u64, e.extras);
+    }
+}
+
+/// One camera of 70 x 3 pixels over a 40 x 30 map: row 0 steps one column per pixel (coded
+/// blocks), row 1 jumps 20 rows at pixel 40 (a raw block) and views no cell at pixel 5 (a
+/// raw block), row 2 views nothing.
+fn compact_tables() -> Vec<CameraTable> {
+    let mut cells = vec![NO_CELL; 70 * 3];
+    for (x, c) in cells.iter_mut().enumerate().take(70) {
+        *c = (x as u32 % 40) + 40 * (x as u32 / 40);
+    }
+    for x in 2..70 {
+        cells[70 + x] = if x < 40 {
+            400 + x as u32
+        } else {
+            1200 - 40 + x as u32 % 40
+        };
+    }
+    cells[70 + 5] = NO_CELL;
+    vec![CameraTable {
+        width: 70,
+        height: 3,
+        threshold: 20,
+        cells,
+        extra: vec![(0, 2)],
+    }]
+}
+
+/// The compact `L_I` of every row, decoded and laid out as the plain table.
+fn decoded(lut: &Lut<'_>, c: usize) -> Vec<u32> {
+    let cam = lut.camera(c).unwrap();
+    let mut out = vec![lut.cell_sentinel(); cam.pixel_count()];
+    for y in 0..cam.height {
+        let row = lut.compact_row(c, y).unwrap();
+        let at = (y * cam.width + row.start) as usize;
+        for (i, cell) in row.cells().enumerate() {
+            out[at + i] = cell;
+        }
+    }
+    out
+}
+
+#[test]
+fn compact_round_trip() {
+    let t = compact_tables();
+    let host = encode(40, 30, &t, None).unwrap();
+    let device = encode_tables(40, 30, &t, None, Tables::DEVICE).unwrap();
+    // Row 0: 3 coded blocks (70 pixels; the step from 39 to 40 is one row down and 39 columns
+    // back, which does not fit, so block 1 is raw); row 1: 3 raw-or-coded blocks; row 2: none.
+    let f = host.compact;
+    assert_eq!(f.mapped_pixels, 70 + 67);
+    assert_eq!(f.blocks, 3 + 3);
+    assert_eq!(f.raw_blocks, 3);
+    assert_eq!(f.bytes, 3 * 4 + 3 * (4 + 32) + 3 * (4 + 64));
+    assert_eq!(device.compact, f);
+    for e in [&host, &device] {
+        let lut = Lut::parse(&e.bytes).unwrap();
+        assert_eq!(lut.compact_block_bytes() as u64, f.bytes - 12);
+        let plain: Vec<u32> = t[0]
+            .cells
+            .iter()
+            .map(|&x| if x == NO_CELL { lut.cell_sentinel() } else { x })
+            .collect();
+        assert_eq!(decoded(&lut, 0), plain);
+        for (i, &x) in plain.iter().enumerate() {
+            assert_eq!(lut.image_cell(0, i), Some(x));
+        }
+        assert_eq!(lut.image_cell(0, plain.len()), None);
+        assert_eq!(lut.extras(0).unwrap().iter().collect::<Vec<_>>(), [(0, 2)]);
+    }
+    let lut = Lut::parse(&device.bytes).unwrap();
+    assert_eq!(lut.tables(), Tables::DEVICE);
+    assert!(lut.image_table(0).is_none());
+    assert_eq!((lut.slots_per_cell(), lut.spill_count()), (0, 0));
+    assert!(device.bytes.len() < host.bytes.len());
+    // Coded block 0 of row 0: start 0, then one column per pixel.
+    let row = lut.compact_row(0, 0).unwrap();
+    match row.blocks().next().unwrap() {
+        Block::Coded { start, codes } => {
+            assert_eq!(start, 0);
+            assert_eq!(codes[..3], [compact::code(0, 0).unwrap(), 0x01, 0x01]);
+        }
+        Block::Raw(_) => panic!("row 0 block 0 is coded"),
+    }
+    assert_eq!(row.blocks().count(), 3);
+    assert_eq!(lut.compact_row(0, 2).unwrap().blocks().count(), 0);
+}
+
+#[test]
+fn compact_steps() {
+    for (dcol, drow) in [(0, 0), (1, 0), (-8, 0), (7, -7), (-3, 7)] {
+        let c = compact::code(dcol, drow).unwrap();
+        assert_ne!(c, compact::PAD);
+        let cell = 500u32;
+        let next = cell.wrapping_add(compact::step(c, 40));
+        assert_eq!(next as i64, 500 + dcol + 40 * drow);
+        assert_eq!(compact::steps(40)[c as usize], compact::step(c, 40));
+    }
+    assert_eq!(compact::code(8, 0), None);
+    assert_eq!(compact::code(0, -8), None);
+    assert_eq!(compact::step(compact::PAD, 40), 0);
+}
+
+#[test]
+fn compact_damage_refused() {
+    let t = compact_tables();
+    let device = encode_tables(40, 30, &t, None, Tables::DEVICE)
+        .unwrap()
+        .bytes;
+    let host = encode(40, 30, &t, None).unwrap().bytes;
+    let lut = Lut::parse(&device).unwrap();
+    // Offsets of the device file: header, camera, spans (3 rows), row offsets, blocks.
+    let offsets = HEADER_LEN + CAMERA_LEN + 3 * SPAN_LEN;
+    let blocks = offsets + 3 * 4;
+    assert_eq!(
+        lut.compact_block_bytes(),
+        device.len() - blocks - 1200 - 4 - 4
+    );
+    let bad = |camera, row| LutError::BadCompact { camera, row };
+    // Row 0's first block walks a row up from cell 0: below the map.
+    let mut b = device.clone();
+    b[blocks + 4 + 1] = compact::code(0, -1).unwrap();
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), bad(0, 0));
+    // A pixel inside the span coded as padding.
+    let mut b = device.clone();
+    b[blocks + 4 + 1] = compact::PAD;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), bad(0, 0));
+    // Padding past the span's end that is not `PAD` (row 0, block 2, pixel 70 - 64 = 6).
+    let third = blocks + 36 + 68;
+    let mut b = device.clone();
+    b[third + 4 + 6] = 0x01;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), bad(0, 0));
+    // Row 1's offset off by one.
+    let mut b = device.clone();
+    b[offsets + 4] += 1;
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), bad(0, 1));
+    // With the plain L_I present, a valid step that disagrees with it.
+    let hl = Lut::parse(&host).unwrap();
+    let hblocks = HEADER_LEN + CAMERA_LEN + hl.total_pixels() * 2 + 3 * SPAN_LEN + 3 * 4;
+    let mut b = host.clone();
+    b[hblocks + 4 + 2] = compact::code(2, 0).unwrap();
+    reseal(&mut b);
+    assert_eq!(Lut::parse(&b).unwrap_err(), bad(0, 0));
+}
+
+proptest! {
+    /// Random tables: the compact `L_I` of the host's and the device's file decodes to the
+    /// plain table, and every damage of a device file is refused or parses consistently.
+    #[test]
+    fn compact_equals_plain(
+        w in 1u32..80,
+        h in 1u32..4,
+        seed in any::<u64>(),
+        jump in 0u32..20,
+        pos in any::<usize>(),
+        val in any::<u8>(),
+    ) {
+        let (cols, rows) = (50u32, 40u32);
+        let mut x = seed;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 33) as u32
+        };
+        let mut cells = Vec::new();
+        let mut cell = next() % (cols * rows);
+        for _ in 0..w * h {
+            let r = next();
+            cell = if r % 20 < jump { r % (cols * rows) } else {
+                let (c, rr) = ((cell % cols) as i64, (cell / cols) as i64);
+                let c = (c + (r % 5) as i64 - 2).clamp(0, cols as i64 - 1);
+                let rr = (rr + (r / 5 % 3) as i64 - 1).clamp(0, rows as i64 - 1);
+                (rr * cols as i64 + c) as u32
+            };
+            cells.push(if r % 17 == 0 { NO_CELL } else { cell });
+        }
+        let t = vec![CameraTable { width: w, height: h, threshold: 9, cells, extra: vec![] }];
+        let host = encode(cols, rows, &t, None).unwrap();
+        let device = encode_tables(cols, rows, &t, None, Tables::DEVICE).unwrap();
+        let hl = Lut::parse(&host.bytes).unwrap();
+        let dl = Lut::parse(&device.bytes).unwrap();
+        let plain: Vec<u32> = hl.image_table(0).unwrap().iter().collect();
+        prop_assert_eq!(&decoded(&hl, 0), &plain);
+        prop_assert_eq!(&decoded(&dl, 0), &plain);
+        let mut b = device.bytes.clone();
+        let p = pos % b.len();
+        b[p] = val;
+        reseal(&mut b);
+        if let Ok(lut) = Lut::parse(&b) {
+            for y in 0..h {
+                let row = lut.compact_row(0, y).unwrap();
+                prop_assert!(row.cells().all(|c| c <= lut.cell_sentinel()));
+            }
+        }
     }
 }

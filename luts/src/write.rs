@@ -1,6 +1,7 @@
 //! Encoding LUT files on the host (feature `std`).
 
-use crate::{IndexWidth, CAMERA_LEN, CRC, HEADER_LEN, MAGIC, SPAN_LEN, VERSION};
+use crate::compact::{self, BLOCK, PAD, RAW};
+use crate::{IndexWidth, Tables, CAMERA_LEN, CRC, HEADER_LEN, MAGIC, SPAN_LEN, VERSION};
 use std::fmt;
 
 /// Marks a pixel that views no map cell in [`CameraTable::cells`].
@@ -25,7 +26,7 @@ pub struct CameraTable {
 }
 
 /// An encoded LUT with the figures of its map table.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Encoded {
     /// The file.
     pub bytes: Vec<u8>,
@@ -37,6 +38,41 @@ pub struct Encoded {
     pub extras: u64,
     /// Mappings held in the `K` slots; the rest are in the spill list.
     pub in_slots: u64,
+    /// The tables written.
+    pub tables: Tables,
+    /// The compact `L_I` in figures (computed whatever the tables written).
+    pub compact: CompactFigures,
+}
+
+/// How well the compact `L_I` ([`crate::compact`]) encodes a LUT's tables.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CompactFigures {
+    /// Pixels whose `L_I` entry is a cell.
+    pub mapped_pixels: u64,
+    /// Bytes of the compact `L_I`: the row offsets and the blocks.
+    pub bytes: u64,
+    /// Bytes of the plain `L_I`: one cell index per pixel of every image.
+    pub plain_bytes: u64,
+    /// Blocks in all.
+    pub blocks: u64,
+    /// Raw blocks among them (a step that did not fit, or a pixel inside a span viewing no
+    /// cell).
+    pub raw_blocks: u64,
+    /// Entropy of the step from one mapped pixel to the next along a span, bits (the
+    /// information a per-pixel code must carry at the least).
+    pub step_entropy_bits: f64,
+}
+
+impl CompactFigures {
+    /// Bytes of the compact `L_I` per mapped pixel.
+    pub fn bytes_per_mapped_pixel(&self) -> f64 {
+        self.bytes as f64 / self.mapped_pixels.max(1) as f64
+    }
+
+    /// Bytes of the plain `L_I` per mapped pixel.
+    pub fn plain_bytes_per_mapped_pixel(&self) -> f64 {
+        self.plain_bytes as f64 / self.mapped_pixels.max(1) as f64
+    }
 }
 
 impl Encoded {
@@ -91,6 +127,8 @@ pub enum EncodeError {
     },
     /// The file would exceed 4 GiB or the pixel ids 32 bits.
     TooLarge,
+    /// Neither the plain nor the compact `L_I` was asked for.
+    NoImageTable,
 }
 
 impl fmt::Display for EncodeError {
@@ -116,6 +154,7 @@ impl fmt::Display for EncodeError {
                  pixel's own cell"
             ),
             EncodeError::TooLarge => write!(f, "LUT would be larger than the format allows"),
+            EncodeError::NoImageTable => write!(f, "a LUT needs the plain or the compact L_I"),
         }
     }
 }
@@ -153,13 +192,29 @@ pub fn choose_k(per_cell: &[u32], share: f64) -> u16 {
     max as u16
 }
 
-/// Encodes the tables of a site as a LUT file. `k = None` chooses `K` by [`choose_k`] at 95%.
+/// Encodes the tables of a site as a LUT file with every table ([`Tables::HOST`]). `k = None`
+/// chooses `K` by [`choose_k`] at 95%.
 pub fn encode(
     cols: u32,
     rows: u32,
     cameras: &[CameraTable],
     k: Option<u16>,
 ) -> Result<Encoded, EncodeError> {
+    encode_tables(cols, rows, cameras, k, Tables::HOST)
+}
+
+/// Encodes the tables of a site as a LUT file holding `tables` (at least one `L_I`; without
+/// `L_M`, `K` is 0 whatever `k` says). `k = None` chooses `K` by [`choose_k`] at 95%.
+pub fn encode_tables(
+    cols: u32,
+    rows: u32,
+    cameras: &[CameraTable],
+    k: Option<u16>,
+    tables: Tables,
+) -> Result<Encoded, EncodeError> {
+    if Tables::from_bits(tables.bits()).is_none() {
+        return Err(EncodeError::NoImageTable);
+    }
     if cameras.is_empty() || cameras.len() > 255 {
         return Err(EncodeError::CameraCount(cameras.len()));
     }
@@ -212,7 +267,11 @@ pub fn encode(
             }
         }
     }
-    let k = k.unwrap_or_else(|| choose_k(&per_cell, 0.95));
+    let k = if tables.map {
+        k.unwrap_or_else(|| choose_k(&per_cell, 0.95))
+    } else {
+        0
+    };
     let ku = k as usize;
     let sentinel = total_pixels as u32;
     let mut slots = vec![sentinel; cells * ku];
@@ -246,12 +305,27 @@ pub fn encode(
     let extra_count: u64 = extras.iter().map(|e| e.len() as u64).sum();
     spill.sort_unstable();
     let in_slots = mappings - spill.len() as u64;
+    if !tables.map {
+        spill.clear();
+    }
+    let cell_sentinel = cells as u32;
+    let spans: Vec<Vec<(u32, u32)>> = cameras.iter().map(row_spans).collect();
+    let (offsets, blocks, mut figures) = compact_table(cameras, &spans, cols, cell_sentinel, cw);
+    figures.plain_bytes = total_pixels * cw.bytes() as u64;
 
     let total_rows: u64 = cameras.iter().map(|c| c.height as u64).sum();
+    let plain = if tables.image { total_pixels } else { 0 };
+    let (offsets, blocks) = if tables.compact {
+        (offsets, blocks)
+    } else {
+        (Vec::new(), Vec::new())
+    };
     let total = HEADER_LEN as u64
         + (cameras.len() * CAMERA_LEN) as u64
-        + total_pixels * cw.bytes() as u64
+        + plain * cw.bytes() as u64
         + total_rows * SPAN_LEN as u64
+        + offsets.len() as u64 * 4
+        + blocks.len() as u64
         + cells as u64
         + (cells * ku * pw.bytes()) as u64
         + spill.len() as u64 * (cw.bytes() + pw.bytes()) as u64
@@ -272,6 +346,8 @@ pub fn encode(
     out.extend_from_slice(&(spill.len() as u32).to_le_bytes());
     out.extend_from_slice(&(total as u32).to_le_bytes());
     out.extend_from_slice(&0u32.to_le_bytes());
+    out.extend_from_slice(&[tables.bits(), 0, 0, 0]);
+    out.extend_from_slice(&(blocks.len() as u32).to_le_bytes());
     for (cam, extra) in cameras.iter().zip(&extras) {
         out.extend_from_slice(&cam.width.to_le_bytes());
         out.extend_from_slice(&cam.height.to_le_bytes());
@@ -283,24 +359,21 @@ pub fn encode(
         IndexWidth::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
         IndexWidth::U32 => out.extend_from_slice(&v.to_le_bytes()),
     };
-    let cell_sentinel = cells as u32;
-    for cam in cameras {
-        for &x in &cam.cells {
-            put(&mut out, cw, if x == NO_CELL { cell_sentinel } else { x });
+    if tables.image {
+        for cam in cameras {
+            for &x in &cam.cells {
+                put(&mut out, cw, if x == NO_CELL { cell_sentinel } else { x });
+            }
         }
     }
-    for cam in cameras {
-        for row in cam.cells.chunks_exact(cam.width as usize) {
-            let first = row.iter().position(|&x| x != NO_CELL);
-            let last = row.iter().rposition(|&x| x != NO_CELL);
-            let (start, end) = match (first, last) {
-                (Some(a), Some(b)) => (a as u32, b as u32 + 1),
-                _ => (0, 0),
-            };
-            out.extend_from_slice(&start.to_le_bytes());
-            out.extend_from_slice(&end.to_le_bytes());
-        }
+    for &(start, end) in spans.iter().flatten() {
+        out.extend_from_slice(&start.to_le_bytes());
+        out.extend_from_slice(&end.to_le_bytes());
     }
+    for &o in &offsets {
+        out.extend_from_slice(&o.to_le_bytes());
+    }
+    out.extend_from_slice(&blocks);
     out.extend_from_slice(&coverage);
     for &p in &slots {
         put(&mut out, pw, p);
@@ -326,7 +399,128 @@ pub fn encode(
         mappings,
         extras: extra_count,
         in_slots,
+        tables,
+        compact: figures,
     })
+}
+
+/// Bytes of the compact `L_I`'s blocks that [`encode`] writes for `cameras` on a map of
+/// `cols x rows` cells (the row offsets not included): what a size check needs before the
+/// file is built.
+pub fn compact_block_bytes(cameras: &[CameraTable], cols: u32, rows: u32) -> u64 {
+    let cw = IndexWidth::for_max(cols as u64 * rows as u64).unwrap_or(IndexWidth::U32);
+    let mut bytes = 0u64;
+    for cam in cameras {
+        for row in cam.cells.chunks_exact(cam.width.max(1) as usize) {
+            let first = row.iter().position(|&x| x != NO_CELL);
+            let last = row.iter().rposition(|&x| x != NO_CELL);
+            let (Some(a), Some(b)) = (first, last) else {
+                continue;
+            };
+            for block in row[a..=b].chunks(BLOCK) {
+                let raw = coded_block(block, cols).is_none();
+                bytes += compact::block_len(raw, cw) as u64;
+            }
+        }
+    }
+    bytes
+}
+
+/// Per row of a camera, the span of the pixels that view a cell (`(0, 0)` for none).
+fn row_spans(cam: &CameraTable) -> Vec<(u32, u32)> {
+    cam.cells
+        .chunks_exact(cam.width as usize)
+        .map(|row| {
+            let first = row.iter().position(|&x| x != NO_CELL);
+            let last = row.iter().rposition(|&x| x != NO_CELL);
+            match (first, last) {
+                (Some(a), Some(b)) => (a as u32, b as u32 + 1),
+                _ => (0, 0),
+            }
+        })
+        .collect()
+}
+
+/// The compact `L_I` of every camera row: the rows' byte offsets, the blocks, and figures.
+fn compact_table(
+    cameras: &[CameraTable],
+    spans: &[Vec<(u32, u32)>],
+    cols: u32,
+    sentinel: u32,
+    cw: IndexWidth,
+) -> (Vec<u32>, Vec<u8>, CompactFigures) {
+    let mut offsets = Vec::new();
+    let mut blocks = Vec::new();
+    let mut f = CompactFigures::default();
+    let mut steps = std::collections::HashMap::<(i64, i64), u64>::new();
+    let cols64 = cols as i64;
+    let at = |x: u32| (x as i64 % cols64, x as i64 / cols64);
+    for (cam, spans) in cameras.iter().zip(spans) {
+        for (row, &(start, end)) in cam.cells.chunks_exact(cam.width as usize).zip(spans) {
+            offsets.push(blocks.len() as u32);
+            let span = &row[start as usize..end as usize];
+            let mut prev: Option<u32> = None;
+            for &x in span.iter().filter(|&&x| x != NO_CELL) {
+                f.mapped_pixels += 1;
+                if let Some(p) = prev {
+                    let ((pc, pr), (xc, xr)) = (at(p), at(x));
+                    *steps.entry((xc - pc, xr - pr)).or_default() += 1;
+                }
+                prev = Some(x);
+            }
+            for block in span.chunks(BLOCK) {
+                f.blocks += 1;
+                let codes = coded_block(block, cols);
+                match codes {
+                    Some((start, codes)) => {
+                        blocks.extend_from_slice(&start.to_le_bytes());
+                        blocks.extend_from_slice(&codes);
+                    }
+                    None => {
+                        f.raw_blocks += 1;
+                        blocks.extend_from_slice(&RAW.to_le_bytes());
+                        for k in 0..BLOCK {
+                            let x = block.get(k).copied().unwrap_or(NO_CELL);
+                            let x = if x == NO_CELL { sentinel } else { x };
+                            match cw {
+                                IndexWidth::U16 => {
+                                    blocks.extend_from_slice(&(x as u16).to_le_bytes())
+                                }
+                                IndexWidth::U32 => blocks.extend_from_slice(&x.to_le_bytes()),
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    f.bytes = offsets.len() as u64 * 4 + blocks.len() as u64;
+    let n: u64 = steps.values().sum();
+    f.step_entropy_bits = steps
+        .values()
+        .map(|&c| {
+            let p = c as f64 / n as f64;
+            -p * p.log2()
+        })
+        .sum();
+    (offsets, blocks, f)
+}
+
+/// A block's `start` and codes, or `None` when a step does not fit or a pixel views no cell.
+fn coded_block(block: &[u32], cols: u32) -> Option<(u32, [u8; BLOCK])> {
+    let first = *block.first()?;
+    let mut codes = [PAD; BLOCK];
+    let mut cell = first;
+    for (code, &x) in codes.iter_mut().zip(block) {
+        if x == NO_CELL {
+            return None;
+        }
+        let (c, p) = (cols as i64, cell as i64);
+        let (dcol, drow) = (x as i64 % c - p % c, x as i64 / c - p / c);
+        *code = compact::code(dcol, drow)?;
+        cell = x;
+    }
+    Some((first, codes))
 }
 
 /// Every camera's extra mappings checked (pixel inside the image, cell inside the map, not
