@@ -152,14 +152,14 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Evidence<S> {
         background: &[u8],
     ) -> Result<(), EvidenceError> {
         self.check_cells(lut.cell_count())?;
-        let (Some(table), Some(info)) = (lut.image_table(camera), lut.camera(camera)) else {
+        let (Some(table), Some(info)) = (lut.image_cells(camera), lut.camera(camera)) else {
             return Err(EvidenceError::Camera(camera));
         };
         if live.len() != info.pixel_count() || background.len() != info.pixel_count() {
             return Err(EvidenceError::ImageSize(camera));
         }
         let tau = info.threshold;
-        for (cell, (&l, &b)) in table.iter().zip(live.iter().zip(background)) {
+        for (cell, (&l, &b)) in table.zip(live.iter().zip(background)) {
             // The sentinel (cell count) is past the last cell: `mark` ignores it.
             self.mark(cell as usize, l.abs_diff(b) <= tau);
         }

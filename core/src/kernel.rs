@@ -77,6 +77,8 @@ pub enum FrameError {
         /// Thresholds given.
         got: usize,
     },
+    /// The map-based variant was asked of a LUT without `L_M` (a device's LUT).
+    NoMapTable,
     /// The map's columns and rows differ from the LUT's.
     MapSize {
         /// `(cols, rows)` of the LUT.
@@ -111,6 +113,10 @@ impl core::fmt::Display for FrameError {
             FrameError::ThresholdCount { expected, got } => {
                 write!(f, "{got} thresholds given, the LUT has {expected} cameras")
             }
+            FrameError::NoMapTable => write!(
+                f,
+                "the LUT holds no map-based table L_M (a device LUT): use an image-based variant"
+            ),
             FrameError::MapSize { expected, got } => write!(
                 f,
                 "map is {}x{} cells, the LUT is for {}x{}",
@@ -252,12 +258,16 @@ impl<'a> FrameSet<'a> {
 
 /// Computes the occupancy map of `frames` with `variant` into `map`.
 ///
-/// Fails only when the map's size differs from the LUT's.
+/// Fails when the map's size differs from the LUT's, or for [`Variant::MapBased`] on a LUT
+/// without `L_M` (a device's).
 pub fn compute<S: AsRef<[u8]> + AsMut<[u8]>>(
     frames: &FrameSet<'_>,
     variant: Variant,
     map: &mut OccupancyMap<S>,
 ) -> Result<(), FrameError> {
+    if variant == Variant::MapBased && !frames.lut.tables().map {
+        return Err(FrameError::NoMapTable);
+    }
     begin(frames.lut, map)?;
     let store = map.storage_mut();
     match variant {
@@ -356,11 +366,11 @@ fn free_extras(frames: &FrameSet<'_>, c: usize, store: &mut [u8]) {
 fn image_sentinel(frames: &FrameSet<'_>, store: &mut [u8]) {
     let lut = frames.lut;
     for c in 0..lut.camera_count() {
-        let (Some(table), Some(live), Some(bg)) = (
-            lut.image_table(c),
-            frames.live.get(c),
-            frames.background.get(c),
-        ) else {
+        let (Some(live), Some(bg)) = (frames.live.get(c), frames.background.get(c)) else {
+            continue;
+        };
+        let Some(table) = lut.image_table(c) else {
+            compact_literal(frames, c, store);
             continue;
         };
         let tau = frames.threshold(c);
@@ -382,6 +392,35 @@ fn sentinel_loop<E: Entry>(entries: &[u8], live: &[u8], bg: &[u8], tau: u8, stor
             }
         }
     }
+}
+
+/// The image-based loops over a LUT that holds only the compact `L_I`: per row, the span's
+/// cells as [`crate::luts::CompactRow::cells`] decodes them one by one, a branch per pixel on
+/// the difference, a store to the cell (none for the sentinel). Then the extra mappings.
+fn compact_literal(frames: &FrameSet<'_>, c: usize, store: &mut [u8]) {
+    let lut = frames.lut;
+    let (Some(cam), Some(live), Some(bg)) =
+        (lut.camera(c), frames.live.get(c), frames.background.get(c))
+    else {
+        return;
+    };
+    let tau = frames.threshold(c);
+    for y in 0..cam.height {
+        let Some(row) = lut.compact_row(c, y) else {
+            continue;
+        };
+        let first = y as usize * cam.width as usize + row.start as usize;
+        for (i, cell) in row.cells().enumerate() {
+            if let (Some(&l), Some(&b)) = (live.get(first + i), bg.get(first + i)) {
+                if l.abs_diff(b) <= tau {
+                    if let Some(m) = store.get_mut(cell as usize) {
+                        *m = FREE;
+                    }
+                }
+            }
+        }
+    }
+    free_extras(frames, c, store);
 }
 
 /// The width of `L_I` entries as a type: reads entry `k` of a little-endian index table chunk,
@@ -423,11 +462,11 @@ fn image_masked(frames: &FrameSet<'_>, store: &mut [u8]) {
     let lut = frames.lut;
     let sentinel = lut.cell_sentinel();
     for c in 0..lut.camera_count() {
-        let (Some(table), Some(live), Some(bg)) = (
-            lut.image_table(c),
-            frames.live.get(c),
-            frames.background.get(c),
-        ) else {
+        let (Some(live), Some(bg)) = (frames.live.get(c), frames.background.get(c)) else {
+            continue;
+        };
+        let Some(table) = lut.image_table(c) else {
+            compact_literal(frames, c, store);
             continue;
         };
         let tau = frames.threshold(c);

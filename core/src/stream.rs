@@ -238,6 +238,8 @@ impl CameraState<'_> {
 /// bytes): one being built, one published (paper, section 4.1, fed line by line).
 pub struct StreamKernel<'a, S, const N: usize> {
     lut: Lut<'a>,
+    /// The compact `L_I`'s step per code on this LUT's map.
+    steps: [u32; 256],
     cams: [CameraState<'a>; N],
     cameras: usize,
     build: OccupancyMap<S>,
@@ -297,6 +299,7 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
         }
         Ok(StreamKernel {
             lut: *lut,
+            steps: crate::luts::compact::steps(lut.cols()),
             cams,
             cameras,
             build: OccupancyMap::new(lut.cols(), lut.rows(), build)?,
@@ -361,8 +364,27 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
         let bg = cam.background.get(start..end).unwrap_or(&[]);
         let w = width_bytes.bytes();
         let table = cam.table.get(start * w..end * w).unwrap_or(&[]);
-        match width_bytes {
-            IndexWidth::U16 => {
+        let compact = lut.compact_row(camera, row as u32);
+        match (compact, width_bytes) {
+            (Some(line), _) => {
+                let sentinel = self.lut.cell_sentinel() as usize;
+                // SAFETY: `line` is a row of the parsed LUT's compact `L_I`, every cell of
+                // which `Lut::parse` decoded and proved below the sentinel (or the sentinel,
+                // in a raw block); `store` is the map storage, `sentinel + 1` bytes.
+                #[allow(unsafe_code)]
+                unsafe {
+                    free_line_compact(
+                        &line,
+                        &self.steps,
+                        pixels,
+                        bg,
+                        cam.threshold,
+                        store,
+                        sentinel,
+                    )
+                };
+            }
+            (None, IndexWidth::U16) => {
                 let sentinel = self.lut.cell_sentinel() as usize;
                 // SAFETY: `table` is a row of the parsed LUT's `L_I`, whose entries
                 // `Lut::parse` proved at most the sentinel; `store` is the map storage,
@@ -372,7 +394,7 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
                     free_line_u16(table, pixels, bg, cam.threshold, store, sentinel)
                 };
             }
-            IndexWidth::U32 => free_line_u32(table, pixels, bg, cam.threshold, store),
+            (None, IndexWidth::U32) => free_line_u32(table, pixels, bg, cam.threshold, store),
         }
         if let Some(extras) = lut.extras(camera) {
             let tau = cam.threshold as u32;
@@ -470,6 +492,21 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
                 }
             }
             let row_bytes = cam.width * w.bytes();
+            let mut seen = |cell: usize| {
+                if let Some(m) = store.get_mut(cell) {
+                    if *m == UNKNOWN {
+                        *m = OCCUPIED;
+                    }
+                }
+            };
+            if cam.table.is_empty() {
+                // A LUT with the compact `L_I` only: each delivered row's span, decoded.
+                for row in (0..cam.height).filter(|&r| cam.has_row(r)) {
+                    let cells = lut.compact_row(c, row as u32).map(|r| r.cells());
+                    cells.into_iter().flatten().for_each(|x| seen(x as usize));
+                }
+                continue;
+            }
             for (row, entries) in cam.table.chunks_exact(row_bytes).enumerate() {
                 if !cam.has_row(row) {
                     continue;
@@ -479,11 +516,7 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
                     [a, b, c, d] => u32::from_le_bytes([a, b, c, d]) as usize,
                     _ => usize::MAX,
                 }) {
-                    if let Some(m) = store.get_mut(cell) {
-                        if *m == UNKNOWN {
-                            *m = OCCUPIED;
-                        }
-                    }
+                    seen(cell);
                 }
             }
         }
@@ -565,6 +598,110 @@ unsafe fn free_line_u16(
             // above. Debug builds check it; the stream tests run it over random LUTs.
             unsafe { *map.get_unchecked_mut(cell) = FREE };
         }
+    }
+}
+
+/// The inner loop over a line's compact `L_I` (see [`crate::luts::compact`]): only the
+/// pixels of the row's span are read; per coded block the running cell advances by each
+/// pixel's step, and a pixel with `|live - background| <= tau` (eq. 4) marks it free (eq. 5);
+/// a raw block is read as [`free_line_u16`] reads `L_I`.
+///
+/// # Safety
+///
+/// `line` must be a row of a LUT checked by [`Lut::parse`] (which decoded every block and
+/// proved each cell inside the span below the sentinel, each raw entry at most the sentinel)
+/// with `steps` the [`crate::luts::compact::steps`] of its columns, and `map` longer than
+/// `sentinel`. The store is then in bounds without a check.
+#[inline(never)]
+#[allow(unsafe_code)]
+unsafe fn free_line_compact(
+    line: &crate::luts::CompactRow<'_>,
+    steps: &[u32; 256],
+    live: &[u8],
+    background: &[u8],
+    tau: u8,
+    map: &mut [u8],
+    sentinel: usize,
+) {
+    use crate::luts::compact::BLOCK;
+    use crate::luts::Block;
+    if map.len() <= sentinel {
+        return;
+    }
+    let tau = tau as u32;
+    let span = line.start as usize..line.end as usize;
+    let (Some(live), Some(background)) = (live.get(span.clone()), background.get(span)) else {
+        return;
+    };
+    let lanes = live.chunks(BLOCK).zip(background.chunks(BLOCK));
+    for (block, (live, background)) in line.blocks().zip(lanes) {
+        match block {
+            Block::Coded { start, codes } => {
+                // SAFETY: as this function's, passed on.
+                unsafe { free_coded(start, codes, live, background, steps, tau, map) }
+            }
+            Block::Raw(t) => {
+                for (cell, (&l, &b)) in t.iter().zip(live.iter().zip(background)) {
+                    if abs_diff(l, b) <= tau {
+                        if let Some(m) = map.get_mut(cell as usize) {
+                            *m = FREE;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One coded block of [`free_line_compact`]: the running cell from `start` by each pixel's
+/// step, a store of `Free` where the pixel shows no difference; the shortest of the three
+/// inputs bounds the loop. Two pixels per pass, so that the loop's own two instructions count
+/// once for both.
+///
+/// # Safety
+///
+/// Every cell the codes decode to from `start` (for the pixels the loop reaches) must be
+/// below `map.len()`: [`free_line_compact`]'s contract.
+#[inline(never)]
+#[allow(unsafe_code)]
+unsafe fn free_coded(
+    start: u32,
+    codes: &[u8],
+    live: &[u8],
+    background: &[u8],
+    steps: &[u32; 256],
+    tau: u32,
+    map: &mut [u8],
+) {
+    let n = codes.len().min(live.len()).min(background.len());
+    let (codes, live, background) = (&codes[..n], &live[..n], &background[..n]);
+    let len = map.len();
+    let base = map.as_mut_ptr();
+    // The running cell as a pointer into the map (one register less than a base and an
+    // index, which keeps the loop's values in registers): `at = base + cell`.
+    let mut cell = start;
+    let mut at = base.wrapping_add(start as usize);
+    let mut one = |step: u32, l: u8, b: u8| {
+        cell = cell.wrapping_add(step);
+        // A step is a signed cell difference (`freespace_luts::compact::step`).
+        at = at.wrapping_offset(step as i32 as isize);
+        if abs_diff(l, b) <= tau {
+            debug_assert!((cell as usize) < len, "cell {cell} out of range");
+            // SAFETY: `at` is `base + cell` and the decoded cell is below `map.len()` by the
+            // caller's contract, so the byte is inside `map`, which this function borrows
+            // mutably. Debug builds check it; the stream tests run it over random LUTs.
+            unsafe { *at = FREE };
+        }
+    };
+    let (pairs, rest) = codes.as_chunks::<2>();
+    let (lp, _) = live.as_chunks::<2>();
+    let (bp, _) = background.as_chunks::<2>();
+    for ((c, l), b) in pairs.iter().zip(lp).zip(bp) {
+        one(steps[c[0] as usize], l[0], b[0]);
+        one(steps[c[1] as usize], l[1], b[1]);
+    }
+    if let (Some(&c), Some(&l), Some(&b)) = (rest.first(), live.last(), background.last()) {
+        one(steps[c as usize], l, b);
     }
 }
 

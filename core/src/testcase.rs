@@ -2,7 +2,7 @@
 //! with cameras of random sizes, masked pixels, extra mappings, backgrounds and live images.
 
 use crate::kernel::{compute, FrameSet, Variant};
-use crate::luts::{encode, CameraTable, Lut, NO_CELL};
+use crate::luts::{encode_tables, CameraTable, Lut, Tables, NO_CELL};
 use crate::map::{Cell, OccupancyMap};
 use proptest::prelude::*;
 use std::vec::Vec;
@@ -40,11 +40,13 @@ pub struct Case {
     pub tables: Vec<CameraTable>,
     pub live: Vec<Vec<u8>>,
     pub bg: Vec<Vec<u8>>,
+    /// The tables the LUT holds: the host's, the plain ones only, or the device's.
+    pub lut_tables: Tables,
 }
 
 impl Case {
     pub fn lut_bytes(&self) -> Vec<u8> {
-        encode(self.cols, self.rows, &self.tables, None)
+        encode_tables(self.cols, self.rows, &self.tables, None, self.lut_tables)
             .unwrap()
             .bytes
     }
@@ -91,36 +93,77 @@ impl Case {
     }
 }
 
-pub fn case() -> impl Strategy<Value = Case> {
-    (1u32..12, 1u32..12, 1usize..5).prop_flat_map(|(cols, rows, ncam)| {
-        let cells = cols * rows;
-        let cam = (1u32..10, 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
-            let n = (w * h) as usize;
-            (
-                proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cells], n),
-                proptest::collection::vec(any::<u8>(), n),
-                proptest::collection::vec(-80i16..80, n),
-                raw_extras(w * h, cells),
-            )
-                .prop_map(move |(cells, bg, delta, raw)| {
-                    let live: Vec<u8> = bg
-                        .iter()
-                        .zip(&delta)
-                        .map(|(&b, &d)| (b as i16 + d).clamp(0, 255) as u8)
-                        .collect();
-                    (
-                        CameraTable {
-                            width: w,
-                            height: h,
-                            threshold: tau,
-                            extra: extras_of(&cells, raw),
-                            cells,
-                        },
-                        bg,
-                        live,
-                    )
+/// Cells as a real camera's row sees them: a walk of small steps over the map (the compact
+/// `L_I`'s coded blocks), now and then a pixel that views no cell.
+pub fn walk(cols: u32, rows: u32, n: usize) -> impl Strategy<Value = Vec<u32>> {
+    (
+        0..cols * rows,
+        proptest::collection::vec((-2i64..3, -1i64..2, 0u8..30), n),
+    )
+        .prop_map(move |(start, steps)| {
+            let (mut c, mut r) = ((start % cols) as i64, (start / cols) as i64);
+            steps
+                .into_iter()
+                .map(|(dc, dr, hole)| {
+                    c = (c + dc).clamp(0, cols as i64 - 1);
+                    r = (r + dr).clamp(0, rows as i64 - 1);
+                    if hole == 0 {
+                        NO_CELL
+                    } else {
+                        (r * cols as i64 + c) as u32
+                    }
                 })
-        });
+                .collect()
+        })
+}
+
+pub fn case() -> impl Strategy<Value = Case> {
+    let sets = prop_oneof![
+        Just(Tables::HOST),
+        Just(Tables {
+            image: true,
+            map: true,
+            compact: false
+        }),
+        Just(Tables::DEVICE),
+    ];
+    (1u32..12, 1u32..12, 1usize..5, sets).prop_flat_map(|(cols, rows, ncam, lut_tables)| {
+        let cells = cols * rows;
+        let cam = (prop_oneof![1u32..10, 30u32..80], 1u32..9, 0u8..60).prop_flat_map(
+            move |(w, h, tau)| {
+                let n = (w * h) as usize;
+                (
+                    prop_oneof![
+                        proptest::collection::vec(
+                            prop_oneof![1 => Just(NO_CELL), 4 => 0..cells],
+                            n
+                        ),
+                        walk(cols, rows, n),
+                    ],
+                    proptest::collection::vec(any::<u8>(), n),
+                    proptest::collection::vec(-80i16..80, n),
+                    raw_extras(w * h, cells),
+                )
+                    .prop_map(move |(cells, bg, delta, raw)| {
+                        let live: Vec<u8> = bg
+                            .iter()
+                            .zip(&delta)
+                            .map(|(&b, &d)| (b as i16 + d).clamp(0, 255) as u8)
+                            .collect();
+                        (
+                            CameraTable {
+                                width: w,
+                                height: h,
+                                threshold: tau,
+                                extra: extras_of(&cells, raw),
+                                cells,
+                            },
+                            bg,
+                            live,
+                        )
+                    })
+            },
+        );
         proptest::collection::vec(cam, ncam).prop_map(move |cams| {
             let mut tables = Vec::new();
             let mut bg = Vec::new();
@@ -136,6 +179,7 @@ pub fn case() -> impl Strategy<Value = Case> {
                 tables,
                 live,
                 bg,
+                lut_tables,
             }
         })
     })

@@ -52,10 +52,7 @@ fn live(lut: &Lut<'_>) -> &'static mut [u8; CAMERAS * PIXELS] {
     let on_object =
         |cell: u32| (70..90).contains(&(cell % COLS)) && (50..70).contains(&(cell / COLS));
     for c in 0..CAMERAS {
-        let table = lut
-            .image_table(c)
-            .into_iter()
-            .flat_map(|t| t.iter().enumerate());
+        let table = lut.image_cells(c).into_iter().flat_map(|t| t.enumerate());
         let extras = lut.extras(c).into_iter().flat_map(|x| x.iter());
         let extras = extras.map(|(p, cell)| (p as usize, cell));
         for (p, _) in table.chain(extras).filter(|&(_, cell)| on_object(cell)) {

@@ -42,6 +42,8 @@ fn kernel<'a>(lut: &Lut<'a>, case: &'a Case) -> StreamKernel<'a, Vec<u8>, 4> {
 proptest! {
     #[test]
     fn replayed_frames_equal_the_frame_kernel(case in case()) {
+        // The capture's line buffer holds 16 pixels.
+        prop_assume!(case.tables.iter().all(|t| t.width <= 16));
         let bytes = case.lut_bytes();
         let lut = Lut::parse(&bytes).unwrap();
         let rec = recording(&case, 3);
@@ -152,7 +154,13 @@ fn produce(case: &Case, frames: u32, producer: &mut LineProducer<'_, '_>, pace: 
 fn double_line_buffer_with_a_simulated_dma_producer() {
     let mut runner = proptest::test_runner::TestRunner::deterministic();
     for _ in 0..40 {
-        let case = case().new_tree(&mut runner).unwrap().current();
+        // Lines of at most 16 pixels: the size of the line buffers below.
+        let case = loop {
+            let c = case().new_tree(&mut runner).unwrap().current();
+            if c.tables.iter().all(|t| t.width <= 16) {
+                break c;
+            }
+        };
         let bytes = case.lut_bytes();
         let lut = Lut::parse(&bytes).unwrap();
         for pace in [true, false] {

@@ -230,6 +230,9 @@ proptest! {
         let taus = vec![kernel_tau; c.tables.len()];
         let frames = FrameSet::new(&lut, &live, &bg).unwrap().with_thresholds(&taus).unwrap();
         for variant in Variant::ALL {
+            if variant == Variant::MapBased && !lut.tables().map {
+                continue;
+            }
             let mut map =
                 OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; c.cells() + 1]).unwrap();
             compute(&frames, variant, &mut map).unwrap();

@@ -16,12 +16,13 @@
 //! disjoint rows of one map and need no merge.
 
 use super::{Entry, FrameError, FrameSet, FREE, U16, U32};
+use crate::luts::compact::{self, Block, BLOCK, PAD};
 use crate::luts::{IndexWidth, Lut};
 use crate::map::OccupancyMap;
 use core::ops::Range;
 
-/// Pixels processed per step of the hot loop.
-pub const LANES: usize = 32;
+/// Pixels processed per step of the hot loop: a block of the compact `L_I`.
+pub const LANES: usize = BLOCK;
 
 /// Where the kernel stores free cells: a plain byte slice, or a map shared between workers.
 trait FreeStore {
@@ -108,6 +109,10 @@ fn span<E: Entry, S: FreeStore>(
 /// which free is only ever set. So the scalar tail runs at most once per camera.
 fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, store: &mut S) {
     let lut: &Lut<'_> = frames.lut;
+    if lut.tables().compact {
+        compact_rows(frames, c, rows, store);
+        return;
+    }
     let (Some(cam), Some(table), Some(live), Some(bg)) = (
         lut.camera(c),
         lut.image_table(c),
@@ -166,6 +171,121 @@ fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, 
     let (first, last) = (rows.start * cam.width, rows.end * cam.width);
     for cell in super::extras_seeing_floor(frames, c, first, last) {
         // An extra's cell is below the sentinel (`Lut::parse`), as `Plain` requires.
+        store.set_free(cell);
+    }
+}
+
+/// The hot loop over one coded block of the compact `L_I` (eq. 5 over `LANES` pixels): the
+/// running cell of the block's codes, and for every pixel inside the span (code not [`PAD`])
+/// with `|live - background| <= tau` a store of `Free` to it, the others to the sentinel.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn coded<S: FreeStore>(
+    start: u32,
+    codes: &[u8; LANES],
+    live: &[u8; LANES],
+    bg: &[u8; LANES],
+    tau: u8,
+    sentinel: u32,
+    steps: &[u32; 256],
+    store: &mut S,
+) {
+    let mut cell = start;
+    let mut target = [0u32; LANES];
+    for (t, &code) in target.iter_mut().zip(codes) {
+        cell = cell.wrapping_add(steps[code as usize]);
+        *t = cell;
+    }
+    let mut same = [0u8; LANES];
+    for (((s, &l), &b), &code) in same.iter_mut().zip(live).zip(bg).zip(codes) {
+        *s = if l.abs_diff(b) <= tau && code != PAD {
+            0xff
+        } else {
+            0
+        };
+    }
+    for (t, &s) in target.iter_mut().zip(&same) {
+        let m = s as i8 as i32 as u32;
+        *t = (*t & m) | (sentinel & !m);
+    }
+    for &t in &target {
+        // A decoded cell of a pixel inside the span is below the sentinel (`Lut::parse`
+        // replayed every block), the others were replaced by the sentinel: as `Plain` needs.
+        store.set_free(t);
+    }
+}
+
+/// [`camera_rows`] over the compact `L_I`: per row, its blocks; a coded block by [`coded`], a
+/// raw one by `span`; a block that would read past the image's last pixel (only the last
+/// row's) one pixel at a time. Then the extra mappings of those rows.
+fn compact_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, store: &mut S) {
+    let lut: &Lut<'_> = frames.lut;
+    let (Some(cam), Some(live), Some(bg)) =
+        (lut.camera(c), frames.live.get(c), frames.background.get(c))
+    else {
+        return;
+    };
+    let tau = frames.threshold(c);
+    let sentinel = lut.cell_sentinel();
+    let steps = compact::steps(lut.cols());
+    let w = cam.width as usize;
+    let rows = rows.start.min(cam.height)..rows.end.min(cam.height);
+    for y in rows.clone() {
+        let Some(row) = lut.compact_row(c, y) else {
+            continue;
+        };
+        let mut at = y as usize * w + row.start as usize;
+        let end = y as usize * w + row.end as usize;
+        for block in row.blocks() {
+            let lanes = (
+                live.get(at..at + LANES)
+                    .and_then(|l| <&[u8; LANES]>::try_from(l).ok()),
+                bg.get(at..at + LANES)
+                    .and_then(|b| <&[u8; LANES]>::try_from(b).ok()),
+            );
+            match (block, lanes) {
+                (Block::Coded { start, codes }, (Some(l), Some(b))) => {
+                    if let Ok(codes) = <&[u8; LANES]>::try_from(codes) {
+                        coded(start, codes, l, b, tau, sentinel, &steps, store);
+                    }
+                }
+                (Block::Raw(t), (Some(l), Some(b))) => match t.width() {
+                    IndexWidth::U16 => span::<U16, S>(t.as_bytes(), l, b, tau, sentinel, store),
+                    IndexWidth::U32 => span::<U32, S>(t.as_bytes(), l, b, tau, sentinel, store),
+                },
+                (block, _) => {
+                    // The image ends inside the block: its pixels up to the span's end.
+                    let n = end.saturating_sub(at).min(LANES);
+                    let mut cell = match block {
+                        Block::Coded { start, .. } => start,
+                        Block::Raw(_) => 0,
+                    };
+                    for k in 0..n {
+                        let index = match block {
+                            Block::Coded { codes, .. } => {
+                                let code = codes.get(k).copied().unwrap_or(PAD);
+                                cell = cell.wrapping_add(steps[code as usize]);
+                                if code == PAD {
+                                    sentinel
+                                } else {
+                                    cell
+                                }
+                            }
+                            Block::Raw(t) => t.get(k).unwrap_or(sentinel),
+                        };
+                        if let (Some(&l), Some(&b)) = (live.get(at + k), bg.get(at + k)) {
+                            if l.abs_diff(b) <= tau {
+                                store.set_free(index);
+                            }
+                        }
+                    }
+                }
+            }
+            at += LANES;
+        }
+    }
+    let (first, last) = (rows.start * cam.width, rows.end * cam.width);
+    for cell in super::extras_seeing_floor(frames, c, first, last) {
         store.set_free(cell);
     }
 }

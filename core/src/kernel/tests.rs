@@ -2,8 +2,8 @@
 //! directly, over random LUTs and images.
 
 use super::*;
-use crate::luts::{encode, CameraTable, NO_CELL};
-use crate::testcase::{extras_of, raw_extras};
+use crate::luts::{encode, encode_tables, CameraTable, Tables, NO_CELL};
+use crate::testcase::{extras_of, raw_extras, walk};
 use proptest::prelude::*;
 use std::vec::Vec;
 
@@ -31,6 +31,26 @@ fn reference(cells: usize, tables: &[CameraTable], live: &[Vec<u8>], bg: &[Vec<u
             (true, false) => Cell::Occupied,
         })
         .collect()
+}
+
+/// The table sets every variant is run on: the host's (the fast kernel reads the compact
+/// `L_I`), the plain tables only (it reads the plain `L_I`), and the device's (compact only:
+/// the literal loops decode it, the map-based variant is refused).
+const TABLE_SETS: [Tables; 3] = [
+    Tables::HOST,
+    Tables {
+        image: true,
+        map: true,
+        compact: false,
+    },
+    Tables::DEVICE,
+];
+
+/// Every variant a LUT of `tables` runs.
+fn variants(tables: Tables) -> impl Iterator<Item = Variant> {
+    Variant::ALL
+        .into_iter()
+        .filter(move |&v| v != Variant::MapBased || tables.map)
 }
 
 fn run(lut: &Lut<'_>, live: &[Vec<u8>], bg: &[Vec<u8>], v: Variant) -> Vec<Cell> {
@@ -129,7 +149,13 @@ fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
             let cam = (width.clone(), 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
                 let n = (w * h) as usize;
                 (
-                    proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cells], n),
+                    prop_oneof![
+                        proptest::collection::vec(
+                            prop_oneof![1 => Just(NO_CELL), 4 => 0..cells],
+                            n
+                        ),
+                        walk(cols, rows, n),
+                    ],
                     proptest::collection::vec(any::<u8>(), n),
                     proptest::collection::vec(-80i16..80, n),
                     raw_extras(w * h, cells),
@@ -177,11 +203,13 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(400))]
     #[test]
     fn variants_agree_with_reference(c in case()) {
-        let enc = encode(c.cols, c.rows, &c.tables, c.k).unwrap();
-        let lut = Lut::parse(&enc.bytes).unwrap();
-        let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
-        for v in Variant::ALL {
-            prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {}", v.name());
+        for tables in TABLE_SETS {
+            let enc = encode_tables(c.cols, c.rows, &c.tables, c.k, tables).unwrap();
+            let lut = Lut::parse(&enc.bytes).unwrap();
+            let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
+            for v in variants(tables) {
+                prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {} on {:?}", v.name(), tables);
+            }
         }
     }
 }
@@ -190,11 +218,13 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(150))]
     #[test]
     fn wide_images_agree(c in wide_case()) {
-        let enc = encode(c.cols, c.rows, &c.tables, c.k).unwrap();
-        let lut = Lut::parse(&enc.bytes).unwrap();
-        let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
-        for v in Variant::ALL {
-            prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {}", v.name());
+        for tables in TABLE_SETS {
+            let enc = encode_tables(c.cols, c.rows, &c.tables, c.k, tables).unwrap();
+            let lut = Lut::parse(&enc.bytes).unwrap();
+            let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
+            for v in variants(tables) {
+                prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {} on {:?}", v.name(), tables);
+            }
         }
     }
 
@@ -204,10 +234,16 @@ proptest! {
         how in 0usize..3,
         cuts in proptest::collection::vec(any::<u32>(), 0..4),
     ) {
-        let enc = encode(c.cols, c.rows, &c.tables, c.k).unwrap();
-        let lut = Lut::parse(&enc.bytes).unwrap();
-        let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
-        prop_assert_eq!(&run_parallel(&lut, &c.live, &c.bg, how, &cuts), &want, "decomposition {}", how);
+        for tables in TABLE_SETS {
+            // The map-level decomposition reads `L_M`.
+            if how == 2 && !tables.map {
+                continue;
+            }
+            let enc = encode_tables(c.cols, c.rows, &c.tables, c.k, tables).unwrap();
+            let lut = Lut::parse(&enc.bytes).unwrap();
+            let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
+            prop_assert_eq!(&run_parallel(&lut, &c.live, &c.bg, how, &cuts), &want, "decomposition {} on {:?}", how, tables);
+        }
     }
 }
 
@@ -393,7 +429,7 @@ proptest! {
             return Ok(());
         }
         let first = run(&lut, &c.live, &c.bg, Variant::ImageSentinel);
-        for v in Variant::ALL {
+        for v in variants(lut.tables()) {
             prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &first, "variant {}", v.name());
         }
     }

@@ -115,6 +115,7 @@ fn bad_lines_are_rejected_and_change_nothing() {
         }],
         live: vec![vec![0, 0, 0, 0]],
         bg: vec![vec![0, 0, 0, 0]],
+        lut_tables: crate::luts::Tables::HOST,
     };
     let bytes = case.lut_bytes();
     let lut = Lut::parse(&bytes).unwrap();
@@ -160,6 +161,7 @@ fn construction_is_checked() {
         }],
         live: vec![vec![0]],
         bg: vec![vec![0]],
+        lut_tables: crate::luts::Tables::DEVICE,
     };
     let bytes = case.lut_bytes();
     let lut = Lut::parse(&bytes).unwrap();
