@@ -35,6 +35,15 @@ pub struct ConfigResult {
     pub read_full_s: f64,
     /// Seconds for a plain read of `bytes_fast`.
     pub read_fast_s: f64,
+    /// Bytes of the live frames of one map: the floor of any kernel's reads.
+    pub bytes_live: usize,
+    /// Seconds for a plain read of the live frames alone.
+    pub read_live_s: f64,
+    /// Maps per second of the fast kernel on the plain `L_I` (the same LUT without the
+    /// compact table), measured in the same run.
+    pub fast_plain_maps_per_second: f64,
+    /// The fast kernel's time over the read of the live frames alone.
+    pub fast_vs_live_read: f64,
     /// Fast kernel time over the literal loop's (speedup of the fast kernel).
     pub fast_vs_literal: f64,
     /// Fast kernel time over the plain read of the bytes it touches (target <= 1.6).
@@ -66,6 +75,12 @@ struct OneCore {
     bytes_full: usize,
     /// Bytes per map inside the row spans.
     bytes_fast: usize,
+    /// Seconds for a plain read of the live frames alone.
+    read_live_s: f64,
+    /// Bytes of the live frames of one map.
+    bytes_live: usize,
+    /// Seconds of the fast kernel on the plain `L_I` (the same tables without the compact one).
+    plain_fast_s: f64,
 }
 
 /// Every variant and both plain reads, timed interleaved round after round, so that a change
@@ -75,11 +90,13 @@ fn one_core(
     sets: &[Vec<&[u8]>],
     bg: &[&[u8]],
     frame_sets: &[FrameSet<'_>],
+    plain_sets: &[FrameSet<'_>],
     map: &OccupancyMap<Vec<u8>>,
     budget: Duration,
 ) -> OneCore {
     let full: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(lut, l, bg, false)).collect();
     let fast: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(lut, l, bg, true)).collect();
+    let live: Vec<Vec<&[u8]>> = sets.iter().map(|l| super::memory::live_only(l)).collect();
     let bytes = |t: &Vec<&[u8]>| t.iter().map(|s| s.len()).sum::<usize>();
     let n_sets = frame_sets.len();
     let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL.iter().map(|_| map.clone()).collect();
@@ -92,13 +109,25 @@ fn one_core(
             black_box(&*m);
         }));
     }
-    for slices in [&full, &fast] {
+    for slices in [&full, &fast, &live] {
         let mut i = 0usize;
         jobs.push(Box::new(move || {
             black_box(read_bytes(&slices[i % slices.len()]));
             i += 1;
         }));
     }
+    let mut plain_map = map.clone();
+    let mut i = 0usize;
+    jobs.push(Box::new(move || {
+        compute(
+            &plain_sets[i % plain_sets.len()],
+            Variant::Fast,
+            &mut plain_map,
+        )
+        .ok();
+        i += 1;
+        black_box(&plain_map);
+    }));
     let t = time_interleaved(budget * 3, &mut jobs);
     drop(jobs);
     let n = Variant::ALL.len();
@@ -106,9 +135,20 @@ fn one_core(
         secs: t[..n].to_vec(),
         read_full_s: t[n],
         read_fast_s: t[n + 1],
+        read_live_s: t[n + 2],
+        plain_fast_s: t[n + 3],
         bytes_full: bytes(&full[0]),
         bytes_fast: bytes(&fast[0]),
+        bytes_live: bytes(&live[0]),
     }
+}
+
+/// The fast kernel's seconds per map in `one`.
+fn fast_s_of(one: &OneCore) -> f64 {
+    one.secs[Variant::ALL
+        .iter()
+        .position(|&w| w == Variant::Fast)
+        .unwrap_or(0)]
 }
 
 /// Measures one configuration; `progress` sees each step's name.
@@ -123,15 +163,23 @@ pub fn run_config(
     progress.set_message(&format!("({}) LUTs", cfg.name));
     let (enc, _) = generate_lut(&site)?;
     let lut = Lut::parse(&enc.bytes)?;
+    let plain_tables = freespace_luts::Tables {
+        compact: false,
+        ..freespace_luts::Tables::HOST
+    };
+    let (plain_enc, _) =
+        crate::setup::lutgen::generate_tables(&site, None, plain_tables, <dyn Progress>::none())?;
+    let plain_lut = Lut::parse(&plain_enc.bytes)?;
     progress.set_message(&format!("({}) frames", cfg.name));
     let distinct = if cfg.cameras > 4 { 2 } else { 4 };
     let fr = make_frames(cfg, &site, &scene, distinct);
     let (bg, sets) = views(&fr);
     let frame_sets = frame_sets(&lut, &sets, &bg)?;
+    let plain_sets = super::frames::frame_sets(&plain_lut, &sets, &bg)?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
 
     progress.set_message(&format!("({}) variants and memory limit", cfg.name));
-    let one = one_core(&lut, &sets, &bg, &frame_sets, &map, budget);
+    let one = one_core(&lut, &sets, &bg, &frame_sets, &plain_sets, &map, budget);
     let secs_of = |v: Variant| one.secs[Variant::ALL.iter().position(|&w| w == v).unwrap_or(0)];
     let mps = Variant::ALL
         .iter()
@@ -162,6 +210,10 @@ pub fn run_config(
         bytes_fast: one.bytes_fast,
         read_full_s: one.read_full_s,
         read_fast_s: one.read_fast_s,
+        bytes_live: one.bytes_live,
+        read_live_s: one.read_live_s,
+        fast_plain_maps_per_second: 1.0 / one.plain_fast_s,
+        fast_vs_live_read: fast_s_of(&one) / one.read_live_s,
         fast_vs_literal: literal_s / fast_s,
         fast_vs_read: fast_s / one.read_fast_s,
         literal_vs_read: literal_s / one.read_full_s,
@@ -194,6 +246,25 @@ impl ConfigResult {
             1.0 / self.read_full_s,
             self.bytes_fast as f64 / 1e6,
             1.0 / self.read_fast_s
+        );
+        s += &format!(
+            "    floor of any kernel: plain read of the live frames alone, {:.2} MB, {:.0}/s; fast takes {:.2}x it\n",
+            self.bytes_live as f64 / 1e6,
+            1.0 / self.read_live_s,
+            self.fast_vs_live_read
+        );
+        s += &format!(
+            "    fast on the compact L_I {:.0} maps/s, on the plain L_I {:.0} maps/s ({:.2}x)\n",
+            self.maps_per_second
+                .iter()
+                .find(|(v, _)| v == "fast")
+                .map_or(0.0, |x| x.1),
+            self.fast_plain_maps_per_second,
+            self.maps_per_second
+                .iter()
+                .find(|(v, _)| v == "fast")
+                .map_or(0.0, |x| x.1)
+                / self.fast_plain_maps_per_second
         );
         s += &format!(
             "    ratios: fast is {:.2}x the literal loop; fast takes {:.2}x the read of its bytes (target <= 1.6); literal takes {:.2}x the read of its bytes\n",

@@ -33,6 +33,10 @@ pub(super) fn touched<'a>(
 ) -> Vec<&'a [u8]> {
     let mut out = Vec::new();
     for c in 0..lut.camera_count() {
+        if spans && lut.tables().compact {
+            compact_touched(lut, c, live, bg, &mut out);
+            continue;
+        }
         let (Some(cam), Some(t)) = (lut.camera(c), lut.image_table(c)) else {
             continue;
         };
@@ -51,6 +55,39 @@ pub(super) fn touched<'a>(
         }
     }
     out
+}
+
+/// The bytes the fast kernel reads of camera `c` over the compact `L_I`: the live and
+/// background pixels of each row's span and the row's blocks, then the extra mappings.
+fn compact_touched<'a>(
+    lut: &Lut<'a>,
+    c: usize,
+    live: &[&'a [u8]],
+    bg: &[&'a [u8]],
+    out: &mut Vec<&'a [u8]>,
+) {
+    let Some(cam) = lut.camera(c) else {
+        return;
+    };
+    if let Some(x) = lut.extras(c) {
+        out.push(x.as_bytes());
+    }
+    let w = cam.width as usize;
+    for y in 0..cam.height {
+        let Some(row) = lut.compact_row(c, y) else {
+            continue;
+        };
+        let (a, b) = (
+            y as usize * w + row.start as usize,
+            y as usize * w + row.end as usize,
+        );
+        out.extend([&live[c][a..b], &bg[c][a..b], row.as_bytes()]);
+    }
+}
+
+/// The live frames alone: what every kernel must read at the least.
+pub(super) fn live_only<'a>(live: &[&'a [u8]]) -> Vec<&'a [u8]> {
+    live.to_vec()
 }
 
 #[cfg(test)]

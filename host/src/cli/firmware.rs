@@ -36,7 +36,7 @@ pub struct BudgetArgs {
     #[arg(long, default_value = "firmware/data")]
     pub data: PathBuf,
     /// The symbol of the inner loop's function (a substring of its mangled name).
-    #[arg(long, default_value = "free_line_u16")]
+    #[arg(long, default_value = "free_coded")]
     pub symbol: String,
     /// Print the budget as one JSON document instead of the text report.
     #[arg(long)]

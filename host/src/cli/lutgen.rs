@@ -26,6 +26,11 @@ pub struct Args {
     /// increasing (for heights in the long-term map), e.g. `500,1000,1500,2000`.
     #[arg(long, value_delimiter = ',')]
     planes: Vec<i32>,
+    /// Write a device LUT: the compact L_I only, without the plain L_I and L_M (what a
+    /// capture board's streaming kernel reads, a fraction of the bytes). Host tools that run
+    /// the map-based variant need the full LUT.
+    #[arg(long, conflicts_with = "planes")]
+    device: bool,
     /// Print the figures as one JSON document on stdout (the text goes to stderr).
     #[arg(long)]
     json: bool,
@@ -78,8 +83,14 @@ pub fn run(a: Args) -> Result<()> {
         .with_context(|| format!("{}: cannot generate the LUT", a.site.display()))?;
     let pb = bar(0, "pixels");
     let t = Instant::now();
-    let (bytes, report) = lutgen::generate_stack(&site, a.k, planes, &pb)
-        .with_context(|| format!("{}: cannot generate the LUT", a.site.display()))?;
+    let generated = if a.device {
+        lutgen::generate_tables(&site, a.k, freespace_luts::Tables::DEVICE, &pb)
+            .map(|(e, r)| (e.bytes, r))
+    } else {
+        lutgen::generate_stack(&site, a.k, planes, &pb)
+    };
+    let (bytes, report) =
+        generated.with_context(|| format!("{}: cannot generate the LUT", a.site.display()))?;
     pb.finish_and_clear();
     for w in &report.warnings {
         eprintln!("warning: {w}");

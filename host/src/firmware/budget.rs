@@ -6,13 +6,15 @@
 //! --data firmware/data` prints the report ([`Budget`]; `--json` for the same as JSON). The
 //! ELF's sections and symbols are read with the `object` crate and the symbols' names
 //! demangled with `rustc-demangle`; the inner loop is found without external tools: the
-//! function `freespace_core::stream::free_line_u16` (the paper's section 4.1: A. Hoover and
-//! B. D. Olsen, "A real-time occupancy map from multiple video streams") is decoded as Thumb-2
-//! ([`super::thumb`]), its innermost backward branch closes the loop, and the instructions
+//! function `freespace_core::stream::free_coded`, over the coded blocks of the compact `L_I`
+//! (the paper's section 4.1: A. Hoover and B. D. Olsen, "A real-time occupancy map from
+//! multiple video streams"), is decoded as Thumb-2 ([`super::thumb`]), its innermost
+//! conditional backward branch over a store closes the loop, and the instructions
 //! between the branch target and the branch are the loop body. When `llvm-objdump` is on the
 //! `PATH`, the loop's disassembly is added.
 //!
-//! May use [`super::thumb`], [`freespace_luts`] and the ELF crates; nothing else of the crate.
+//! May use [`super::thumb`], [`freespace_luts`], the ELF crates and the table names of
+//! [`crate::setup::lutgen`]; nothing else of the crate.
 
 use super::thumb::{decode_thumb, innermost_loop, per_pixel};
 use freespace_luts::{Lut, LutError};
@@ -189,16 +191,17 @@ pub struct SymbolSize {
 }
 
 /// One camera's bytes in flash.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CameraBytes {
     /// Image width.
     pub width: u32,
     /// Image height.
     pub height: u32,
-    /// Bytes of its image-to-map table `L_I`.
+    /// Bytes of its image-to-map table `L_I`: the plain one, or the compact one's row
+    /// offsets and blocks in a device LUT.
     pub lut_bytes: u64,
-    /// Bytes per pixel of `L_I` (the cell index width).
-    pub lut_bytes_per_pixel: u64,
+    /// Bytes of `L_I` per pixel of the image.
+    pub lut_bytes_per_pixel: f64,
     /// Bytes of its background (its share of `backgrounds.bin`).
     pub background_bytes: u64,
 }
@@ -249,6 +252,8 @@ pub struct Budget {
     pub cameras: Vec<CameraBytes>,
     /// LUT bytes no camera owns: header, coverage, `L_M` and spill.
     pub shared_bytes: u64,
+    /// The tables the LUT holds.
+    pub tables: String,
     /// Cells of the map (the coverage table's entries).
     pub cells: usize,
     /// The inner loop.
@@ -287,14 +292,21 @@ impl fmt::Display for Budget {
         for (c, cam) in self.cameras.iter().enumerate() {
             writeln!(
                 f,
-                "  camera {c}: {}x{}: L_I {} bytes ({} per pixel), background {} bytes",
+                "  camera {c}: {}x{}: L_I {} bytes ({:.3} per pixel), background {} bytes",
                 cam.width, cam.height, cam.lut_bytes, cam.lut_bytes_per_pixel, cam.background_bytes
             )?;
         }
         writeln!(
             f,
-            "  shared: {} bytes (header, coverage {}, L_M and spill for the map-based variant)",
-            self.shared_bytes, self.cells
+            "  shared: {} bytes (header, spans, coverage {}, extra mappings{}); tables: {}",
+            self.shared_bytes,
+            self.cells,
+            if self.tables.contains("L_M") {
+                ", L_M and spill for the map-based variant"
+            } else {
+                ""
+            },
+            self.tables
         )?;
         let l = &self.inner_loop;
         writeln!(
@@ -355,19 +367,29 @@ pub fn budget(elf_path: &Path, data: &Path, symbol: &str) -> Result<Budget, Budg
         .unwrap_or(0);
     let pixels: u64 = lut.cameras().map(|c| c.pixel_count() as u64).sum();
     let cw = lut.cell_index_width().bytes() as u64;
-    let cameras = lut
+    let cameras: Vec<CameraBytes> = lut
         .cameras()
-        .map(|cam| {
+        .enumerate()
+        .map(|(c, cam)| {
             let n = cam.pixel_count() as u64;
+            let table = if lut.tables().image {
+                n * cw
+            } else {
+                (0..cam.height)
+                    .filter_map(|y| lut.compact_row(c, y))
+                    .map(|r| 4 + r.byte_len() as u64)
+                    .sum()
+            };
             CameraBytes {
                 width: cam.width,
                 height: cam.height,
-                lut_bytes: n * cw,
-                lut_bytes_per_pixel: cw,
+                lut_bytes: table,
+                lut_bytes_per_pixel: table as f64 / n.max(1) as f64,
                 background_bytes: (bg_len * n).checked_div(pixels).unwrap_or(0),
             }
         })
         .collect();
+    let tables_bytes: u64 = cameras.iter().map(|c| c.lut_bytes).sum();
     Ok(Budget {
         elf: elf_path.to_path_buf(),
         flash_bytes: flash.iter().map(|x| x.size as u64).sum(),
@@ -385,7 +407,8 @@ pub fn budget(elf_path: &Path, data: &Path, symbol: &str) -> Result<Budget, Budg
         lut_bytes: lut_bytes.len() as u64,
         background_bytes: bg_len,
         cameras,
-        shared_bytes: lut_bytes.len() as u64 - pixels * cw,
+        shared_bytes: lut_bytes.len() as u64 - tables_bytes,
+        tables: crate::setup::lutgen::table_names(lut.tables()),
         cells: lut.cell_count(),
         inner_loop: inner_loop(&elf, &symbols, elf_path, symbol)?,
     })
@@ -467,7 +490,7 @@ mod tests {
         let shstr = b"\0.text\0.data\0.bss\0.symtab\0.strtab\0.shstrtab\0";
         let name = |n: &[u8]| shstr.windows(n.len()).position(|w| w == n).unwrap() as u32;
         let strtab = b"\0f\0";
-        let text = hw(&[0x3001, 0x4288, 0xd1fc, 0xbf00]);
+        let text = hw(&[0x5488, 0x4288, 0xd1fc, 0xbf00]); // strb r0, [r1, r2] ; cmp ; bne ; nop
         let data = [1u8, 2, 3, 4];
         let mut symtab = vec![0u8; 16];
         for v in [1u32, 0x101, 6] {

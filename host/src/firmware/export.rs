@@ -5,7 +5,8 @@
 //!
 //! `freespace export-firmware luts/small/site.toml firmware/data` writes into the folder:
 //!
-//! - `small.lut`: the site's LUT ([`freespace_luts`] format), embedded by the firmware;
+//! - `small.lut`: the site's device LUT ([`freespace_luts`] format with the compact `L_I`
+//!   only: the streaming kernel reads nothing else), embedded by the firmware;
 //! - `backgrounds.bin`: the empty-room image of every camera, concatenated in camera order;
 //! - `replay.bin`: the rendered demo scene as a capture session in the replay format of
 //!   [`freespace_core::capture::replay`], camera lines interleaved, with scripted faults (a
@@ -81,11 +82,11 @@ fn reference_map(
     let mut seen = vec![false; cells];
     let mut free = vec![false; cells];
     for (c, cam) in lut.cameras().enumerate() {
-        let table = lut.image_table(c).context("camera table")?;
+        let table = lut.image_cells(c).context("camera table")?;
         let extras = lut.extras(c).context("camera extras")?;
         let extras = extras.iter().map(|(p, cell)| (p as usize, cell));
         let w = cam.width as usize;
-        for (p, cell) in table.iter().enumerate().chain(extras) {
+        for (p, cell) in table.enumerate().chain(extras) {
             if cell as usize >= cells || !delivered(c, (p / w) as u32) {
                 continue;
             }
@@ -195,8 +196,13 @@ impl fmt::Display for ExportReport {
 /// Writes the firmware's data folder (see the module documentation).
 pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<ExportReport> {
     let site = Site::load(site_path)?;
-    let (enc, lut_report) = lutgen::generate(&site, None, <dyn crate::Progress>::none())
-        .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
+    let (enc, lut_report) = lutgen::generate_tables(
+        &site,
+        None,
+        freespace_luts::Tables::DEVICE,
+        <dyn crate::Progress>::none(),
+    )
+    .with_context(|| format!("{}: cannot encode LUT", site_path.display()))?;
     let lut = Lut::parse(&enc.bytes).context("generated LUT does not parse")?;
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let write = |name: &str, bytes: &[u8]| -> Result<()> {

@@ -97,11 +97,14 @@ pub fn decode_thumb(code: &[u8], addr: u32) -> Vec<Insn> {
     out
 }
 
-/// The innermost loop of decoded code: the loop head is the target of the backward branch
-/// with the shortest span, the loop ends at the last backward branch to that head (an
-/// unrolled or rotated loop has several). Returns the loop's instructions, inclusive.
+/// The innermost loop of decoded code: the loop head is the target of the conditional
+/// backward branch with the shortest span over at least one byte store (the map write), the
+/// loop ends at the last backward branch to that head (an unrolled or rotated loop has
+/// several). An unconditional backward branch, or one over no store, is a jump into shared
+/// code (an epilogue), not a kernel loop. Returns the loop's instructions, inclusive.
 pub fn innermost_loop(insns: &[Insn]) -> Option<&[Insn]> {
-    let back: Vec<(usize, usize)> = insns
+    // Every backward branch: (head index, branch index, whether it can close a kernel loop).
+    let back: Vec<(usize, usize, bool)> = insns
         .iter()
         .enumerate()
         .filter_map(|(k, i)| {
@@ -109,10 +112,18 @@ pub fn innermost_loop(insns: &[Insn]) -> Option<&[Insn]> {
             if t > i.addr {
                 return None;
             }
-            Some((insns.iter().position(|j| j.addr == t)?, k))
+            let head = insns.iter().position(|j| j.addr == t)?;
+            // A loop of the kernel writes the map; a branch back over no store jumps into
+            // shared code.
+            let store = insns.get(head..=k)?.iter().any(|j| j.byte_store);
+            Some((head, k, i.conditional && store))
         })
         .collect();
-    let head = back.iter().min_by_key(|&&(s, e)| e - s)?.0;
+    let head = back
+        .iter()
+        .filter(|b| b.2)
+        .min_by_key(|&&(s, e, _)| e - s)?
+        .0;
     let end = back.iter().filter(|b| b.0 == head).map(|b| b.1).max()?;
     insns.get(head..=end)
 }
@@ -146,10 +157,10 @@ pub(super) mod tests {
 
     #[test]
     fn thumb_branches_decode() {
-        // 0x100: adds r0, #1 ; 0x102: cmp r0, r1 ; 0x104: bne 0x100 (T1, offset -8)
+        // 0x100: strb r0, [r1, r2] ; 0x102: cmp r0, r1 ; 0x104: bne 0x100 (T1, offset -8)
         // 0x106: b.w 0x100 (T4) ; 0x10a: beq.w 0x110 (T3) ; 0x10e: nop ; 0x110: b 0x100 (T2)
         let code = hw(&[
-            0x3001, 0x4288, 0xd1fc, 0xf7ff, 0xbffb, 0xf000, 0x8001, 0xbf00, 0xe7f6,
+            0x5488, 0x4288, 0xd1fc, 0xf7ff, 0xbffb, 0xf000, 0x8001, 0xbf00, 0xe7f6,
         ]);
         let insns = decode_thumb(&code, 0x100);
         let lens: Vec<u32> = insns.iter().map(|i| i.len).collect();
@@ -170,6 +181,11 @@ pub(super) mod tests {
         // The head is 0x100 (shortest span); the loop ends at the last branch back to it.
         let body = innermost_loop(&insns).unwrap();
         assert_eq!((body[0].addr, body.len()), (0x100, 7));
+        // Without a store in it the same code is no kernel loop: an unconditional branch
+        // back, or one over no store, jumps into shared code (an epilogue).
+        let mut no_store = insns.clone();
+        no_store[0].byte_store = false;
+        assert!(innermost_loop(&no_store).is_none());
         // Two pixels a pass: 0: ldrb ; 2: cmp ; 4: bhi 0x8 ; 6: strb r1,[r3] (T1) ;
         // 8: strb.w r1,[r3,#1] (T2) ; c: subs ; e: bne 0 ; 10: strb r0,[r1,r2] (T1 reg, after)
         let code = hw(&[

@@ -420,9 +420,10 @@ impl<'a> Pipeline<'a> {
     pub fn absorb_static(&mut self, live: &[&[u8]]) -> u32 {
         let mut changed = 0;
         for (c, (bg, l)) in self.backgrounds.iter_mut().zip(live).enumerate() {
-            let (Some(table), Some(extras)) = (self.lut.image_table(c), self.lut.extras(c)) else {
+            let (Some(table), Some(extras)) = (self.lut.image_cells(c), self.lut.extras(c)) else {
                 continue;
             };
+            let table: Vec<u32> = table.collect();
             let (statics, blocks) = (&self.statics, &self.blocks);
             let is_static = |cell: u32| {
                 blocks
@@ -430,7 +431,7 @@ impl<'a> Pipeline<'a> {
                     .is_some_and(|b| statics.is_static(b))
             };
             changed += bg.absorb(l, |i| {
-                table.get(i).is_some_and(is_static)
+                table.get(i).copied().is_some_and(is_static)
                     || extras
                         .pixels(i as u32, i as u32 + 1)
                         .iter()

@@ -102,6 +102,8 @@ pub struct LutSize {
     pub spill: u64,
     /// Extra mappings (cells in view that no pixel centre falls in).
     pub extras: u64,
+    /// Bytes of the compact `L_I`'s blocks (0 before the pixels are traced: the smallest).
+    pub compact_blocks: u64,
 }
 
 impl LutSize {
@@ -138,6 +140,8 @@ impl LutSize {
             self.cameras.saturating_mul(CAMERA_LEN as u64),
             self.pixels.saturating_mul(cw),
             self.image_rows.saturating_mul(SPAN_LEN as u64),
+            self.image_rows.saturating_mul(4),
+            self.compact_blocks,
             cells,
             cells.saturating_mul(u64::from(self.k)).saturating_mul(pw),
             self.spill.saturating_mul(cw + pw),
@@ -222,6 +226,7 @@ pub fn smallest_lut(site: &Site, k: Option<u16>) -> Result<LutSize, LimitError> 
         k: k.unwrap_or(1).max(1),
         spill: 0,
         extras: 0,
+        compact_blocks: 0,
     })
 }
 
@@ -294,6 +299,7 @@ pub fn lut_size(
         k,
         spill,
         extras: tables.iter().map(|t| t.extra.len() as u64).sum(),
+        compact_blocks: freespace_luts::compact_block_bytes(tables, cols, rows),
     };
     size.check(true)?;
     Ok(size)
@@ -321,12 +327,15 @@ mod tests {
             k,
             spill: 0,
             extras: 0,
+            compact_blocks: 0,
         }
     }
 
     #[test]
     fn the_size_follows_the_layout_of_a_real_lut() {
-        // The module example of freespace_luts: 2 x 1 pixels on 2 x 1 cells, K = 1: 70 bytes.
+        // The module example of freespace_luts (2 x 1 pixels on 2 x 1 cells, K = 1: 78 bytes)
+        // with the compact `L_I` of its one row: a row offset (4 bytes) and one coded block
+        // (36 bytes).
         let s = LutSize {
             cols: 2,
             rows: 1,
@@ -336,8 +345,17 @@ mod tests {
             k: 1,
             spill: 0,
             extras: 0,
+            compact_blocks: 0,
         };
-        assert_eq!(s.bytes(), 70);
+        assert_eq!(s.bytes(), 82);
+        assert_eq!(
+            LutSize {
+                compact_blocks: 36,
+                ..s
+            }
+            .bytes(),
+            118
+        );
         let table = CameraTable {
             width: 2,
             height: 1,

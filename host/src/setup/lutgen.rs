@@ -22,7 +22,9 @@ use crate::setup::limits;
 use crate::setup::site::{Site, SiteCamera};
 use freespace_core::camera::CameraModel;
 use freespace_core::map::Grid;
-use freespace_luts::{encode, CameraTable, EncodeError, Encoded, Lut, NO_CELL};
+use freespace_luts::{
+    encode, encode_tables, CameraTable, CompactFigures, EncodeError, Encoded, Lut, Tables, NO_CELL,
+};
 use nalgebra::{Point2, Point3};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -78,6 +80,37 @@ pub struct LutReport {
     pub cameras: Vec<CameraReport>,
     /// Cameras that map very few pixels, one line each.
     pub warnings: Vec<String>,
+    /// The tables the file holds.
+    pub tables: String,
+    /// The compact `L_I` against the plain one.
+    pub compact: CompactReport,
+}
+
+/// The compact `L_I` of a LUT in figures ([`CompactFigures`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CompactReport {
+    /// Pixels whose `L_I` entry is a cell.
+    pub mapped_pixels: u64,
+    /// Bytes of the compact `L_I` per mapped pixel.
+    pub bytes_per_mapped_pixel: f64,
+    /// Bytes of the plain `L_I` per mapped pixel (every pixel of every image).
+    pub plain_bytes_per_mapped_pixel: f64,
+    /// Entropy of the step from one mapped pixel to the next along a row, bits per pixel.
+    pub step_entropy_bits: f64,
+    /// Share of the blocks stored raw.
+    pub raw_block_share: f64,
+}
+
+impl From<CompactFigures> for CompactReport {
+    fn from(f: CompactFigures) -> Self {
+        CompactReport {
+            mapped_pixels: f.mapped_pixels,
+            bytes_per_mapped_pixel: f.bytes_per_mapped_pixel(),
+            plain_bytes_per_mapped_pixel: f.plain_bytes_per_mapped_pixel(),
+            step_entropy_bits: f.step_entropy_bits,
+            raw_block_share: f.raw_blocks as f64 / f.blocks.max(1) as f64,
+        }
+    }
 }
 
 impl LutReport {
@@ -105,6 +138,18 @@ impl LutReport {
             "L_M: K = {} slots per cell hold {:.2}% of the mappings (target >= 95%), the rest spilled",
             self.k,
             100.0 * self.slot_coverage
+        );
+        let c = &self.compact;
+        let _ = writeln!(
+            s,
+            "L_I: {} mapped pixels; compact {:.3} bytes per mapped pixel ({:.1}% of its blocks \
+             raw), plain {:.3}; the step to the next pixel carries {:.2} bits; tables: {}",
+            c.mapped_pixels,
+            c.bytes_per_mapped_pixel,
+            100.0 * c.raw_block_share,
+            c.plain_bytes_per_mapped_pixel,
+            c.step_entropy_bits,
+            self.tables
         );
         let _ = writeln!(
             s,
@@ -378,11 +423,22 @@ pub fn generate(
     k: Option<u16>,
     progress: &dyn Progress,
 ) -> Result<(Encoded, LutReport), LutgenError> {
+    generate_tables(site, k, Tables::HOST, progress)
+}
+
+/// [`generate`] writing only `tables`: [`Tables::DEVICE`] for a capture board (the compact
+/// `L_I` alone, see `freespace_luts::compact`).
+pub fn generate_tables(
+    site: &Site,
+    k: Option<u16>,
+    tables_written: Tables,
+    progress: &dyn Progress,
+) -> Result<(Encoded, LutReport), LutgenError> {
     limits::check_generation(site, k)?;
     let (tables, mut cameras) = site_tables(site, progress);
     limits::lut_size(site.grid.cols, site.grid.rows, &tables, k)?;
     let warnings = check_cameras(site, &cameras)?;
-    let encoded = encode(site.grid.cols, site.grid.rows, &tables, k)?;
+    let encoded = encode_tables(site.grid.cols, site.grid.rows, &tables, k, tables_written)?;
     let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
     for (c, (cam, r)) in site.cameras.iter().zip(&mut cameras).enumerate() {
         let in_view = cells_in_view(cam, &site.grid, 0.0);
@@ -648,7 +704,20 @@ fn report(
         },
         cameras,
         warnings: Vec::new(),
+        tables: table_names(enc.tables),
+        compact: enc.compact.into(),
     }
+}
+
+/// The tables of a LUT file by name, as the report prints them.
+pub fn table_names(t: Tables) -> String {
+    let names = [
+        (t.image, "L_I"),
+        (t.compact, "compact L_I"),
+        (t.map, "L_M and spill"),
+    ];
+    let names: Vec<&str> = names.iter().filter(|x| x.0).map(|x| x.1).collect();
+    names.join(", ")
 }
 
 #[cfg(test)]

@@ -56,7 +56,7 @@ pub fn camera_preview(
 ) -> RgbImage {
     let (w, h) = (cam.width, cam.height);
     let mask = cam.mask.rasterize(w, h);
-    let table = lut.image_table(index);
+    let table: Option<Vec<u32>> = lut.image_cells(index).map(Iterator::collect);
     let cov = lut.coverage();
     let cells = lut.cell_count();
     let mut img = RgbImage::from_fn(w, h, |x, y| {
@@ -67,7 +67,8 @@ pub fn camera_preview(
             return Rgb([d, d, d]);
         }
         match table
-            .and_then(|t| t.get(i))
+            .as_ref()
+            .and_then(|t| t.get(i).copied())
             .filter(|&c| (c as usize) < cells)
         {
             Some(cell) => {

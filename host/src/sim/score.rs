@@ -77,12 +77,12 @@ fn ratio(a: usize, b: usize) -> f64 {
 pub fn floor_seen(lut: &Lut<'_>, sees_floor: &[&[bool]]) -> Vec<bool> {
     let mut seen = vec![false; lut.cell_count()];
     for (c, floor) in sees_floor.iter().enumerate() {
-        let Some(table) = lut.image_table(c) else {
+        let Some(table) = lut.image_cells(c) else {
             continue;
         };
         let extras = lut.extras(c).into_iter().flat_map(|x| x.iter());
         let extras = extras.map(|(p, cell)| (cell, floor.get(p as usize).copied()));
-        let pixels = table.iter().zip(floor.iter().copied().map(Some));
+        let pixels = table.zip(floor.iter().copied().map(Some));
         for (cell, f) in pixels.chain(extras) {
             if f == Some(true) {
                 if let Some(s) = seen.get_mut(cell as usize) {
