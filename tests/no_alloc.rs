@@ -1,8 +1,8 @@
 //! The kernel path allocates nothing: a counting global allocator sees zero allocations over
 //! 1000 map frames of every variant and every decomposition (run in place, one worker after
 //! another), once the LUT, images and map exist; and likewise over the streaming kernel, every
-//! stage of the long-term layers, `Lut::parse`, and the wire encoder, decoder and deframer,
-//! on a LUT of more than 65535 cells (32-bit cell indices).
+//! stage of the long-term layers, the obstacle rule and its dilation, `Lut::parse`, and the
+//! wire encoder, decoder and deframer, on a LUT of more than 65535 cells (32-bit cell indices).
 
 use freespace_core::kernel::{self, compute, FrameSet, Variant};
 use freespace_core::map::OccupancyMap;
@@ -181,6 +181,7 @@ fn streaming_kernel_and_long_term_layers_allocate_nothing() {
     use freespace_core::layers::blocks::{BlockRule, Blocks};
     use freespace_core::layers::filter::{FilterParams, TemporalFilter};
     use freespace_core::layers::height::{self, Images, Plane};
+    use freespace_core::layers::obstacle_map::{self, ObstacleRule};
     use freespace_core::layers::obstacles::ObstacleSet;
     use freespace_core::layers::statics::StaticLayer;
     use freespace_core::layers::tracking::{TrackParams, Tracker};
@@ -240,9 +241,20 @@ fn streaming_kernel_and_long_term_layers_allocate_nothing() {
     }];
     let taus = [25u8; 3];
     let mut saved = vec![0u8; statics.saved_len()];
+    // The obstacle rule over the layer map, as floor and as its one plane.
+    let mut plane_maps = [layer.clone()];
+    let plane_coverage = vec![2u8; lcells];
+    let (mut raw, mut joined) = (vec![0u8; lcells], vec![0u8; lcells]);
+    let rule = ObstacleRule {
+        floor_radius_cells: 2,
+        min_cameras: 2,
+        plane_radius_cells: 1,
+        merge_cells: 3,
+    };
 
     let before = allocations();
     let (mut occupied, mut heights, mut found) = (0usize, 0usize, 0usize);
+    let mut obstacle_cells = 0usize;
     for i in 0..1000 {
         let live = &lives[i % lives.len()];
         let live_refs: [&[u8]; 3] = [&live[0], &live[1], &live[2]];
@@ -278,11 +290,22 @@ fn streaming_kernel_and_long_term_layers_allocate_nothing() {
         statics.save(&mut saved).unwrap();
         statics2.load(&saved).unwrap();
         occupied += k.map().count(Cell::Occupied);
+        plane_maps[0].cells_mut().copy_from_slice(layer.as_bytes());
+        obstacle_cells += obstacle_map::obstacle_mask(
+            &layer,
+            &plane_maps,
+            &[&plane_coverage],
+            rule,
+            &mut raw,
+            &mut joined,
+        )
+        .unwrap();
+        obstacle_map::dilate(&mut raw, lc as usize, lr as usize, 4).unwrap();
     }
     let after = allocations();
     assert!(
-        occupied > 0 && found > 0 && heights > 0,
-        "{occupied} {found} {heights}"
+        occupied > 0 && found > 0 && heights > 0 && obstacle_cells > 0,
+        "{occupied} {found} {heights} {obstacle_cells}"
     );
     assert_eq!(
         after - before,

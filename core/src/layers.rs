@@ -18,6 +18,9 @@
 //! - [`statics`]: the static long-term layer (cells occupied longer than a configurable time),
 //!   saveable and loadable;
 //! - [`obstacles`]: connected components of occupied cells as obstacle records;
+//! - [`obstacle_map`]: the obstacle cells of one instant from the floor map and the maps of
+//!   planes above it (shadows and flat things drop out, legs are bridged), and the dilation it
+//!   uses;
 //! - [`height`]: the height of an obstacle from maps of several horizontal planes (2.5-D);
 //! - [`tracking`]: obstacles tracked in map space with stable ids, the temporary layer.
 //!
@@ -51,6 +54,7 @@ pub mod background;
 pub mod blocks;
 pub mod filter;
 pub mod height;
+pub mod obstacle_map;
 pub mod obstacles;
 pub mod statics;
 pub mod tracking;
