@@ -5,10 +5,16 @@
 //! drive into.
 //!
 //! Per instant: the frames are read as luma ([`crate::io::frames`]), the kernel maps the floor
-//! and each plane of the LUT stack against the background, [`obstacles::obstacle_mask`]
-//! combines them, and the obstacle cells' connected components
+//! and each plane of the LUT stack against the background,
+//! [`freespace_core::layers::obstacle_map::obstacle_mask`] combines them, and the obstacle
+//! cells' connected components
 //! ([`freespace_core::layers::obstacles`]) of at least a minimum area are the detections, at
-//! their centroids.
+//! their centroids. The rule reads the floor through the floor record with only the extra
+//! mappings of cells no pixel centre falls in ([`crate::setup::lutgen::fallback_record`]), as
+//! the plane records are made: a pixel that sees static structure in the background (a pillar)
+//! shows no difference and frees the cells behind it, and an extra mapping spreads that over
+//! the whole footprint of a coarse pixel. The floor map shown, the one a robot drives on, is the
+//! floor record's.
 //!
 //! The background: files given for it, or the per-pixel median of the evaluated frames
 //! themselves when a data set has no frame of the empty floor. The median forgets whoever moved
@@ -20,13 +26,13 @@
 
 pub mod annotations;
 pub mod matching;
-pub mod obstacles;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::layers::obstacle_map::{self, ObstacleRule};
 use freespace_core::layers::obstacles::ObstacleSet;
 use freespace_core::map::{Cell, Grid, OccupancyMap};
 use freespace_luts::{Lut, LutStack};
@@ -37,7 +43,6 @@ use crate::progress::Progress;
 use crate::setup::site::Site;
 use annotations::{Person, PositionGrid};
 use matching::FrameScore;
-use obstacles::ObstacleRule;
 
 /// What [`run`] needs besides the site and its LUT stack.
 #[derive(Debug, Clone)]
@@ -97,6 +102,9 @@ pub struct StageTimes {
     pub fill_ms: f64,
     /// The floor map.
     pub floor_ms: f64,
+    /// The floor map the obstacle rule reads (the floor record with fallback extras only, see
+    /// [`crate::setup::lutgen::fallback_record`]).
+    pub rule_floor_ms: f64,
     /// Every plane map.
     pub planes_ms: f64,
     /// The obstacle rule.
@@ -108,7 +116,12 @@ pub struct StageTimes {
 impl StageTimes {
     /// Every stage but decoding: the per-frame work of a node fed by cameras.
     pub fn mapping_ms(&self) -> f64 {
-        self.fill_ms + self.floor_ms + self.planes_ms + self.obstacle_ms + self.components_ms
+        self.fill_ms
+            + self.floor_ms
+            + self.rule_floor_ms
+            + self.planes_ms
+            + self.obstacle_ms
+            + self.components_ms
     }
 }
 
@@ -170,8 +183,8 @@ pub struct InstantView<'a> {
     pub frame: u64,
     /// The floor map.
     pub floor: &'a OccupancyMap<Vec<u8>>,
-    /// The obstacle cells.
-    pub obstacles: &'a [bool],
+    /// The obstacle cells, one byte per cell (non-zero: obstacle).
+    pub obstacles: &'a [u8],
     /// The detections, mm.
     pub detections: &'a [[f64; 2]],
     /// The annotated people.
@@ -198,6 +211,11 @@ pub fn run(
 ) -> Result<EvalReport> {
     let stack = LutStack::parse(lut).context("the LUT stack")?;
     let floor_lut = stack.floor();
+    let rule_floor_bytes = crate::setup::lutgen::fallback_record(&floor_lut)
+        .context("the floor record for the obstacle rule")?
+        .bytes;
+    let rule_floor_lut =
+        Lut::parse(&rule_floor_bytes).context("the floor record for the obstacle rule")?;
     let planes: Vec<Lut<'_>> = stack.planes().collect();
     if planes.is_empty() {
         bail!(
@@ -221,6 +239,7 @@ pub fn run(
     let cells = grid.cell_count();
     let new_map = || OccupancyMap::new(grid.cols, grid.rows, vec![0u8; cells + 1]);
     let mut floor = new_map()?;
+    let mut rule_floor = new_map()?;
     let mut plane_maps = planes
         .iter()
         .map(|_| new_map())
@@ -235,6 +254,8 @@ pub fn run(
     let min_cells = (opts.min_area_m2 * 1e6 / (grid.cell_size * grid.cell_size)).ceil() as u32;
     let mut set: Box<ObstacleSet<RUNS, SLOTS>> = Box::default();
     let mut mask_map = new_map()?;
+    // Per cell: met the obstacle rule (`raw`), and joined by the merge distance (`mask`).
+    let (mut raw, mut mask) = (vec![0u8; cells], vec![0u8; cells]);
     let mut per_frame = Vec::new();
     let mut all_detections = Vec::new();
     progress.set_length(frame_files.len() as u64);
@@ -286,16 +307,30 @@ pub fn run(
         )?;
         times.floor_ms = ms(t);
         let t = Instant::now();
+        compute(
+            &FrameSet::new(&rule_floor_lut, &l, bg_used)?,
+            Variant::Fast,
+            &mut rule_floor,
+        )?;
+        times.rule_floor_ms = ms(t);
+        let t = Instant::now();
         for (p, m) in planes.iter().zip(plane_maps.iter_mut()) {
             compute(&FrameSet::new(p, &l, bg_used)?, Variant::Fast, m)?;
         }
         times.planes_ms = ms(t);
         let t = Instant::now();
-        let (mask, raw) = obstacles::obstacle_mask(&floor, &plane_maps, &plane_coverage, rule);
+        obstacle_map::obstacle_mask(
+            &rule_floor,
+            &plane_maps,
+            &plane_coverage,
+            rule,
+            &mut raw,
+            &mut mask,
+        )?;
         times.obstacle_ms = ms(t);
         let t = Instant::now();
         for (dst, &o) in mask_map.cells_mut().iter_mut().zip(&mask) {
-            *dst = if o {
+            *dst = if o != 0 {
                 Cell::Occupied as u8
             } else {
                 Cell::Free as u8
@@ -371,13 +406,13 @@ pub fn run(
 
 /// Cells of `raw` inside the box `min..=max` (column, row): a joined obstacle's own cells, as
 /// joined obstacles are at least the join distance apart.
-fn raw_cells_in(raw: &[bool], cols: usize, min: [u32; 2], max: [u32; 2]) -> u32 {
+fn raw_cells_in(raw: &[u8], cols: usize, min: [u32; 2], max: [u32; 2]) -> u32 {
     let mut n = 0;
     for row in min[1] as usize..=max[1] as usize {
         let line = &raw[row * cols..(row + 1) * cols];
         n += line[min[0] as usize..=max[0] as usize]
             .iter()
-            .filter(|&&c| c)
+            .filter(|&&c| c != 0)
             .count() as u32;
     }
     n
@@ -428,7 +463,7 @@ fn backgrounds(
 
 /// People seen in enough views, and those of them with no obstacle cell within the safety
 /// radius.
-fn safety(grid: &Grid, mask: &[bool], people: &[Person], opts: &EvalOptions) -> (u32, u32) {
+fn safety(grid: &Grid, mask: &[u8], people: &[Person], opts: &EvalOptions) -> (u32, u32) {
     let r = opts.safety_radius_mm;
     let reach = (r / grid.cell_size).ceil() as i64;
     let (mut counted, mut bad) = (0, 0);
@@ -446,7 +481,8 @@ fn safety(grid: &Grid, mask: &[bool], people: &[Person], opts: &EvalOptions) -> 
                 }
                 let (x, y) = grid.cell_centre(c as u32, rr as u32);
                 let d = ((x - p.position[0]).powi(2) + (y - p.position[1]).powi(2)).sqrt();
-                d <= r + grid.cell_size * 0.5 && mask[rr as usize * grid.cols as usize + c as usize]
+                d <= r + grid.cell_size * 0.5
+                    && mask[rr as usize * grid.cols as usize + c as usize] != 0
             })
         });
         if !near {
@@ -480,6 +516,7 @@ fn summarise(
         decode_ms: med(|t| t.decode_ms),
         fill_ms: med(|t| t.fill_ms),
         floor_ms: med(|t| t.floor_ms),
+        rule_floor_ms: med(|t| t.rule_floor_ms),
         planes_ms: med(|t| t.planes_ms),
         obstacle_ms: med(|t| t.obstacle_ms),
         components_ms: med(|t| t.components_ms),
@@ -555,11 +592,12 @@ impl EvalReport {
         let m = &self.median;
         let _ = writeln!(
             s,
-            "per frame (median, one core): fill {:.1} ms, floor {:.1} ms, planes {:?} mm {:.1} ms, obstacle rule \
-             {:.1} ms, components {:.1} ms = {:.1} ms of mapping ({:.1} frames/s); image decoding \
-             {:.1} ms more",
+            "per frame (median, one core): fill {:.1} ms, floor {:.1} ms, the obstacle rule's floor {:.1} ms, \
+             planes {:?} mm {:.1} ms, obstacle rule {:.1} ms, components {:.1} ms = {:.1} ms of \
+             mapping ({:.1} frames/s); image decoding {:.1} ms more",
             m.fill_ms,
             m.floor_ms,
+            m.rule_floor_ms,
             self.planes_mm,
             m.planes_ms,
             m.obstacle_ms,
@@ -584,7 +622,7 @@ pub fn instant_picture(
     let mut img = crate::io::picture::map_image(view.floor, 1);
     let (w, h) = img.dimensions();
     for (i, &o) in view.obstacles.iter().enumerate() {
-        if o {
+        if o != 0 {
             let (x, y) = (
                 (i % grid.cols as usize) as u32,
                 (i / grid.cols as usize) as u32,
@@ -638,14 +676,14 @@ pub fn fill_changes(
     tau: u8,
     fill: u32,
 ) -> Vec<u8> {
-    let changed: Vec<u8> = live
+    let mut out: Vec<u8> = live
         .iter()
         .zip(bg)
-        .map(|(&l, &b)| u8::from(l.abs_diff(b) > tau))
+        .map(|(&l, &b)| if l.abs_diff(b) > tau { 255 } else { 0 })
         .collect();
-    let mut out = obstacles::dilate_bytes(&changed, width, height, fill as usize);
-    for v in &mut out {
-        *v = v.wrapping_neg();
+    // The window of a changed pixel is 255 (an OR of 0 and 255); sizes agree by construction.
+    if obstacle_map::dilate(&mut out, width, height, fill as usize).is_err() {
+        out.fill(0);
     }
     out
 }

@@ -552,15 +552,30 @@ pub fn site_lut(
     Ok(bytes)
 }
 
-/// The record of the plane `z_mm` above the floor, for the heights of the long-term map: `K` is
-/// the largest pixel count of a cell, so nothing spills and a plane cell's pixels are all in its
-/// `L_M` slots.
+/// The record of the plane `z_mm` above the floor, for the obstacle map and the heights of the
+/// long-term map: `K` is the largest pixel count of a cell, so nothing spills and a plane cell's
+/// pixels are all in its `L_M` slots.
+///
+/// A plane record's extra mappings are only those of cells no pixel centre of any camera falls
+/// in ([`fallback_extras`]), where the floor record gives each camera every cell it has in view.
+/// A plane cell is read for occupancy (an obstacle is where every plane over it is occupied),
+/// and an unchanged pixel frees every cell it is mapped to. That proof holds only when the
+/// pixel sees the floor; a pixel that sees static structure in the background (a pillar, a
+/// tree trunk, a wall) shows no difference while the floor behind it is hidden, and frees the
+/// cells its ray crosses behind the structure, where a person may stand. With its centre alone a
+/// pixel frees one cell; with extras, every cell of its footprint: at a grazing ray a pixel of a
+/// far camera spans many cells of a plane (up to 8 or more cells of 25 mm at 1 m above the floor
+/// 16 m from a camera 2.5 m up), and the camera frees the whole region hidden behind the
+/// structure instead of a sparse sample of it, which the other cameras' pixels in between
+/// decide. Where some camera's pixel centre decides a cell, the cell has a verdict without the
+/// coarse pixel's; where none does, the extras still give it one.
 pub fn plane_record(site: &Site, z_mm: i32) -> Result<Encoded, EncodeError> {
-    let tables: Vec<CameraTable> = site
+    let mut tables: Vec<CameraTable> = site
         .cameras
         .iter()
         .map(|c| camera_table(c, &site.grid, z_mm as f64, <dyn Progress>::none()).0)
         .collect();
+    fallback_extras(&mut tables, site.grid.cell_count());
     let mut per_cell = vec![0u32; site.grid.cell_count()];
     for t in &tables {
         for c in mapped_cells(t) {
@@ -577,6 +592,51 @@ pub fn plane_record(site: &Site, z_mm: i32) -> Result<Encoded, EncodeError> {
         .map_err(|_| EncodeError::TooLarge)?;
     let mut e = encode(site.grid.cols, site.grid.rows, &tables, Some(k))?;
     e.set_plane_z(z_mm);
+    Ok(e)
+}
+
+/// Keeps of each table's extra mappings those of cells that no table's `L_I` names (no pixel
+/// centre of any camera falls in them): what a plane record holds, see [`plane_record`].
+pub fn fallback_extras(tables: &mut [CameraTable], cells: usize) {
+    let mut centred = vec![false; cells];
+    for t in tables.iter() {
+        for &c in t.cells.iter().filter(|&&c| c != NO_CELL) {
+            if let Some(v) = centred.get_mut(c as usize) {
+                *v = true;
+            }
+        }
+    }
+    for t in tables.iter_mut() {
+        t.extra
+            .retain(|&(_, c)| !centred.get(c as usize).copied().unwrap_or(false));
+    }
+}
+
+/// `lut` (any record) encoded again with only the extra mappings of [`fallback_extras`]: the
+/// floor as the obstacle rule reads it (see [`plane_record`] for why), from the floor record
+/// that gives every camera all the cells it has in view. `K` stays the record's.
+pub fn fallback_record(lut: &Lut<'_>) -> Result<Encoded, EncodeError> {
+    let sentinel = lut.cell_sentinel();
+    let mut tables = Vec::with_capacity(lut.camera_count());
+    for (c, cam) in lut.cameras().enumerate() {
+        let cells = lut.image_table(c).map_or_else(Vec::new, |t| {
+            t.iter()
+                .map(|v| if v == sentinel { NO_CELL } else { v })
+                .collect()
+        });
+        let extra = lut.extras(c).map_or_else(Vec::new, |x| x.iter().collect());
+        tables.push(CameraTable {
+            width: cam.width,
+            height: cam.height,
+            threshold: cam.threshold,
+            cells,
+            extra,
+        });
+    }
+    fallback_extras(&mut tables, lut.cell_count());
+    let k = u16::try_from(lut.slots_per_cell().max(1)).unwrap_or(u16::MAX);
+    let mut e = encode(lut.cols(), lut.rows(), &tables, Some(k))?;
+    e.set_plane_z(lut.plane_z_mm());
     Ok(e)
 }
 
@@ -691,6 +751,46 @@ height = 120
         let path = dir.path().join("site.toml");
         std::fs::write(&path, text).unwrap();
         Site::load(&path).unwrap()
+    }
+
+    /// A plane record keeps only the extras of cells no camera's pixel centre falls in, and
+    /// `fallback_record` makes the same of an encoded record.
+    #[test]
+    fn fallback_extras_only_where_no_pixel_centre_falls() {
+        // 2 x 2 pixels per camera over 4 cells; camera 0's centres fall in cells 0 and 1,
+        // camera 1's in cell 2. Extras: camera 0 on cells 2 and 3, camera 1 on cells 0 and 3.
+        let tables = vec![
+            CameraTable {
+                width: 2,
+                height: 2,
+                threshold: 25,
+                cells: vec![0, 1, NO_CELL, NO_CELL],
+                extra: vec![(1, 2), (1, 3)],
+            },
+            CameraTable {
+                width: 2,
+                height: 2,
+                threshold: 20,
+                cells: vec![2, NO_CELL, NO_CELL, NO_CELL],
+                extra: vec![(0, 0), (0, 3)],
+            },
+        ];
+        let mut kept = tables.clone();
+        fallback_extras(&mut kept, 4);
+        assert_eq!(kept[0].extra, vec![(1, 3)]);
+        assert_eq!(kept[1].extra, vec![(0, 3)]);
+        assert_eq!(
+            (kept[0].cells.clone(), kept[1].cells.clone()),
+            (tables[0].cells.clone(), tables[1].cells.clone())
+        );
+        let full = encode(2, 2, &tables, Some(2)).unwrap();
+        let lut = Lut::parse(&full.bytes).unwrap();
+        assert_eq!(lut.coverage(), &[2, 1, 2, 2]);
+        let fb = fallback_record(&lut).unwrap();
+        assert_eq!(fb.bytes, encode(2, 2, &kept, Some(2)).unwrap().bytes);
+        let fb = Lut::parse(&fb.bytes).unwrap();
+        assert_eq!(fb.coverage(), &[1, 1, 1, 2]);
+        assert_eq!(fb.camera(1).unwrap().threshold, 20);
     }
 
     #[test]
