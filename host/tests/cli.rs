@@ -187,6 +187,84 @@ fn map_from_image_files() {
     );
 }
 
+/// With a LUT of plane records, `map` also writes the obstacle map: orange cells over the map,
+/// and their count per frame; without planes, no obstacle map.
+#[test]
+fn map_writes_the_obstacle_map_with_plane_records() {
+    use freespace_host::setup::site::Site;
+    use freespace_host::sim::scene::{CameraView, Scene};
+    let site = Site::load(&demo_site()).unwrap();
+    let scene = Scene::demo();
+    let dir = tempfile::tempdir().unwrap();
+    for c in &site.cameras {
+        let v = CameraView::new(&c.camera, c.width, c.height, &scene);
+        let save = |name: String, px: Vec<u8>| {
+            image::GrayImage::from_raw(c.width, c.height, px)
+                .unwrap()
+                .save(dir.path().join(name))
+                .unwrap()
+        };
+        save(format!("{}_background.pgm", c.name), v.background());
+        save(format!("{}_0007.png", c.name), v.render(&scene, 7).pixels);
+    }
+    let lut = dir.path().join("planes.lut");
+    let o = freespace(&[
+        "lutgen",
+        demo_site().to_str().unwrap(),
+        "--planes",
+        "500,1000",
+        "-o",
+        lut.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("with_planes");
+    let o = freespace(&[
+        "map",
+        demo_site().to_str().unwrap(),
+        "--frames",
+        dir.path().to_str().unwrap(),
+        "--lut",
+        lut.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let cells: usize = text
+        .lines()
+        .find(|l| l.starts_with("frame 7: "))
+        .and_then(|l| {
+            l.split(", ")
+                .find_map(|p| p.strip_suffix(" obstacle cells"))
+        })
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no obstacle count in {text}"));
+    assert!(cells > 0, "{text}");
+    let img = image::open(out.join("obstacles_0007.png"))
+        .unwrap()
+        .into_rgb8();
+    let orange = img.pixels().filter(|p| p.0 == [255, 140, 0]).count();
+    // Each cell is 4 x 4 pixels.
+    assert_eq!(orange, cells * 16);
+    // The floor map is the same as without planes.
+    let plain = dir.path().join("plain");
+    let o = freespace(&[
+        "map",
+        demo_site().to_str().unwrap(),
+        "--frames",
+        dir.path().to_str().unwrap(),
+        "-o",
+        plain.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("obstacle cells"));
+    assert!(!plain.join("obstacles_0007.png").exists());
+    assert_eq!(
+        std::fs::read(plain.join("map_0007.png")).unwrap(),
+        std::fs::read(out.join("map_0007.png")).unwrap()
+    );
+}
+
 #[test]
 fn background_from_frames_with_people_walking_through() {
     use freespace_host::setup::site::Site;

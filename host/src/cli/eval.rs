@@ -59,19 +59,19 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     fill_px: u32,
     /// Obstacle cells need every plane seen by at least this many cameras there.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = eval::MIN_CAMERAS)]
     min_cameras: u8,
     /// A plane counts as occupied at a cell when it is occupied this close, mm.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = eval::PLANE_RADIUS_MM)]
     plane_radius_mm: f64,
     /// Obstacle cells this close are one obstacle, mm.
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, default_value_t = eval::MERGE_MM)]
     merge_mm: f64,
     /// Smallest obstacle, m² (of the cells that met the rule, before joining).
     #[arg(long, default_value_t = 0.01)]
     min_area_m2: f64,
     /// The floor must be occupied this close to an obstacle cell, mm.
-    #[arg(long, default_value_t = 150.0)]
+    #[arg(long, default_value_t = eval::FLOOR_RADIUS_MM)]
     floor_radius_mm: f64,
     /// Output folder for detections.jsonl and one picture per frame [default: eval, inside
     /// the frames folder's parent].

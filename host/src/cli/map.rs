@@ -7,9 +7,11 @@ use clap::builder::PossibleValue;
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
 use freespace_core::wire;
+use freespace_host::eval::{self, ObstacleMaps, StageTimes};
 use freespace_host::firmware::export;
 use freespace_host::io::{frames, picture, ros};
 use freespace_host::setup::{lutgen, site::Site};
+use freespace_luts::Lut;
 use freespace_luts::LutStack;
 use std::io::Write;
 use std::path::PathBuf;
@@ -74,9 +76,33 @@ pub fn run(a: Args) -> Result<()> {
     let pb = bar(0, "LUTs");
     let bytes = lutgen::site_lut(&site, a.lut.as_deref(), &pb)?;
     pb.finish_and_clear();
-    let lut = LutStack::parse(&bytes)
-        .context("the LUT was checked when it was loaded")?
-        .floor();
+    let stack = LutStack::parse(&bytes).context("the LUT was checked when it was loaded")?;
+    let lut = stack.floor();
+    // With plane records, the obstacle map too, by `freespace eval`'s default rule.
+    let planes: Vec<Lut<'_>> = stack.planes().collect();
+    let rule_floor_bytes = if planes.is_empty() {
+        Vec::new()
+    } else {
+        lutgen::fallback_record(&lut)
+            .context("the floor record for the obstacle rule")?
+            .bytes
+    };
+    let rule_floor = if planes.is_empty() {
+        None
+    } else {
+        Some(Lut::parse(&rule_floor_bytes).context("the floor record for the obstacle rule")?)
+    };
+    let rule = eval::rule_in_cells(
+        &site.grid,
+        eval::FLOOR_RADIUS_MM,
+        eval::MIN_CAMERAS,
+        eval::PLANE_RADIUS_MM,
+        eval::MERGE_MM,
+    );
+    let mut obstacles = match rule_floor {
+        Some(_) => Some(ObstacleMaps::new(&site.grid, planes.len(), rule)?),
+        None => None,
+    };
     let dir = &a.frames;
     let names: Vec<&str> = site.cameras.iter().map(|c| c.name.as_str()).collect();
     let files = frames::find(dir, &names)?;
@@ -114,11 +140,23 @@ pub fn run(a: Args) -> Result<()> {
         let t = Instant::now();
         compute(&set, variant, &mut map)?;
         kernel += t.elapsed().as_secs_f64();
+        let mut obstacle_cells = None;
+        if let (Some(o), Some(rf)) = (obstacles.as_mut(), rule_floor.as_ref()) {
+            o.compute(rf, &planes, &l, &bg, &mut StageTimes::default())
+                .with_context(|| format!("frame {n}: the obstacle map"))?;
+            obstacle_cells = Some(o.joined().iter().filter(|&&c| c != 0).count());
+        }
         if a.format.contains(&Format::Png) {
             let p = out.join(format!("map_{n:04}.png"));
             picture::map_image(&map, 4)
                 .save(&p)
                 .with_context(|| format!("{}: cannot write", p.display()))?;
+            if let Some(o) = &obstacles {
+                let p = out.join(format!("obstacles_{n:04}.png"));
+                eval::obstacle_picture(&map, o.joined(), 4)
+                    .save(&p)
+                    .with_context(|| format!("{}: cannot write", p.display()))?;
+            }
         }
         if a.format.contains(&Format::Ros) {
             ros::write_occupancy(&out.join(format!("map_{n:04}")), &site.grid, &map)?;
@@ -133,9 +171,11 @@ pub fn run(a: Args) -> Result<()> {
             w.write_all(&frame[..len])
                 .with_context(|| format!("{}: cannot write", wire_path.display()))?;
         }
+        let obstacle_text =
+            obstacle_cells.map_or_else(String::new, |c| format!(", {c} obstacle cells"));
         pb.suspend(|| {
             outln!(
-                "frame {n}: {} free, {} occupied, {} unknown",
+                "frame {n}: {} free, {} occupied, {} unknown{obstacle_text}",
                 map.count(Cell::Free),
                 map.count(Cell::Occupied),
                 map.count(Cell::Unknown)

@@ -53,7 +53,9 @@ pub enum Command {
     Background(background::Args),
     /// Compute occupancy maps from image files: in FRAMES, `<camera>_background.pgm|png` and
     /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`, and
-    /// with `--format` ROS map_server maps and wire frames.
+    /// with `--format` ROS map_server maps and wire frames. With a LUT that has plane records
+    /// (`lutgen --planes`), also the obstacle map, `obstacles_<number>.png` (obstacle cells
+    /// orange over the map, by `freespace eval`'s default rule).
     Map(map::Args),
     /// Score the map on an annotated data set: floor, plane and obstacle maps of every frame,
     /// obstacles as detections matched to the annotated people (MODA, MODP, precision,

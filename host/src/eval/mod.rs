@@ -239,23 +239,17 @@ pub fn run(
     let cells = grid.cell_count();
     let new_map = || OccupancyMap::new(grid.cols, grid.rows, vec![0u8; cells + 1]);
     let mut floor = new_map()?;
-    let mut rule_floor = new_map()?;
-    let mut plane_maps = planes
-        .iter()
-        .map(|_| new_map())
-        .collect::<Result<Vec<_>, _>>()?;
-    let rule = ObstacleRule {
-        floor_radius_cells: (opts.floor_radius_mm / grid.cell_size).round().max(0.0) as u32,
-        min_cameras: opts.min_cameras,
-        merge_cells: (opts.merge_mm / grid.cell_size).round().max(0.0) as u32,
-        plane_radius_cells: (opts.plane_radius_mm / grid.cell_size).round().max(0.0) as u32,
-    };
-    let plane_coverage: Vec<&[u8]> = planes.iter().map(|p| p.coverage()).collect();
+    let rule = rule_in_cells(
+        &grid,
+        opts.floor_radius_mm,
+        opts.min_cameras,
+        opts.plane_radius_mm,
+        opts.merge_mm,
+    );
+    let mut obstacle_maps = ObstacleMaps::new(&grid, planes.len(), rule)?;
     let min_cells = (opts.min_area_m2 * 1e6 / (grid.cell_size * grid.cell_size)).ceil() as u32;
     let mut set: Box<ObstacleSet<RUNS, SLOTS>> = Box::default();
     let mut mask_map = new_map()?;
-    // Per cell: met the obstacle rule (`raw`), and joined by the merge distance (`mask`).
-    let (mut raw, mut mask) = (vec![0u8; cells], vec![0u8; cells]);
     let mut per_frame = Vec::new();
     let mut all_detections = Vec::new();
     progress.set_length(frame_files.len() as u64);
@@ -306,30 +300,10 @@ pub fn run(
             &mut floor,
         )?;
         times.floor_ms = ms(t);
+        obstacle_maps.compute(&rule_floor_lut, &planes, &l, bg_used, &mut times)?;
+        let (raw, mask) = (obstacle_maps.raw(), obstacle_maps.joined());
         let t = Instant::now();
-        compute(
-            &FrameSet::new(&rule_floor_lut, &l, bg_used)?,
-            Variant::Fast,
-            &mut rule_floor,
-        )?;
-        times.rule_floor_ms = ms(t);
-        let t = Instant::now();
-        for (p, m) in planes.iter().zip(plane_maps.iter_mut()) {
-            compute(&FrameSet::new(p, &l, bg_used)?, Variant::Fast, m)?;
-        }
-        times.planes_ms = ms(t);
-        let t = Instant::now();
-        obstacle_map::obstacle_mask(
-            &rule_floor,
-            &plane_maps,
-            &plane_coverage,
-            rule,
-            &mut raw,
-            &mut mask,
-        )?;
-        times.obstacle_ms = ms(t);
-        let t = Instant::now();
-        for (dst, &o) in mask_map.cells_mut().iter_mut().zip(&mask) {
+        for (dst, &o) in mask_map.cells_mut().iter_mut().zip(mask) {
             *dst = if o != 0 {
                 Cell::Occupied as u8
             } else {
@@ -343,7 +317,7 @@ pub fn run(
             .obstacles()
             .iter()
             .filter_map(|o| {
-                let own = raw_cells_in(&raw, grid.cols as usize, o.min_cell, o.max_cell);
+                let own = raw_cells_in(raw, grid.cols as usize, o.min_cell, o.max_cell);
                 if own < min_cells {
                     report.too_small += 1;
                     return None;
@@ -358,7 +332,7 @@ pub fn run(
         let dets: Vec<[f64; 2]> = found.iter().map(|d| d.0).collect();
         let positions: Vec<[f64; 2]> = people.iter().map(|p| p.position).collect();
         let (score, matched) = matching::match_frame(&dets, &positions, opts.match_radius_mm);
-        let (safety_people, unsafe_people) = safety(&grid, &mask, people, opts);
+        let (safety_people, unsafe_people) = safety(&grid, mask, people, opts);
         for ((pos, area), m) in found.iter().zip(&matched) {
             all_detections.push(Detection {
                 frame: *n,
@@ -371,7 +345,7 @@ pub fn run(
         each(&InstantView {
             frame: *n,
             floor: &floor,
-            obstacles: &mask,
+            obstacles: mask,
             detections: &dets,
             people,
             live: &live,
@@ -402,6 +376,114 @@ pub fn run(
         planes.iter().map(Lut::plane_z_mm).collect(),
         background_note,
     ))
+}
+
+/// Default of [`EvalOptions::floor_radius_mm`], mm.
+pub const FLOOR_RADIUS_MM: f64 = 150.0;
+/// Default of [`EvalOptions::min_cameras`].
+pub const MIN_CAMERAS: u8 = 2;
+/// Default of [`EvalOptions::plane_radius_mm`], mm.
+pub const PLANE_RADIUS_MM: f64 = 0.0;
+/// Default of [`EvalOptions::merge_mm`], mm.
+pub const MERGE_MM: f64 = 100.0;
+
+/// The obstacle rule with its distances in millimetres, in cells of `grid` (rounded).
+pub fn rule_in_cells(
+    grid: &Grid,
+    floor_radius_mm: f64,
+    min_cameras: u8,
+    plane_radius_mm: f64,
+    merge_mm: f64,
+) -> ObstacleRule {
+    let cells = |mm: f64| (mm / grid.cell_size).round().max(0.0) as u32;
+    ObstacleRule {
+        floor_radius_cells: cells(floor_radius_mm),
+        min_cameras,
+        plane_radius_cells: cells(plane_radius_mm),
+        merge_cells: cells(merge_mm),
+    }
+}
+
+/// The obstacle map of one instant from a LUT stack with plane records: the floor as the rule
+/// reads it (through [`crate::setup::lutgen::fallback_record`] of the floor record), each
+/// plane, and [`obstacle_map::obstacle_mask`]; the maps and masks are kept from one instant to
+/// the next.
+pub struct ObstacleMaps {
+    rule: ObstacleRule,
+    floor: OccupancyMap<Vec<u8>>,
+    planes: Vec<OccupancyMap<Vec<u8>>>,
+    raw: Vec<u8>,
+    joined: Vec<u8>,
+}
+
+impl ObstacleMaps {
+    /// Storage for the maps of `grid` and `planes` planes.
+    pub fn new(grid: &Grid, planes: usize, rule: ObstacleRule) -> Result<Self> {
+        let cells = grid.cell_count();
+        let new_map = || OccupancyMap::new(grid.cols, grid.rows, vec![0u8; cells + 1]);
+        Ok(ObstacleMaps {
+            rule,
+            floor: new_map()?,
+            planes: (0..planes).map(|_| new_map()).collect::<Result<_, _>>()?,
+            raw: vec![0u8; cells],
+            joined: vec![0u8; cells],
+        })
+    }
+
+    /// Maps `rule_floor` (the floor record through
+    /// [`crate::setup::lutgen::fallback_record`]) and `planes` (the stack's plane records, as
+    /// many as [`ObstacleMaps::new`] was given) on one instant's images, then applies the rule.
+    /// Adds the stages' times to `times`.
+    pub fn compute(
+        &mut self,
+        rule_floor: &Lut<'_>,
+        planes: &[Lut<'_>],
+        live: &[&[u8]],
+        background: &[&[u8]],
+        times: &mut StageTimes,
+    ) -> Result<()> {
+        if planes.len() != self.planes.len() {
+            bail!(
+                "{} plane records for {} plane maps",
+                planes.len(),
+                self.planes.len()
+            );
+        }
+        let t = Instant::now();
+        compute(
+            &FrameSet::new(rule_floor, live, background)?,
+            Variant::Fast,
+            &mut self.floor,
+        )?;
+        times.rule_floor_ms += ms(t);
+        let t = Instant::now();
+        for (p, m) in planes.iter().zip(self.planes.iter_mut()) {
+            compute(&FrameSet::new(p, live, background)?, Variant::Fast, m)?;
+        }
+        times.planes_ms += ms(t);
+        let t = Instant::now();
+        let coverage: Vec<&[u8]> = planes.iter().map(|p| p.coverage()).collect();
+        obstacle_map::obstacle_mask(
+            &self.floor,
+            &self.planes,
+            &coverage,
+            self.rule,
+            &mut self.raw,
+            &mut self.joined,
+        )?;
+        times.obstacle_ms += ms(t);
+        Ok(())
+    }
+
+    /// Per cell, 1 where the last instant met the rule, else 0.
+    pub fn raw(&self) -> &[u8] {
+        &self.raw
+    }
+
+    /// Per cell, 1 where the last instant's obstacle cells lie within the merge distance.
+    pub fn joined(&self) -> &[u8] {
+        &self.joined
+    }
 }
 
 /// Cells of `raw` inside the box `min..=max` (column, row): a joined obstacle's own cells, as
@@ -619,19 +701,8 @@ pub fn instant_picture(
     grid: &Grid,
     match_radius_mm: f64,
 ) -> image::RgbImage {
-    let mut img = crate::io::picture::map_image(view.floor, 1);
+    let mut img = obstacle_picture(view.floor, view.obstacles, 1);
     let (w, h) = img.dimensions();
-    for (i, &o) in view.obstacles.iter().enumerate() {
-        if o != 0 {
-            let (x, y) = (
-                (i % grid.cols as usize) as u32,
-                (i / grid.cols as usize) as u32,
-            );
-            if x < w && y < h {
-                img.put_pixel(x, y, image::Rgb([255, 140, 0]));
-            }
-        }
-    }
     let to_px = |p: [f64; 2]| {
         (
             (p[0] - grid.origin_x) / grid.cell_size,
@@ -656,6 +727,28 @@ pub fn instant_picture(
         for dy in -3..=3 {
             for dx in -3..=3 {
                 put(cx + f64::from(dx), cy + f64::from(dy), [220, 0, 0]);
+            }
+        }
+    }
+    img
+}
+
+/// The floor map (free white, occupied grey, unknown blue-grey) with the obstacle cells
+/// (`obstacles`, one byte per cell, non-zero: obstacle) orange, `scale` pixels per cell.
+pub fn obstacle_picture(
+    floor: &OccupancyMap<Vec<u8>>,
+    obstacles: &[u8],
+    scale: u32,
+) -> image::RgbImage {
+    let mut img = crate::io::picture::map_image(floor, scale);
+    let cols = floor.cols() as usize;
+    for (i, _) in obstacles.iter().enumerate().filter(|(_, &o)| o != 0) {
+        let (x, y) = ((i % cols) as u32, (i / cols) as u32);
+        for dy in 0..scale {
+            for dx in 0..scale {
+                if let Some(p) = img.get_pixel_mut_checked(x * scale + dx, y * scale + dy) {
+                    *p = image::Rgb([255, 140, 0]);
+                }
             }
         }
     }
