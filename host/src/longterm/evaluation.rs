@@ -114,6 +114,8 @@ pub struct Figures {
     pub cost_kernel_cells: Option<Cost>,
     /// Static layer survives save and load.
     pub static_round_trip: bool,
+    /// What did not fit the obstacle capacities over the tracking sequence.
+    pub slot_overflow: super::pipeline::SlotOverflow,
 }
 
 fn ok(b: bool) -> &'static str {
@@ -210,6 +212,12 @@ impl Figures {
             self.frames, self.cell_mm, self.kernel_cell_mm
         );
         s += &self.tracking_text();
+        let o = &self.slot_overflow;
+        let _ = writeln!(
+            s,
+            "obstacle capacity: {} frames overflowed, {} runs and {} obstacles dropped",
+            o.frames, o.runs_dropped, o.obstacles_dropped
+        );
         s += &self.static_text();
         s += &self.lighting_text();
         match (&self.cost, &self.cost_kernel_cells) {
@@ -404,6 +412,7 @@ fn static_sequence(
         }
     }
     score.finish(&rig.scene, fig);
+    fig.slot_overflow = p.slot_overflow;
     let saved = round_trip(&p, grid, fig)?;
     if let (Some(out), Some(sequence)) = (&opts.out, &sequence) {
         std::fs::create_dir_all(out)

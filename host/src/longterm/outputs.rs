@@ -29,8 +29,8 @@ fn state_name(s: TrackState) -> &'static str {
     }
 }
 
-/// One JSON line of a frame: its obstacles (centroid, boxes, area, cells, height, mm) and
-/// confirmed tracks (id, state, position mm, velocity mm/s, age and last seen in frames,
+/// One JSON line of a frame: what did not fit the obstacle capacities (`dropped`: runs and
+/// obstacles), its obstacles (centroid, boxes, area, cells, height, mm) and confirmed tracks (id, state, position mm, velocity mm/s, age and last seen in frames,
 /// height mm).
 pub fn frame_json(p: &Pipeline<'_>) -> String {
     let obstacles: Vec<serde_json::Value> = p
@@ -67,6 +67,10 @@ pub fn frame_json(p: &Pipeline<'_>) -> String {
         "time_s": p.frame.saturating_sub(1) as f64 / FPS,
         "trusted": p.trusted,
         "static_cells": p.statics.static_count(),
+        "dropped": {
+            "runs": p.extract.runs_dropped,
+            "obstacles": p.extract.obstacles_dropped,
+        },
         "obstacles": obstacles,
         "tracks": tracks,
     })
@@ -348,6 +352,9 @@ mod tests {
             .iter()
             .all(|t| t["id"].as_u64().unwrap() >= 1 && t["height_mm"].is_number()));
         assert!(!v["obstacles"].as_array().unwrap().is_empty());
+        // Nothing overflowed the obstacle capacities, and the line says so.
+        assert_eq!(v["dropped"], serde_json::json!({"runs": 0, "obstacles": 0}));
+        assert_eq!(p.slot_overflow, Default::default());
         let img = layers_image(&p, 4);
         assert_eq!((img.width(), img.height()), (320, 240));
         let id = tracks[0]["id"].as_u64().unwrap() as u32;

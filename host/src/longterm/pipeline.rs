@@ -1,6 +1,7 @@
 //! The long-term map of one site over host storage: the site's LUT file with its planes
 //! ([`plane_luts`]), the settings ([`PipelineOptions`]) and the [`Pipeline`] that runs one
-//! frame through every layer of [`freespace_core::layers`] and times each stage.
+//! frame through every layer of [`freespace_core::layers`], times each stage and counts what
+//! did not fit the obstacle capacities ([`SlotOverflow`]).
 //!
 //! Uses the core's layers, [`crate::setup`] for the LUTs and [`super::cost`] for the times.
 
@@ -19,7 +20,7 @@ use freespace_core::layers::background::{
 use freespace_core::layers::blocks::{BlockRule, Blocks, Square};
 use freespace_core::layers::filter::{FilterParams, TemporalFilter};
 use freespace_core::layers::height::{self, Images, Plane};
-use freespace_core::layers::obstacles::{Obstacle, ObstacleSet};
+use freespace_core::layers::obstacles::{ExtractReport, Obstacle, ObstacleSet};
 use freespace_core::layers::statics::StaticLayer;
 use freespace_core::layers::tracking::{Track, TrackParams, Tracker};
 use freespace_core::map::{Grid, OccupancyMap};
@@ -148,6 +149,29 @@ impl Clock {
     }
 }
 
+/// What did not fit the obstacle capacities ([`MAX_RUNS`] runs, [`MAX_OBSTACLES`] obstacles)
+/// over the frames so far: [`ExtractReport`]'s drops, summed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SlotOverflow {
+    /// Frames in which a capacity overflowed.
+    pub frames: u32,
+    /// Runs of obstacle cells dropped (their cells were left out of every obstacle).
+    pub runs_dropped: u64,
+    /// Components dropped for want of an obstacle slot (the smallest of their frame).
+    pub obstacles_dropped: u64,
+}
+
+impl SlotOverflow {
+    /// Adds one frame's report.
+    pub fn add(&mut self, r: &ExtractReport) {
+        if r.overflowed() {
+            self.frames += 1;
+        }
+        self.runs_dropped += u64::from(r.runs_dropped);
+        self.obstacles_dropped += u64::from(r.obstacles_dropped);
+    }
+}
+
 /// The long-term map of one site, over host storage ([`freespace_core::layers`]).
 pub struct Pipeline<'a> {
     /// The grid of the layers (one cell per block of kernel cells).
@@ -183,6 +207,10 @@ pub struct Pipeline<'a> {
     pub trusted: bool,
     /// Background events of the last frame, per camera.
     pub events: Vec<BackgroundEvent>,
+    /// The last obstacle extraction's report (default while no frame was trusted).
+    pub extract: ExtractReport,
+    /// What did not fit the obstacle capacities over every frame so far.
+    pub slot_overflow: SlotOverflow,
 }
 
 impl<'a> Pipeline<'a> {
@@ -254,6 +282,8 @@ impl<'a> Pipeline<'a> {
             opts,
             frame: 0,
             trusted: true,
+            extract: ExtractReport::default(),
+            slot_overflow: SlotOverflow::default(),
         })
     }
 
@@ -366,12 +396,13 @@ impl<'a> Pipeline<'a> {
 
     /// Obstacles, tracking and heights of a frame whose cameras are all trusted.
     fn objects(&mut self, live: &[&[u8]], time: &mut StepTime, clock: &mut Clock) {
-        self.obstacles.extract_mask(
+        self.extract = self.obstacles.extract_mask(
             self.update.obstacle_mask(),
             self.grid.cols,
             &self.grid,
             self.min_cells,
         );
+        self.slot_overflow.add(&self.extract);
         time.obstacles = clock.lap();
         self.tracker.update(self.obstacles.obstacles());
         time.tracking = clock.lap();
@@ -532,6 +563,30 @@ mod tests {
     use super::*;
     use crate::longterm::scenario::{refs, scene_at, Rig};
     use freespace_core::map::Cell;
+
+    /// Overflow sums the drops of every frame and counts the frames that had any.
+    #[test]
+    fn slot_overflow_sums_what_did_not_fit() {
+        let mut o = SlotOverflow::default();
+        o.add(&ExtractReport::default());
+        o.add(&ExtractReport {
+            runs_dropped: 3,
+            ..ExtractReport::default()
+        });
+        o.add(&ExtractReport {
+            obstacles_dropped: 2,
+            too_small: 9,
+            ..ExtractReport::default()
+        });
+        assert_eq!(
+            o,
+            SlotOverflow {
+                frames: 2,
+                runs_dropped: 3,
+                obstacles_dropped: 2
+            }
+        );
+    }
 
     /// The site's LUT file with each pixel on the cell under its centre only (no extra
     /// mappings): the floor, then the planes of [`PLANES`], each plane with `K` its largest
