@@ -12,7 +12,9 @@
 //! projects, rounded to the nearest pixel centre, into the image and inside the floor mask)
 //! that none of its pixels maps to: the pixel the centre projects to. Every cell a camera has
 //! in view then has a pixel of it ([`cells_without_pixel`] counts those that do not, on the
-//! encoded LUT: 0).
+//! encoded LUT: 0). That holds for the floor record; the plane records, which the obstacle map
+//! reads, keep only the extras of cells no pixel centre of any camera falls in
+//! ([`plane_record`] says why).
 //!
 //! May use [`crate::setup::site`] and [`crate::progress`]; long steps report to a
 //! [`Progress`] and nothing here writes to the terminal.
@@ -564,7 +566,7 @@ pub fn site_lut(
 /// tree trunk, a wall) shows no difference while the floor behind it is hidden, and frees the
 /// cells its ray crosses behind the structure, where a person may stand. With its centre alone a
 /// pixel frees one cell; with extras, every cell of its footprint: at a grazing ray a pixel of a
-/// far camera spans many cells of a plane (up to 8 or more cells of 25 mm at 1 m above the floor
+/// far camera spans many cells of a plane (about 8 cells of 25 mm at 1 m above the floor
 /// 16 m from a camera 2.5 m up), and the camera frees the whole region hidden behind the
 /// structure instead of a sparse sample of it, which the other cameras' pixels in between
 /// decide. Where some camera's pixel centre decides a cell, the cell has a verdict without the
