@@ -78,20 +78,18 @@ pub fn run(a: Args) -> Result<()> {
     pb.finish_and_clear();
     let stack = LutStack::parse(&bytes).context("the LUT was checked when it was loaded")?;
     let lut = stack.floor();
-    // With plane records, the obstacle map too, by `freespace eval`'s default rule.
+    // With plane records, the obstacle map too, by the rule with `freespace eval`'s defaults.
     let planes: Vec<Lut<'_>> = stack.planes().collect();
     let rule_floor_bytes = if planes.is_empty() {
-        Vec::new()
-    } else {
-        lutgen::fallback_record(&lut)
-            .context("the floor record for the obstacle rule")?
-            .bytes
-    };
-    let rule_floor = if planes.is_empty() {
         None
     } else {
-        Some(Lut::parse(&rule_floor_bytes).context("the floor record for the obstacle rule")?)
+        Some(lutgen::fallback_record(&lut)?.bytes)
     };
+    let rule_floor = rule_floor_bytes
+        .as_deref()
+        .map(Lut::parse)
+        .transpose()
+        .context("the floor record for the obstacle rule")?;
     let rule = eval::rule_in_cells(
         &site.grid,
         eval::FLOOR_RADIUS_MM,

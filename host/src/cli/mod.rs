@@ -55,7 +55,8 @@ pub enum Command {
     /// `<camera>_<number>.pgm|png` for every camera of the site. Writes `map_<number>.png`, and
     /// with `--format` ROS map_server maps and wire frames. With a LUT that has plane records
     /// (`lutgen --planes`), also the obstacle map, `obstacles_<number>.png` (obstacle cells
-    /// orange over the map, by `freespace eval`'s default rule).
+    /// orange over the map; the rule with `freespace eval`'s default distances, on unfilled
+    /// changes).
     Map(map::Args),
     /// Score the map on an annotated data set: floor, plane and obstacle maps of every frame,
     /// obstacles as detections matched to the annotated people (MODA, MODP, precision,
