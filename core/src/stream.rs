@@ -364,7 +364,12 @@ impl<'a, S: AsRef<[u8]> + AsMut<[u8]>, const N: usize> StreamKernel<'a, S, N> {
         let bg = cam.background.get(start..end).unwrap_or(&[]);
         let w = width_bytes.bytes();
         let table = cam.table.get(start * w..end * w).unwrap_or(&[]);
-        let compact = lut.compact_row(camera, row as u32);
+        // The plain `L_I` where the LUT holds it, else (a device's LUT) the compact one.
+        let compact = if cam.table.is_empty() {
+            lut.compact_row(camera, row as u32)
+        } else {
+            None
+        };
         match (compact, width_bytes) {
             (Some(line), _) => {
                 let sentinel = self.lut.cell_sentinel() as usize;

@@ -21,7 +21,7 @@ use crate::luts::{IndexWidth, Lut};
 use crate::map::OccupancyMap;
 use core::ops::Range;
 
-/// Pixels processed per step of the hot loop: a block of the compact `L_I`.
+/// Pixels processed per step of the hot loop: as many as a block of the compact `L_I`.
 pub const LANES: usize = BLOCK;
 
 /// Where the kernel stores free cells: a plain byte slice, or a map shared between workers.
@@ -109,7 +109,11 @@ fn span<E: Entry, S: FreeStore>(
 /// which free is only ever set. So the scalar tail runs at most once per camera.
 fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, store: &mut S) {
     let lut: &Lut<'_> = frames.lut;
-    if lut.tables().compact {
+    // The plain `L_I` where the file holds it: on the host the kernel is bound by its work
+    // per pixel, not by the bytes it reads, and the compact table's running sum costs more
+    // than the bytes it saves (`freespace bench` measures both). A device's LUT holds the
+    // compact table alone.
+    if !lut.tables().image {
         compact_rows(frames, c, rows, store);
         return;
     }

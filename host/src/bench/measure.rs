@@ -39,9 +39,9 @@ pub struct ConfigResult {
     pub bytes_live: usize,
     /// Seconds for a plain read of the live frames alone.
     pub read_live_s: f64,
-    /// Maps per second of the fast kernel on the plain `L_I` (the same LUT without the
-    /// compact table), measured in the same run.
-    pub fast_plain_maps_per_second: f64,
+    /// Maps per second of the fast kernel on the compact `L_I` (the same mappings in a LUT
+    /// holding only the compact table, as a device's), measured in the same run.
+    pub fast_compact_maps_per_second: f64,
     /// The fast kernel's time over the read of the live frames alone.
     pub fast_vs_live_read: f64,
     /// Fast kernel time over the literal loop's (speedup of the fast kernel).
@@ -79,8 +79,8 @@ struct OneCore {
     read_live_s: f64,
     /// Bytes of the live frames of one map.
     bytes_live: usize,
-    /// Seconds of the fast kernel on the plain `L_I` (the same tables without the compact one).
-    plain_fast_s: f64,
+    /// Seconds of the fast kernel on the compact `L_I` (a LUT holding only it, as a device's).
+    compact_fast_s: f64,
 }
 
 /// Every variant and both plain reads, timed interleaved round after round, so that a change
@@ -90,7 +90,7 @@ fn one_core(
     sets: &[Vec<&[u8]>],
     bg: &[&[u8]],
     frame_sets: &[FrameSet<'_>],
-    plain_sets: &[FrameSet<'_>],
+    compact_sets: &[FrameSet<'_>],
     map: &OccupancyMap<Vec<u8>>,
     budget: Duration,
 ) -> OneCore {
@@ -116,17 +116,17 @@ fn one_core(
             i += 1;
         }));
     }
-    let mut plain_map = map.clone();
+    let mut compact_map = map.clone();
     let mut i = 0usize;
     jobs.push(Box::new(move || {
         compute(
-            &plain_sets[i % plain_sets.len()],
+            &compact_sets[i % compact_sets.len()],
             Variant::Fast,
-            &mut plain_map,
+            &mut compact_map,
         )
         .ok();
         i += 1;
-        black_box(&plain_map);
+        black_box(&compact_map);
     }));
     let t = time_interleaved(budget * 3, &mut jobs);
     drop(jobs);
@@ -136,7 +136,7 @@ fn one_core(
         read_full_s: t[n],
         read_fast_s: t[n + 1],
         read_live_s: t[n + 2],
-        plain_fast_s: t[n + 3],
+        compact_fast_s: t[n + 3],
         bytes_full: bytes(&full[0]),
         bytes_fast: bytes(&fast[0]),
         bytes_live: bytes(&live[0]),
@@ -163,23 +163,23 @@ pub fn run_config(
     progress.set_message(&format!("({}) LUTs", cfg.name));
     let (enc, _) = generate_lut(&site)?;
     let lut = Lut::parse(&enc.bytes)?;
-    let plain_tables = freespace_luts::Tables {
-        compact: false,
-        ..freespace_luts::Tables::HOST
-    };
-    let (plain_enc, _) =
-        crate::setup::lutgen::generate_tables(&site, None, plain_tables, <dyn Progress>::none())?;
-    let plain_lut = Lut::parse(&plain_enc.bytes)?;
+    let (compact_enc, _) = crate::setup::lutgen::generate_tables(
+        &site,
+        None,
+        freespace_luts::Tables::DEVICE,
+        <dyn Progress>::none(),
+    )?;
+    let compact_lut = Lut::parse(&compact_enc.bytes)?;
     progress.set_message(&format!("({}) frames", cfg.name));
     let distinct = if cfg.cameras > 4 { 2 } else { 4 };
     let fr = make_frames(cfg, &site, &scene, distinct);
     let (bg, sets) = views(&fr);
     let frame_sets = frame_sets(&lut, &sets, &bg)?;
-    let plain_sets = super::frames::frame_sets(&plain_lut, &sets, &bg)?;
+    let compact_sets = super::frames::frame_sets(&compact_lut, &sets, &bg)?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
 
     progress.set_message(&format!("({}) variants and memory limit", cfg.name));
-    let one = one_core(&lut, &sets, &bg, &frame_sets, &plain_sets, &map, budget);
+    let one = one_core(&lut, &sets, &bg, &frame_sets, &compact_sets, &map, budget);
     let secs_of = |v: Variant| one.secs[Variant::ALL.iter().position(|&w| w == v).unwrap_or(0)];
     let mps = Variant::ALL
         .iter()
@@ -212,7 +212,7 @@ pub fn run_config(
         read_fast_s: one.read_fast_s,
         bytes_live: one.bytes_live,
         read_live_s: one.read_live_s,
-        fast_plain_maps_per_second: 1.0 / one.plain_fast_s,
+        fast_compact_maps_per_second: 1.0 / one.compact_fast_s,
         fast_vs_live_read: fast_s_of(&one) / one.read_live_s,
         fast_vs_literal: literal_s / fast_s,
         fast_vs_read: fast_s / one.read_fast_s,
@@ -253,18 +253,16 @@ impl ConfigResult {
             1.0 / self.read_live_s,
             self.fast_vs_live_read
         );
+        let fast = self
+            .maps_per_second
+            .iter()
+            .find(|(v, _)| v == "fast")
+            .map_or(0.0, |x| x.1);
         s += &format!(
-            "    fast on the compact L_I {:.0} maps/s, on the plain L_I {:.0} maps/s ({:.2}x)\n",
-            self.maps_per_second
-                .iter()
-                .find(|(v, _)| v == "fast")
-                .map_or(0.0, |x| x.1),
-            self.fast_plain_maps_per_second,
-            self.maps_per_second
-                .iter()
-                .find(|(v, _)| v == "fast")
-                .map_or(0.0, |x| x.1)
-                / self.fast_plain_maps_per_second
+            "    fast on the plain L_I {:.0} maps/s, on the compact L_I {:.0} maps/s ({:.2}x; the host's LUT holds both and fast reads the plain one)\n",
+            fast,
+            self.fast_compact_maps_per_second,
+            self.fast_compact_maps_per_second / fast
         );
         s += &format!(
             "    ratios: fast is {:.2}x the literal loop; fast takes {:.2}x the read of its bytes (target <= 1.6); literal takes {:.2}x the read of its bytes\n",

@@ -33,7 +33,7 @@ pub(super) fn touched<'a>(
 ) -> Vec<&'a [u8]> {
     let mut out = Vec::new();
     for c in 0..lut.camera_count() {
-        if spans && lut.tables().compact {
+        if spans && !lut.tables().image {
             compact_touched(lut, c, live, bg, &mut out);
             continue;
         }
