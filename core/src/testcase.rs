@@ -117,6 +117,15 @@ pub fn walk(cols: u32, rows: u32, n: usize) -> impl Strategy<Value = Vec<u32>> {
         })
 }
 
+/// One camera's `L_I` of `n` pixels on a `cols x rows` map: uniform cells with a share of
+/// pixels that view none, or a [`walk`].
+pub fn cell_table(cols: u32, rows: u32, n: usize) -> impl Strategy<Value = Vec<u32>> {
+    prop_oneof![
+        proptest::collection::vec(prop_oneof![1 => Just(NO_CELL), 4 => 0..cols * rows], n),
+        walk(cols, rows, n),
+    ]
+}
+
 pub fn case() -> impl Strategy<Value = Case> {
     let sets = prop_oneof![
         Just(Tables::HOST),
@@ -133,13 +142,7 @@ pub fn case() -> impl Strategy<Value = Case> {
             move |(w, h, tau)| {
                 let n = (w * h) as usize;
                 (
-                    prop_oneof![
-                        proptest::collection::vec(
-                            prop_oneof![1 => Just(NO_CELL), 4 => 0..cells],
-                            n
-                        ),
-                        walk(cols, rows, n),
-                    ],
+                    cell_table(cols, rows, n),
                     proptest::collection::vec(any::<u8>(), n),
                     proptest::collection::vec(-80i16..80, n),
                     raw_extras(w * h, cells),

@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::luts::{encode, encode_tables, CameraTable, Tables, NO_CELL};
-use crate::testcase::{extras_of, raw_extras, walk};
+use crate::testcase::{cell_table, extras_of, raw_extras};
 use proptest::prelude::*;
 use std::vec::Vec;
 
@@ -149,13 +149,7 @@ fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
             let cam = (width.clone(), 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
                 let n = (w * h) as usize;
                 (
-                    prop_oneof![
-                        proptest::collection::vec(
-                            prop_oneof![1 => Just(NO_CELL), 4 => 0..cells],
-                            n
-                        ),
-                        walk(cols, rows, n),
-                    ],
+                    cell_table(cols, rows, n),
                     proptest::collection::vec(any::<u8>(), n),
                     proptest::collection::vec(-80i16..80, n),
                     raw_extras(w * h, cells),
