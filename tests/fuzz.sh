@@ -11,6 +11,11 @@
 #   tests/fuzz.sh --long SECONDS   every core target (luts, core) for SECONDS each, or
 #                                  `--long SECONDS all` for the host's too; prints the
 #                                  executions per target
+#   tests/fuzz.sh --runs N         the same campaign, each target for N executions
+#                                  (`--runs N all` for the host's too)
+# The long campaign keeps inputs at most FUZZ_MAX_LEN bytes (16384: a LUT of several cameras
+# and a few thousand cells; a larger input only repeats what a small one holds, and costs
+# its CRC and checks on every execution).
 # A finding stops the script with libFuzzer's report; the input is kept in
 # <crate>/fuzz/artifacts/<target>/ (replay: `cd <crate> && cargo +nightly fuzz run --dev
 # TARGET FILE`, or without `--dev` for a finding of the long campaign).
@@ -20,11 +25,25 @@ cd "$(dirname "$0")/.."
 mode=short
 seconds=0
 which=all
-if [ "${1:-}" = "--long" ]; then
-    mode=long
-    seconds=${2:?"--long needs a number of seconds per target"}
-    which=${3:-core}
-fi
+count=0
+case "${1:-}" in
+    --long)
+        mode=long
+        seconds=${2:?"--long needs a number of seconds per target"}
+        which=${3:-core}
+        ;;
+    --runs)
+        mode=long
+        count=${2:?"--runs needs a number of executions per target"}
+        which=${3:-core}
+        ;;
+    "") ;;
+    *)
+        echo "usage: tests/fuzz.sh [--long SECONDS [all] | --runs N [all]]" >&2
+        exit 2
+        ;;
+esac
+max_len=${FUZZ_MAX_LEN:-16384}
 runs=${FUZZ_RUNS:-2000}
 
 if ! cargo +nightly --version >/dev/null 2>&1; then
@@ -65,11 +84,14 @@ for crate in $crates; do
     for t in $(targets "$crate"); do
         if [ "$mode" = short ]; then
             args=(-runs="$runs")
+        elif [ "$count" -gt 0 ]; then
+            args=(-runs="$count" -max_len="$max_len")
         else
-            args=(-max_total_time="$seconds")
+            args=(-max_total_time="$seconds" -max_len="$max_len")
         fi
         log="$fuzz_target_dir/$crate-$t.log"
         echo "==> $crate/$t: ${args[*]}"
+        started=$SECONDS
         if ! (cd "$crate" && cargo +nightly fuzz run "${profile[@]}" \
             --target-dir "$fuzz_target_dir" "$t" -- "${args[@]}" -print_final_stats=1) >"$log" 2>&1; then
             tail -n 40 "$log" >&2
@@ -77,7 +99,8 @@ for crate in $crates; do
             exit 1
         fi
         execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
-        report+=("$crate/$t: ${execs:-?} executions")
+        took=$((SECONDS - started))
+        report+=("$crate/$t: ${execs:-?} executions in ${took} s, no finding")
     done
 done
 echo "==> executions per target"
