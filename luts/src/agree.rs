@@ -47,6 +47,23 @@ impl<'a> Extras<'a> {
         self.bytes
     }
 
+    /// The width of a record's pixel field (a global pixel id: [`Extras::first_pixel`] plus
+    /// the offset in the camera's image).
+    pub fn pixel_width(&self) -> IndexWidth {
+        self.pixel_width
+    }
+
+    /// The width of a record's cell field.
+    pub fn cell_width(&self) -> IndexWidth {
+        self.cell_width
+    }
+
+    /// The global pixel id of the camera's first pixel, which [`Extras::get`] subtracts from a
+    /// record's pixel field.
+    pub fn first_pixel(&self) -> u32 {
+        self.first_pixel
+    }
+
     /// Whether there are none.
     pub fn is_empty(&self) -> bool {
         self.len() == 0

@@ -173,9 +173,53 @@ fn camera_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>, 
     }
     // Row ranges are clamped to the image, whose pixel count fits a u32 (`Lut::parse`).
     let (first, last) = (rows.start * cam.width, rows.end * cam.width);
-    for cell in super::extras_seeing_floor(frames, c, first, last) {
+    free_extras(frames, c, first, last, store);
+}
+
+/// Camera `c`'s extra mappings whose pixel offset is in `first..last` (eq. 4 and 5 for each):
+/// the records read in place, with the widths of the file chosen once for the whole list.
+fn free_extras<S: FreeStore>(
+    frames: &FrameSet<'_>,
+    c: usize,
+    first: u32,
+    last: u32,
+    store: &mut S,
+) {
+    let (Some(extras), Some(live), Some(bg)) = (
+        frames.lut.extras(c),
+        frames.live.get(c),
+        frames.background.get(c),
+    ) else {
+        return;
+    };
+    let x = extras.pixels(first, last);
+    let (tau, sentinel) = (frames.threshold(c), frames.lut.cell_sentinel());
+    let args = (x.as_bytes(), x.first_pixel(), *live, *bg, tau, sentinel);
+    match (x.pixel_width(), x.cell_width()) {
+        (IndexWidth::U16, IndexWidth::U16) => extras_loop::<U16, U16, S>(args, store),
+        (IndexWidth::U16, IndexWidth::U32) => extras_loop::<U16, U32, S>(args, store),
+        (IndexWidth::U32, IndexWidth::U16) => extras_loop::<U32, U16, S>(args, store),
+        (IndexWidth::U32, IndexWidth::U32) => extras_loop::<U32, U32, S>(args, store),
+    }
+}
+
+/// The loop of [`free_extras`] for one pair of field widths: per record, its pixel's test and
+/// a store of `Free` to its cell, or to the sentinel when the pixel shows a difference (no
+/// branch on the image's content).
+#[inline(always)]
+fn extras_loop<P: Entry, C: Entry, S: FreeStore>(
+    (bytes, first_pixel, live, bg, tau, sentinel): (&[u8], u32, &[u8], &[u8], u8, u32),
+    store: &mut S,
+) {
+    for rec in bytes.chunks_exact(P::BYTES + C::BYTES) {
+        let p = P::read(rec, 0, 0).wrapping_sub(first_pixel) as usize;
+        let cell = C::read(rec.get(P::BYTES..).unwrap_or(&[]), 0, sentinel);
+        let floor = match (live.get(p), bg.get(p)) {
+            (Some(&l), Some(&b)) => l.abs_diff(b) <= tau,
+            _ => false,
+        };
         // An extra's cell is below the sentinel (`Lut::parse`), as `Plain` requires.
-        store.set_free(cell);
+        store.set_free(if floor { cell } else { sentinel });
     }
 }
 
@@ -289,9 +333,7 @@ fn compact_rows<S: FreeStore>(frames: &FrameSet<'_>, c: usize, rows: Range<u32>,
         }
     }
     let (first, last) = (rows.start * cam.width, rows.end * cam.width);
-    for cell in super::extras_seeing_floor(frames, c, first, last) {
-        store.set_free(cell);
-    }
+    free_extras(frames, c, first, last, store);
 }
 
 /// The fast sequential kernel over every camera into the cells (sentinel included) of a map

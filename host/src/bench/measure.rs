@@ -46,7 +46,7 @@ pub struct ConfigResult {
     pub fast_vs_live_read: f64,
     /// Fast kernel time over the literal loop's (speedup of the fast kernel).
     pub fast_vs_literal: f64,
-    /// Fast kernel time over the plain read of the bytes it touches (target <= 1.6).
+    /// Fast kernel time over the plain read of the bytes it touches (target <= 1.3).
     pub fast_vs_read: f64,
     /// Literal loop time over the plain read of the bytes it touches.
     pub literal_vs_read: f64,
@@ -265,7 +265,7 @@ impl ConfigResult {
             self.fast_compact_maps_per_second / fast
         );
         s += &format!(
-            "    ratios: fast is {:.2}x the literal loop; fast takes {:.2}x the read of its bytes (target <= 1.6); literal takes {:.2}x the read of its bytes\n",
+            "    ratios: fast is {:.2}x the literal loop; fast takes {:.2}x the read of its bytes (target <= 1.3); literal takes {:.2}x the read of its bytes\n",
             self.fast_vs_literal, self.fast_vs_read, self.literal_vs_read
         );
         for ((d, m), (_, sp)) in self
