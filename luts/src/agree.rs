@@ -121,6 +121,10 @@ impl<'a> Extras<'a> {
 
 /// The walk over one cell's pixels in `L_M` order: ascending, each one of `L_I` or the
 /// extras, counting distinct cameras.
+///
+/// A `precise` walk looks every pixel that is not the cell's by `L_I` up in the extras (a
+/// binary search) and names the first stray one; the other walk only counts them in `others`,
+/// and [`check`] proves them the extras by counting (see there).
 struct CellWalk<'t, 'a> {
     lut: &'t Lut<'a>,
     cell: u32,
@@ -132,6 +136,8 @@ struct CellWalk<'t, 'a> {
     cameras: u16,
     last_camera: usize,
     mappings: u64,
+    precise: bool,
+    others: u64,
 }
 
 impl CellWalk<'_, '_> {
@@ -152,8 +158,12 @@ impl CellWalk<'_, '_> {
             return Err(LutError::MappingOrder { cell });
         }
         self.prev = Some(pixel);
-        if self.image_cell(pixel) != Some(cell) && !self.extras.contains(pixel, cell) {
-            return Err(LutError::StrayMapping { cell, pixel });
+        if self.image_cell(pixel) != Some(cell) {
+            if !self.precise {
+                self.others += 1;
+            } else if !self.extras.contains(pixel, cell) {
+                return Err(LutError::StrayMapping { cell, pixel });
+            }
         }
         let camera = self.ends.partition_point(|&e| e <= pixel);
         if camera != self.last_camera {
@@ -177,13 +187,22 @@ fn check_extras(lut: &Lut<'_>, ends: &mut [u32; 256]) -> Result<(), LutError> {
         };
         // Bounded by the checked total pixel count.
         *end = cam.first_pixel.wrapping_add(cam.pixel_count() as u32);
+        // The pixels' `L_I` cells in step with the extras, which are sorted by pixel: one
+        // pass over the table (the compact one is read row by row, not looked up per pixel).
+        let mut image = lut.image_cells(c).ok_or(bad)?.enumerate();
+        let mut at: Option<(usize, u32)> = None;
         for (offset, cell) in extras.iter() {
             let pixel = offset.wrapping_add(cam.first_pixel);
             if offset as usize >= cam.pixel_count()
                 || cell >= cell_sentinel
-                || lut.image_cell(c, offset as usize) == Some(cell)
                 || last.is_some_and(|l| (pixel, cell) <= l)
             {
+                return Err(bad);
+            }
+            while at.is_none_or(|(i, _)| i < offset as usize) {
+                at = Some(image.next().ok_or(bad)?);
+            }
+            if at == Some((offset as usize, cell)) {
                 return Err(bad);
             }
             last = Some((pixel, cell));
@@ -195,6 +214,14 @@ fn check_extras(lut: &Lut<'_>, ends: &mut [u32; 256]) -> Result<(), LutError> {
 /// The agreement of `L_I`, the extras, `L_M`, the spill list and the coverage (see
 /// "Agreement" in the crate documentation). Runs after `check_tables` proved every index in
 /// range and the spill list sorted by cell.
+///
+/// The check proper is one walk that counts the `L_M` pixels that are not their cell's by
+/// `L_I` (`others`), then a look-up of every extra mapping in its cell's `L_M` slots or spill
+/// entries. With each cell's pixels strictly ascending and the extras distinct and never
+/// their pixel's `L_I` cell (`check_extras`), the extras are then among the others, as many
+/// as they, hence all of them; and with as many `L_M` mappings as `L_I` and the extras hold,
+/// the `L_I` mappings in `L_M` are all of `L_I`'s. When any of it fails, a precise walk names
+/// the first offending cell, as the error says.
 pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
     let mut ends = [0u32; 256];
     check_extras(lut, &mut ends)?;
@@ -202,12 +229,48 @@ pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
         return Ok(());
     }
     let ends = ends.get(..lut.camera_count()).unwrap_or(&[]);
+    let extras = lut.extras_all();
+    match walk(lut, ends, false) {
+        Ok(others) if others == extras.len() as u64 && extras_in_map(lut, extras) => Ok(()),
+        _ => walk(lut, ends, true).and(Err(LutError::MappingCount {
+            map: 0,
+            image: extras.len() as u64,
+        })),
+    }
+}
+
+/// Whether every extra mapping is in its cell's `L_M` slots or spill entries.
+fn extras_in_map(lut: &Lut<'_>, extras: Extras<'_>) -> bool {
+    let pixel_sentinel = lut.pixel_sentinel();
+    // The spill list is a list of pairs of the same shape as the extras, `(cell, pixel)`
+    // sorted by cell then pixel, so the same view searches it.
+    let spill = Extras::new(
+        lut.section(lut.spill_start, lut.extra_start),
+        lut.cell_width,
+        lut.pixel_width,
+        0,
+    );
+    extras.iter().all(|(pixel, cell)| {
+        lut.map_slots(cell as usize).is_some_and(|slots| {
+            slots
+                .iter()
+                .take_while(|&p| p != pixel_sentinel)
+                .any(|p| p == pixel)
+        }) || spill.contains(cell, pixel)
+    })
+}
+
+/// Walks every cell's `L_M` pixels (slots, then spill entries), checking their order and the
+/// coverage, and the total against `L_I` and the extras. Returns the count of pixels that are
+/// not their cell's by `L_I`; a `precise` walk also proves each of them an extra mapping.
+fn walk(lut: &Lut<'_>, ends: &[u32], precise: bool) -> Result<u64, LutError> {
     let image = lut.image_tables_all();
     let extras = lut.extras_all();
     let pixel_sentinel = lut.pixel_sentinel();
     let coverage = lut.coverage();
     let mut spill = lut.spill_entries().peekable();
     let mut map_mappings = 0u64;
+    let mut others = 0u64;
     for cell in 0..lut.cell_count() {
         let mut walk = CellWalk {
             lut,
@@ -219,6 +282,8 @@ pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
             cameras: 0,
             last_camera: usize::MAX,
             mappings: 0,
+            precise,
+            others: 0,
         };
         if let Some(slots) = lut.map_slots(cell) {
             for pixel in slots.iter().take_while(|&p| p != pixel_sentinel) {
@@ -241,6 +306,7 @@ pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
             });
         }
         map_mappings += walk.mappings;
+        others += walk.others;
     }
     let cell_sentinel = lut.cell_sentinel();
     let image_cells = (0..lut.camera_count()).map(|c| image_mappings(lut, c, cell_sentinel));
@@ -251,7 +317,7 @@ pub(crate) fn check(lut: &Lut<'_>) -> Result<(), LutError> {
             image: image_mappings,
         });
     }
-    Ok(())
+    Ok(others)
 }
 
 /// The pixels of camera `c` whose `L_I` entry is a cell (plain or compact table).
