@@ -351,8 +351,12 @@ impl TsaiCamera {
         }
         // Newton on h(Rd) = Rd + k Rd³ - Ru from Rd = Ru. h is monotone on the branch we want
         // and convex (k > 0) or concave (k < 0) there, so the iteration approaches the root
-        // from one side without overshooting it.
+        // from one side without overshooting it. It converges quadratically to within a few
+        // ulps of Rd (3 or 4 steps for the lenses of the data sets), then rounding makes the
+        // steps jitter instead of vanishing: it stops at a step of a few ulps or one that no
+        // longer shrinks.
         let mut rd = ru;
+        let mut last = f64::INFINITY;
         for _ in 0..100 {
             let h = rd + k * rd * rd * rd - ru;
             let dh = 1.0 + 3.0 * k * rd * rd;
@@ -361,9 +365,11 @@ impl TsaiCamera {
             }
             let step = h / dh;
             rd -= step;
-            if libm::fabs(step) <= 1e-16 * ru {
+            let size = libm::fabs(step);
+            if size <= 4.0 * f64::EPSILON * ru || size >= last {
                 break;
             }
+            last = size;
         }
         let s = rd / ru;
         Some((xu * s, yu * s))
