@@ -6,12 +6,13 @@
 use super::config::{generate_lut, make_site, Config};
 use super::frames::{frame_sets, make_frames, views};
 use super::memory::{read_bytes, touched};
+use super::numpy::NumpyFigure;
 use super::team::{speedup_of, Decomposition};
 use super::timing::time_interleaved;
 use crate::progress::Progress;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use freespace_core::kernel::{compute, FrameSet, Variant};
-use freespace_core::map::OccupancyMap;
+use freespace_core::map::{Cell, OccupancyMap};
 use freespace_luts::Lut;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -42,6 +43,20 @@ pub struct ConfigResult {
     /// Maps per second of the fast kernel on the compact `L_I` (the same mappings in a LUT
     /// holding only the compact table, as a device's), measured in the same run.
     pub fast_compact_maps_per_second: f64,
+    /// Pixels whose centre maps to a cell (`L_I` entries that are not the sentinel).
+    pub mapped_pixels: usize,
+    /// Extra mappings of the LUT (cells in a camera's view that no pixel centre of it maps
+    /// to, see [`crate::setup::lutgen`]).
+    pub extra_mappings: usize,
+    /// Extra mappings left when only cells that no camera's pixel centre falls in keep them.
+    pub fallback_extra_mappings: usize,
+    /// Maps per second of the fast kernel on the same LUT without its extra mappings (the
+    /// paper's LUT: each pixel its centre's cell only), measured in the same run.
+    pub fast_centres_maps_per_second: f64,
+    /// Maps per second of the fast kernel with only the fallback extra mappings.
+    pub fast_fallback_maps_per_second: f64,
+    /// The numpy + OpenCV way on the LUT without extras, or why it was not measured.
+    pub numpy: Result<NumpyResult, String>,
     /// The fast kernel's time over the read of the live frames alone.
     pub fast_vs_live_read: f64,
     /// Fast kernel time over the literal loop's (speedup of the fast kernel).
@@ -79,8 +94,9 @@ struct OneCore {
     read_live_s: f64,
     /// Bytes of the live frames of one map.
     bytes_live: usize,
-    /// Seconds of the fast kernel on the compact `L_I` (a LUT holding only it, as a device's).
-    compact_fast_s: f64,
+    /// Seconds of the fast kernel on each LUT of `fast_on` (the compact one, the one without
+    /// extras, the one with fallback extras only).
+    fast_on_s: Vec<f64>,
 }
 
 /// Every variant and both plain reads, timed interleaved round after round, so that a change
@@ -90,7 +106,7 @@ fn one_core(
     sets: &[Vec<&[u8]>],
     bg: &[&[u8]],
     frame_sets: &[FrameSet<'_>],
-    compact_sets: &[FrameSet<'_>],
+    fast_on: &[&[FrameSet<'_>]],
     map: &OccupancyMap<Vec<u8>>,
     budget: Duration,
 ) -> OneCore {
@@ -100,6 +116,7 @@ fn one_core(
     let bytes = |t: &Vec<&[u8]>| t.iter().map(|s| s.len()).sum::<usize>();
     let n_sets = frame_sets.len();
     let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL.iter().map(|_| map.clone()).collect();
+    let mut other_maps: Vec<OccupancyMap<Vec<u8>>> = fast_on.iter().map(|_| map.clone()).collect();
     let mut jobs: Vec<Box<dyn FnMut() + '_>> = Vec::new();
     for (v, m) in Variant::ALL.into_iter().zip(maps.iter_mut()) {
         let mut i = 0usize;
@@ -116,18 +133,14 @@ fn one_core(
             i += 1;
         }));
     }
-    let mut compact_map = map.clone();
-    let mut i = 0usize;
-    jobs.push(Box::new(move || {
-        compute(
-            &compact_sets[i % compact_sets.len()],
-            Variant::Fast,
-            &mut compact_map,
-        )
-        .ok();
-        i += 1;
-        black_box(&compact_map);
-    }));
+    for (&on, m) in fast_on.iter().zip(other_maps.iter_mut()) {
+        let mut i = 0usize;
+        jobs.push(Box::new(move || {
+            compute(&on[i % on.len()], Variant::Fast, m).ok();
+            i += 1;
+            black_box(&*m);
+        }));
+    }
     let t = time_interleaved(budget * 3, &mut jobs);
     drop(jobs);
     let n = Variant::ALL.len();
@@ -136,7 +149,7 @@ fn one_core(
         read_full_s: t[n],
         read_fast_s: t[n + 1],
         read_live_s: t[n + 2],
-        compact_fast_s: t[n + 3],
+        fast_on_s: t[n + 3..].to_vec(),
         bytes_full: bytes(&full[0]),
         bytes_fast: bytes(&fast[0]),
         bytes_live: bytes(&live[0]),
@@ -170,16 +183,25 @@ pub fn run_config(
         <dyn Progress>::none(),
     )?;
     let compact_lut = Lut::parse(&compact_enc.bytes)?;
+    let centres_enc = crate::setup::lutgen::centres_only_record(&lut)?;
+    let centres_lut = Lut::parse(&centres_enc.bytes)?;
+    let fallback_enc = crate::setup::lutgen::fallback_record(&lut)?;
+    let fallback_lut = Lut::parse(&fallback_enc.bytes)?;
     progress.set_message(&format!("({}) frames", cfg.name));
     let distinct = if cfg.cameras > 4 { 2 } else { 4 };
     let fr = make_frames(cfg, &site, &scene, distinct);
     let (bg, sets) = views(&fr);
+    let compact_sets = frame_sets(&compact_lut, &sets, &bg)?;
+    let centres_sets = frame_sets(&centres_lut, &sets, &bg)?;
+    let fallback_sets = frame_sets(&fallback_lut, &sets, &bg)?;
     let frame_sets = frame_sets(&lut, &sets, &bg)?;
-    let compact_sets = super::frames::frame_sets(&compact_lut, &sets, &bg)?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
 
     progress.set_message(&format!("({}) variants and memory limit", cfg.name));
-    let one = one_core(&lut, &sets, &bg, &frame_sets, &compact_sets, &map, budget);
+    let fast_on: [&[FrameSet<'_>]; 3] = [&compact_sets, &centres_sets, &fallback_sets];
+    let one = one_core(&lut, &sets, &bg, &frame_sets, &fast_on, &map, budget);
+    progress.set_message(&format!("({}) numpy + OpenCV", cfg.name));
+    let numpy = numpy_figure(&centres_sets, &sets, &bg, budget * 3, &mut map);
     let secs_of = |v: Variant| one.secs[Variant::ALL.iter().position(|&w| w == v).unwrap_or(0)];
     let mps = Variant::ALL
         .iter()
@@ -212,7 +234,13 @@ pub fn run_config(
         read_fast_s: one.read_fast_s,
         bytes_live: one.bytes_live,
         read_live_s: one.read_live_s,
-        fast_compact_maps_per_second: 1.0 / one.compact_fast_s,
+        fast_compact_maps_per_second: 1.0 / one.fast_on_s[0],
+        mapped_pixels: mapped_pixels(&lut),
+        extra_mappings: extra_mappings(&lut),
+        fallback_extra_mappings: extra_mappings(&fallback_lut),
+        fast_centres_maps_per_second: 1.0 / one.fast_on_s[1],
+        fast_fallback_maps_per_second: 1.0 / one.fast_on_s[2],
+        numpy: numpy.map_err(|e| format!("{e:#}")),
         fast_vs_live_read: fast_s_of(&one) / one.read_live_s,
         fast_vs_literal: literal_s / fast_s,
         fast_vs_read: fast_s / one.read_fast_s,
@@ -265,6 +293,35 @@ impl ConfigResult {
             self.fast_compact_maps_per_second / fast
         );
         s += &format!(
+            "    fast's work: {} pixels map by their centre, and {} extra mappings; fast without the extras (the paper's LUT) {:.0} maps/s, with the {} extras of cells no pixel centre falls in {:.0} maps/s\n",
+            self.mapped_pixels,
+            self.extra_mappings,
+            self.fast_centres_maps_per_second,
+            self.fallback_extra_mappings,
+            self.fast_fallback_maps_per_second
+        );
+        match &self.numpy {
+            Ok(n) => {
+                s += &format!(
+                    "    numpy + OpenCV ({}) on the LUT without extras: {:.3} ms a map, {:.0} maps/s; fast on that LUT is {:.1}x it (target >= 25); {}\n",
+                    n.figure.versions,
+                    n.figure.seconds_per_map * 1e3,
+                    1.0 / n.figure.seconds_per_map,
+                    self.fast_centres_maps_per_second * n.figure.seconds_per_map,
+                    if n.same_free_cells == n.frame_sets {
+                        format!("the same free cells in all {} frame sets", n.frame_sets)
+                    } else {
+                        format!(
+                            "DIFFERENT free cells in {} of {} frame sets",
+                            n.frame_sets - n.same_free_cells,
+                            n.frame_sets
+                        )
+                    }
+                );
+            }
+            Err(why) => s += &format!("    numpy + OpenCV: not measured ({why})\n"),
+        }
+        s += &format!(
             "    ratios: fast is {:.2}x the literal loop; fast takes {:.2}x the read of its bytes (target <= 1.3); literal takes {:.2}x the read of its bytes\n",
             self.fast_vs_literal, self.fast_vs_read, self.literal_vs_read
         );
@@ -304,4 +361,62 @@ pub fn lutgen_seconds(cfg: &Config) -> Result<f64> {
         best = best.min(t.elapsed().as_secs_f64());
     }
     Ok(best)
+}
+
+/// The numpy + OpenCV figure, and whether its free cells are the fast kernel's.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct NumpyResult {
+    /// What the script measured.
+    #[serde(flatten)]
+    pub figure: NumpyFigure,
+    /// Frame sets compared.
+    pub frame_sets: usize,
+    /// Frame sets whose free cells equal the fast kernel's on the same LUT.
+    pub same_free_cells: usize,
+}
+
+/// Runs [`super::numpy::measure`] on the LUT of `sets` (the one without extras) and compares
+/// its free cells with the fast kernel's, set by set; `map` is scratch.
+fn numpy_figure(
+    sets: &[FrameSet<'_>],
+    live: &[Vec<&[u8]>],
+    bg: &[&[u8]],
+    budget: Duration,
+    map: &mut OccupancyMap<Vec<u8>>,
+) -> Result<NumpyResult> {
+    let lut = sets.first().context("no frame set")?.lut();
+    let figure = super::numpy::measure(lut, live, bg, budget)?;
+    let mut same = 0;
+    for (set, theirs) in sets.iter().zip(&figure.free) {
+        compute(set, Variant::Fast, map)?;
+        let ours: Vec<u32> = map
+            .cells()
+            .enumerate()
+            .filter(|(_, c)| *c == Cell::Free)
+            .map(|(i, _)| i as u32)
+            .collect();
+        same += usize::from(&ours == theirs);
+    }
+    Ok(NumpyResult {
+        figure,
+        frame_sets: sets.len(),
+        same_free_cells: same,
+    })
+}
+
+/// `L_I` entries of `lut` that name a cell.
+fn mapped_pixels(lut: &Lut<'_>) -> usize {
+    let sentinel = lut.cell_sentinel();
+    (0..lut.camera_count())
+        .filter_map(|c| lut.image_cells(c))
+        .map(|cells| cells.filter(|&v| v != sentinel).count())
+        .sum()
+}
+
+/// Extra mappings of every camera of `lut`.
+fn extra_mappings(lut: &Lut<'_>) -> usize {
+    (0..lut.camera_count())
+        .filter_map(|c| lut.extras(c))
+        .map(|x| x.len())
+        .sum()
 }

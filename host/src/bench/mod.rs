@@ -14,6 +14,7 @@
 //! | `frames.rs` | the live frames of a configuration, the frame pool beyond the caches |
 //! | `timing.rs` | timing on a shared machine: medians of batches, interleaved rounds |
 //! | `memory.rs` | the memory limit: a plain read of the bytes the kernel touches |
+//! | `numpy.rs` | the numpy + OpenCV way of the same map, timed by `python3` when present |
 //! | `team.rs` | the parallel decompositions and the worker team that runs them |
 //! | `measure.rs` | the figures of one configuration, LUT generation time |
 //! | `sweep.rs` | the threshold sweep and its plot |
@@ -27,6 +28,7 @@ mod config;
 mod frames;
 mod measure;
 mod memory;
+mod numpy;
 pub mod soak;
 mod sweep;
 mod team;

@@ -674,26 +674,46 @@ pub fn fallback_extras(tables: &mut [CameraTable], cells: usize) {
 /// floor as the obstacle rule reads it (see [`plane_record`] for why), from the floor record
 /// that gives every camera all the cells it has in view. `K` stays the record's.
 pub fn fallback_record(lut: &Lut<'_>) -> Result<Encoded, EncodeError> {
+    let mut tables = tables_of(lut);
+    fallback_extras(&mut tables, lut.cell_count());
+    encode_like(lut, &tables)
+}
+
+/// `lut` (any record) encoded again without extra mappings: every pixel maps to the cell under
+/// its centre alone, as in the paper's LUT (section 4), and cells between those centres are
+/// unknown. For measuring what the extras cost (`freespace bench`); `K` stays the record's.
+pub fn centres_only_record(lut: &Lut<'_>) -> Result<Encoded, EncodeError> {
+    let mut tables = tables_of(lut);
+    for t in &mut tables {
+        t.extra.clear();
+    }
+    encode_like(lut, &tables)
+}
+
+/// The camera tables of `lut` read back: `L_I` (the sentinel as [`NO_CELL`]) and the extra
+/// mappings of each camera.
+fn tables_of(lut: &Lut<'_>) -> Vec<CameraTable> {
     let sentinel = lut.cell_sentinel();
-    let mut tables = Vec::with_capacity(lut.camera_count());
-    for (c, cam) in lut.cameras().enumerate() {
-        let cells = lut.image_table(c).map_or_else(Vec::new, |t| {
-            t.iter()
-                .map(|v| if v == sentinel { NO_CELL } else { v })
-                .collect()
-        });
-        let extra = lut.extras(c).map_or_else(Vec::new, |x| x.iter().collect());
-        tables.push(CameraTable {
+    lut.cameras()
+        .enumerate()
+        .map(|(c, cam)| CameraTable {
             width: cam.width,
             height: cam.height,
             threshold: cam.threshold,
-            cells,
-            extra,
-        });
-    }
-    fallback_extras(&mut tables, lut.cell_count());
+            cells: lut.image_cells(c).map_or_else(Vec::new, |cells| {
+                cells
+                    .map(|v| if v == sentinel { NO_CELL } else { v })
+                    .collect()
+            }),
+            extra: lut.extras(c).map_or_else(Vec::new, |x| x.iter().collect()),
+        })
+        .collect()
+}
+
+/// `tables` encoded as a record of `lut`'s grid, `K` and plane height.
+fn encode_like(lut: &Lut<'_>, tables: &[CameraTable]) -> Result<Encoded, EncodeError> {
     let k = u16::try_from(lut.slots_per_cell().max(1)).unwrap_or(u16::MAX);
-    let mut e = encode(lut.cols(), lut.rows(), &tables, Some(k))?;
+    let mut e = encode(lut.cols(), lut.rows(), tables, Some(k))?;
     e.set_plane_z(lut.plane_z_mm());
     Ok(e)
 }
