@@ -39,7 +39,8 @@ if command -v rustup >/dev/null 2>&1; then
 fi
 
 # Debian packages, installed only when missing: libclang-dev (bindgen for the v4l crate),
-# chromium (the live page test), mosquitto (the broker of the nodes-and-fuser check), and for
+# chromium (the live page test), mosquitto (the broker of the nodes-and-fuser check) and
+# mosquitto-clients (the subscriber of the firmware-to-gateway check), and for
 # the vivid VM busybox-static, cpio, kmod. QEMU for the firmware and the VM comes from
 # tests/qemu.sh (apt, or Debian's packages unpacked into the build directory when apt cannot
 # install them beside the machine's own).
@@ -47,6 +48,7 @@ need=()
 ls /usr/lib/llvm-*/lib/libclang.so >/dev/null 2>&1 || need+=(libclang-dev)
 command -v chromium >/dev/null 2>&1 || need+=(chromium)
 [ -x /usr/sbin/mosquitto ] || command -v mosquitto >/dev/null 2>&1 || need+=(mosquitto)
+command -v mosquitto_sub >/dev/null 2>&1 || need+=(mosquitto-clients)
 [ -x /bin/busybox ] || need+=(busybox-static)
 command -v cpio >/dev/null 2>&1 || need+=(cpio)
 command -v depmod >/dev/null 2>&1 || need+=(kmod)
@@ -127,6 +129,9 @@ step "firmware in QEMU (mps2-an386): replay the session, send map frames"
 (cd firmware && cargo run --release)
 step "device map frames against the host's, byte for byte"
 cargo run -q -p freespace-host -- check-frames firmware/data/expected.bin firmware/data/device.bin
+
+step "firmware's UART over TCP into freespace gateway and mosquitto, byte for byte"
+tests/firmware_gateway.sh
 
 step "firmware in QEMU: a bad LUT is a logged error and a non-zero exit"
 if (cd firmware && cargo run --release -- truncate-lut); then

@@ -6,8 +6,9 @@
 //! exit failure), the backgrounds against it. Then camera lines come from the capture
 //! interface (here the simulated source replaying `data/replay.bin` over semihosting), each
 //! consumed at once by the streaming kernel; at every frame end the map is encoded as a wire
-//! frame and written to the output link (here `data/device.bin` on the host). Zero heap: there
-//! is no allocator; the two maps and the frame buffer are statics.
+//! frame and written, COBS-framed, to the output link: the board's UART0 at [`BAUD`] (QEMU's
+//! `-serial`; `qemu-run.sh` sends it to `data/device.bin`, or where `FIRMWARE_SERIAL` says).
+//! Zero heap: there is no allocator; the two maps and the frame buffer are statics.
 //!
 //! Semihosting command line (QEMU `-semihosting-config arg=`, see `qemu-run.sh`): `truncate-lut` hands the LUT check a truncated
 //! LUT, to show the boot-time rejection.
@@ -20,11 +21,13 @@ use freespace_core::stream::StreamKernel;
 use freespace_core::wire::{self, FrameMeta};
 use freespace_firmware::{
     backgrounds, command_line, exit_failure, exit_success, paint_stack, stack_peak, start_clock,
-    HostFile, BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
+    HostFile, Uart, BACKGROUNDS, CAMERAS, CELLS, HEIGHT, LUT, WIDTH,
 };
 use freespace_luts::Lut;
 
 const FRAME_LEN: usize = wire::max_frame_len(CELLS);
+/// The output link's speed, bits per second.
+const BAUD: u32 = 115_200;
 
 #[entry]
 fn main() -> ! {
@@ -89,11 +92,12 @@ fn main() -> ! {
         site_id(LUT)
     );
 
-    let (Ok(source), Ok(mut link)) = (
-        HostFile::open_read(c"data/replay.bin"),
-        HostFile::create(c"data/device.bin"),
-    ) else {
-        defmt::error!("cannot open data/replay.bin or data/device.bin on the host");
+    let Ok(source) = HostFile::open_read(c"data/replay.bin") else {
+        defmt::error!("cannot open data/replay.bin on the host");
+        exit_failure()
+    };
+    let Some(mut link) = Uart::take(BAUD) else {
+        defmt::error!("the UART is taken");
         exit_failure()
     };
     let mut capture: ReplayCapture<HostFile, WIDTH> = ReplayCapture::new(source);
@@ -124,8 +128,8 @@ fn main() -> ! {
                 exit_failure()
             }
         };
-        if embedded_io::Write::write_all(&mut link, &frame[..n]).is_err() {
-            defmt::error!("output link failed");
+        if let Err(e) = embedded_io::Write::write_all(&mut link, &frame[..n]) {
+            defmt::error!("output link failed: {}", e);
             exit_failure()
         }
         let map = kernel.map();
