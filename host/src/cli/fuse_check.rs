@@ -82,6 +82,21 @@ fn print_report(r: &CheckReport) {
         );
     }
     println!("maps that differ: {}", r.mismatched.len());
+    let found: Vec<String> = r
+        .tracks_objects_found
+        .iter()
+        .map(|(n, k)| format!("{n} {k}"))
+        .collect();
+    println!(
+        "tracks records: {} ({} missing), {} equal to the long-term layers of one process on the same maps, {} differ; at most {} confirmed tracks in one; scene objects under a published obstacle, of {} records before the kill: {}",
+        r.tracks_records,
+        r.tracks_missing.len(),
+        r.tracks_equal,
+        r.tracks_differ.len(),
+        r.tracks_most_confirmed,
+        r.tracks_records_before_kill,
+        found.join(", ")
+    );
     println!("wrong password: {}", r.wrong_password);
     println!(
         "forged frames under other nodes' topics: {} sent, {} reached the fuser ({} publishes denied in the broker's log)",

@@ -14,8 +14,12 @@
 //!
 //! Every fused map is compared, cell for cell, with the map one process computes from all
 //! the cameras of the same recorded frames (the fast kernel), or, after the kill, with the map
-//! of the remaining cameras (their evidence, camera by camera). Uses `broker.rs`, the session,
-//! `io::recording`, `setup::lutgen` and core's kernel, evidence and wire.
+//! of the remaining cameras (their evidence, camera by camera). Every fused map must come with
+//! its record on the tracks topic, equal to the record the long-term layers of one process
+//! ([`crate::longterm::Pipeline::step_map`]) give for the same maps in the same order, and the
+//! scene's objects must be under the published obstacles. Uses `broker.rs`, the session,
+//! `io::recording`, `setup::lutgen`, `longterm`, `sim::scene` and core's kernel, evidence and
+//! wire.
 
 use super::broker::{Access, TestBroker, User};
 use super::gateway::GatewayStatus;
@@ -96,6 +100,28 @@ pub struct CheckReport {
     /// Latency from the last node frame of a group to its fused map, at the checker: median
     /// and 99th percentile, milliseconds.
     pub fuse_latency_ms: (f64, f64),
+    /// Tracks records received on `freespace/<site>/tracks`.
+    pub tracks_records: usize,
+    /// Of those, records equal to what the long-term layers of one process compute from the
+    /// single-process maps of the same groups, in the same order.
+    pub tracks_equal: usize,
+    /// Groups whose tracks record differs from that.
+    pub tracks_differ: Vec<u32>,
+    /// Fused groups whose tracks record never came.
+    pub tracks_missing: Vec<u32>,
+    /// The group at which the records' frame count showed fused groups the checker never
+    /// saw (the layers' state cannot be followed after it); `None`: no such group.
+    pub tracks_unfollowed_from: Option<u32>,
+    /// The scene's obstacles and in how many of the records before the kill a published
+    /// obstacle overlaps their footprint.
+    pub tracks_objects_found: Vec<(String, usize)>,
+    /// Records before the kill (the base of `tracks_objects_found`).
+    pub tracks_records_before_kill: usize,
+    /// The most confirmed tracks in one record.
+    pub tracks_most_confirmed: usize,
+    /// Groups fused without every node that was online (their maps equal the single-process
+    /// map of the nodes they name).
+    pub partial: Vec<u32>,
     /// What the simulated board wrote to the gateway's link: good and bad frames.
     pub board_served: super::board::Served,
     /// What the gateway counted: good frames, published, bad frames.
@@ -195,6 +221,8 @@ struct Seen {
     node_seqs: BTreeMap<String, BTreeMap<u32, Instant>>,
     fuser_status: Option<FuserStatus>,
     gateway_status: Option<GatewayStatus>,
+    /// The fuser's tracks records by group, as they came.
+    tracks: BTreeMap<u32, Vec<serde_json::Value>>,
 }
 
 impl Seen {
@@ -211,6 +239,12 @@ impl Seen {
         if topic == topics.site_map() {
             if let Some((seq, cells)) = decode(payload) {
                 self.fused.entry(seq).or_default().push((cells, now));
+            }
+        } else if topic == topics.site_tracks() {
+            if let Ok(v) = serde_json::from_slice::<serde_json::Value>(payload) {
+                if let Some(g) = v["group"].as_u64() {
+                    self.tracks.entry(g as u32).or_default().push(v);
+                }
             }
         } else if topic == topics.site_status() {
             if let Ok(s) = serde_json::from_slice(payload) {

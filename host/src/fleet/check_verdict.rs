@@ -2,8 +2,11 @@
 //! fused maps, and the figures turned into failures.
 
 use super::{CheckOptions, CheckReport, Seen};
+use crate::fleet::fuser::GROUP_KEYS;
 use crate::io::recording::Replay;
+use crate::longterm::{frame_value, Pipeline, PipelineOptions, SiteLuts};
 use crate::setup::site::Site;
+use crate::sim::scene::{Aabb, Scene};
 use anyhow::{Context, Result};
 use freespace_core::evidence::Evidence;
 use freespace_core::kernel::{compute, FrameSet, Variant};
@@ -11,8 +14,10 @@ use freespace_core::map::OccupancyMap;
 use freespace_luts::LutStack;
 
 /// The single-process maps of the recording: all cameras (fast kernel), and the cameras of
-/// every node but the killed one (evidence camera by camera); compares each fused map, and
-/// measures the fusing latency (one pass over the recording does both).
+/// every node but the killed one, or of the nodes a fused group names (evidence camera by
+/// camera); compares each fused map, runs the long-term layers over those maps in the
+/// fuser's order and compares the tracks records, and measures the fusing latency (one pass
+/// over the recording does all of it).
 pub(super) fn compare(
     opts: &CheckOptions,
     site: &Site,
@@ -30,11 +35,14 @@ pub(super) fn compare(
         &opts.dir.join("recording"),
     )?;
     let bg_refs: Vec<&[u8]> = bgs.iter().map(|b| b.as_slice()).collect();
-    let survivors: Vec<usize> = parts
-        .iter()
-        .take(parts.len().saturating_sub(1))
-        .flat_map(|(_, c)| c.iter().copied())
-        .collect();
+    let all_nodes: Vec<&str> = parts.iter().map(|(n, _)| n.as_str()).collect();
+    let survivors = &all_nodes[..all_nodes.len().saturating_sub(1)];
+    let luts = SiteLuts {
+        bytes: lut.as_bytes().to_vec(),
+    };
+    let mut layers = Pipeline::for_maps(site, &luts, PipelineOptions::default())?;
+    let scene = Scene::demo();
+    let mut found = vec![0usize; scene.obstacles.len()];
     let mut replay = Replay::open(&opts.dir.join("recording"))?;
     let last = report.killed.as_ref().map(|(_, s)| *s);
     let cells = lut.cell_count();
@@ -48,21 +56,53 @@ pub(super) fn compare(
         let frames = FrameSet::new(&lut, &live, &bg_refs).context("recorded frames")?;
         let mut full = OccupancyMap::new(lut.cols(), lut.rows(), vec![0; cells + 1])?;
         compute(&frames, Variant::Fast, &mut full)?;
-        let mut ev = Evidence::new(cells, vec![0; Evidence::<Vec<u8>>::storage_len(cells)])?;
-        for &c in &survivors {
-            ev.add_camera(&lut, c, live[c], bg_refs[c])?;
-        }
-        let mut part = OccupancyMap::new(lut.cols(), lut.rows(), vec![0; cells + 1])?;
-        ev.write_map(&mut part)?;
-        match seen.fused.get(&seq).map(|v| v.as_slice()) {
-            None | Some([]) => report.missing.push(seq),
-            Some(got) => {
+        let nodes_map = |nodes: &[&str]| -> Result<OccupancyMap<Vec<u8>>> {
+            let mut ev = Evidence::new(cells, vec![0; Evidence::<Vec<u8>>::storage_len(cells)])?;
+            for (_, cams) in parts.iter().filter(|(n, _)| nodes.contains(&n.as_str())) {
+                for &c in cams {
+                    ev.add_camera(&lut, c, live[c], bg_refs[c])?;
+                }
+            }
+            let mut m = OccupancyMap::new(lut.cols(), lut.rows(), vec![0; cells + 1])?;
+            ev.write_map(&mut m)?;
+            Ok(m)
+        };
+        let part = nodes_map(survivors)?;
+        let after_kill = last.is_some_and(|l| seq > l);
+        let record = seen.tracks.get(&seq).and_then(|v| v.first());
+        // The nodes the fuser says are in the group; without its record, those expected.
+        let named: Option<Vec<&str>> = record.and_then(|r| {
+            r["nodes"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|n| n.as_str()).collect())
+        });
+        let expected: &[&str] = if after_kill { survivors } else { &all_nodes };
+        let partial = named.as_ref().filter(|n| {
+            let mut n = n.to_vec();
+            n.sort_unstable();
+            let mut e = expected.to_vec();
+            e.sort_unstable();
+            n != e
+        });
+        let partial_map = match partial {
+            Some(n) => Some(nodes_map(n)?),
+            None => None,
+        };
+        let fused = seen.fused.get(&seq).map(|v| v.as_slice()).unwrap_or(&[]);
+        match fused {
+            [] => report.missing.push(seq),
+            got => {
                 if got.len() > 1 {
                     report.duplicated.push(seq);
                 }
                 let cells_got = &got[0].0;
-                let after_kill = last.is_some_and(|l| seq > l);
-                if !after_kill && cells_got.as_slice() == &full.as_bytes()[..cells] {
+                if let Some(m) = &partial_map {
+                    if cells_got.as_slice() == &m.as_bytes()[..cells] {
+                        report.partial.push(seq);
+                    } else {
+                        report.mismatched.push(seq);
+                    }
+                } else if !after_kill && cells_got.as_slice() == &full.as_bytes()[..cells] {
                     report.equal_all_cameras += 1;
                 } else if after_kill && cells_got.as_slice() == &part.as_bytes()[..cells] {
                     report.equal_without_killed += 1;
@@ -72,10 +112,47 @@ pub(super) fn compare(
                 } else {
                     report.mismatched.push(seq);
                 }
+                if record.is_none() {
+                    report.tracks_missing.push(seq);
+                }
+            }
+        }
+        // The fuser's layers took this group's map if it published the map or the record.
+        if !fused.is_empty() || record.is_some() {
+            let map = match (&partial_map, after_kill) {
+                (Some(m), _) => m,
+                (None, true) => &part,
+                (None, false) => &full,
+            };
+            layers.step_map(map)?;
+            if let Some(r) = record {
+                follow_tracks(r, &layers, seq, report);
+                if !after_kill {
+                    report.tracks_records_before_kill += 1;
+                    for (k, o) in scene.obstacles.iter().enumerate() {
+                        if overlaps(r, &o.aabb(seq)) {
+                            found[k] += 1;
+                        }
+                    }
+                }
             }
         }
         seq += 1;
     }
+    report.tracks_records = seen.tracks.values().map(|v| v.len()).sum();
+    report.tracks_most_confirmed = seen
+        .tracks
+        .values()
+        .flatten()
+        .filter_map(|r| r["tracks"].as_array().map(|t| t.len()))
+        .max()
+        .unwrap_or(0);
+    report.tracks_objects_found = scene
+        .obstacles
+        .iter()
+        .zip(found)
+        .map(|(o, n)| (o.name.clone(), n))
+        .collect();
     report.fused = seen.fused.values().map(|v| v.len()).sum();
     let mut lat: Vec<f64> = seen
         .fused
@@ -94,6 +171,50 @@ pub(super) fn compare(
     };
     report.fuse_latency_ms = (pick(0.5), pick(0.99));
     Ok(())
+}
+
+/// Compares the fuser's record of `group` with the layers of one process after the same
+/// maps (the record less the group's keys); once the record's frame count is ahead of theirs
+/// (the fuser fused a group the checker never saw), records can no longer be followed.
+fn follow_tracks(
+    record: &serde_json::Value,
+    layers: &Pipeline<'_>,
+    group: u32,
+    report: &mut CheckReport,
+) {
+    if report.tracks_unfollowed_from.is_some() {
+        return;
+    }
+    let mine = frame_value(layers);
+    if record["frame"] != mine["frame"] {
+        report.tracks_unfollowed_from = Some(group);
+        return;
+    }
+    let mut theirs = record.clone();
+    if let Some(o) = theirs.as_object_mut() {
+        for k in GROUP_KEYS {
+            o.remove(k);
+        }
+    }
+    if theirs == mine {
+        report.tracks_equal += 1;
+    } else {
+        report.tracks_differ.push(group);
+    }
+}
+
+/// Whether one of the record's obstacles' boxes overlaps the footprint of `b`.
+fn overlaps(record: &serde_json::Value, b: &Aabb) -> bool {
+    let Some(obstacles) = record["obstacles"].as_array() else {
+        return false;
+    };
+    obstacles.iter().any(|o| {
+        let a: Vec<f64> = o["aabb"]
+            .as_array()
+            .map(|v| v.iter().filter_map(|x| x.as_f64()).collect())
+            .unwrap_or_default();
+        a.len() == 4 && a[0] <= b.max[0] && a[2] >= b.min[0] && a[1] <= b.max[1] && a[3] >= b.min[1]
+    })
 }
 
 /// Turns the figures into failures (one check after the other, each a few lines: kept in one
@@ -118,6 +239,45 @@ pub(super) fn judge(
     }
     if !r.duplicated.is_empty() {
         fail(format!("groups fused more than once: {:?}", r.duplicated));
+    }
+    if !r.partial.is_empty() {
+        fail(format!(
+            "groups fused without every online node: {:?}",
+            r.partial
+        ));
+    }
+    if r.tracks_records == 0 {
+        fail("no tracks record on the tracks topic".into());
+    }
+    if !r.tracks_missing.is_empty() {
+        fail(format!(
+            "fused groups without a tracks record: {:?}",
+            r.tracks_missing
+        ));
+    }
+    if !r.tracks_differ.is_empty() {
+        fail(format!(
+            "tracks records differ from the long-term layers of one process at groups {:?}",
+            r.tracks_differ
+        ));
+    }
+    if let Some(g) = r.tracks_unfollowed_from {
+        fail(format!(
+            "from group {g} on, the tracks records count fused groups the checker never saw"
+        ));
+    }
+    if r.tracks_most_confirmed == 0 {
+        fail("no tracks record holds a confirmed track".into());
+    }
+    // The temporal filter takes a few frames to show an object: half the records suffice.
+    let need = r.tracks_records_before_kill.div_ceil(2);
+    for (name, n) in &r.tracks_objects_found {
+        if *n < need {
+            fail(format!(
+                "{name} is under a published obstacle in {n} of {} records before the kill (at least {need} expected)",
+                r.tracks_records_before_kill
+            ));
+        }
     }
     let Some(st) = &seen.fuser_status else {
         fail("no status from the fuser".into());

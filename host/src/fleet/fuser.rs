@@ -1,11 +1,20 @@
 //! The fuser over MQTT: subscribes to every node of a site, feeds [`Fuser`] and publishes the
-//! fused map frames (`freespace/<site>/map`) and its retained status
-//! (`freespace/<site>/status`, last will `offline`). Uses `setup` and this module's parts.
+//! fused map frames (`freespace/<site>/map`), the obstacles and tracks of every fused map
+//! (`freespace/<site>/tracks`) and its retained status (`freespace/<site>/status`, last will
+//! `offline`).
+//!
+//! The tracks come from the long-term layers ([`crate::longterm::Pipeline::step_map`]) run on
+//! the fused maps in the order they are published: one record per fused group, the record
+//! `freespace longterm` writes to `tracks.jsonl` ([`crate::longterm::frame_value`]) with the
+//! group added ([`tracks_record`]). Its `frame` counts the fused maps the layers have seen,
+//! and velocities assume the recordings' [`crate::longterm::FPS`] groups a second. No heights:
+//! the fuser has maps, not images. Uses `setup`, `longterm` and this module's parts.
 
-use super::fuse::{FuseConfig, Fuser, Grouping};
+use super::fuse::{FuseConfig, FusedMap, Fuser, Grouping};
 use super::mqtt::{BrokerConfig, Event, Session, Will};
 use super::status::{FuserStatus, State, OFFLINE};
 use super::topics::{Incoming, NodeId, NodeTopic, Topics};
+use crate::longterm::{frame_value, Pipeline, PipelineOptions, SiteLuts};
 use crate::setup::lutgen;
 use crate::setup::site::Site;
 use anyhow::{Context, Result};
@@ -57,6 +66,11 @@ pub fn run(
     let lut = LutStack::parse(&lut_bytes)
         .context("LUT checked by site_lut")?
         .floor();
+    let luts = SiteLuts {
+        bytes: lut.as_bytes().to_vec(),
+    };
+    let mut layers = Pipeline::for_maps(&site, &luts, PipelineOptions::default())
+        .context("the long-term layers of the fused maps")?;
     let mut fuser = Fuser::new(
         FuseConfig {
             site: site.name.clone(),
@@ -98,7 +112,10 @@ pub fn run(
             .try_publish(status_topic.clone(), QoS::AtLeastOnce, true, body);
     };
     publish_status(&fuser, State::Online, None);
-    let map_topic = topics.site_map();
+    let out_topics = OutTopics {
+        map: topics.site_map(),
+        tracks: topics.site_tracks(),
+    };
     let mut out = vec![0u8; max_frame_len(lut.cell_count())];
     let mut last_status = Instant::now();
     let mut last_error: Option<String> = None;
@@ -140,7 +157,7 @@ pub fn run(
             log(&n.to_string());
             changed = true;
         }
-        publish_ready(&mut fuser, &session, &map_topic, &mut out)?;
+        publish_ready(&mut fuser, &mut layers, &session, &out_topics, &mut out)?;
         if changed || last_status.elapsed() >= opts.status_every {
             publish_status(&fuser, State::Online, last_error.clone());
             last_status = Instant::now();
@@ -150,7 +167,7 @@ pub fn run(
         }
     }
     fuser.flush();
-    publish_ready(&mut fuser, &session, &map_topic, &mut out)?;
+    publish_ready(&mut fuser, &mut layers, &session, &out_topics, &mut out)?;
     let status = fuser.status(State::Offline, Instant::now(), last_error);
     let body = serde_json::to_vec(&status).unwrap_or_default();
     let _ = session
@@ -160,14 +177,52 @@ pub fn run(
     Ok(status)
 }
 
-/// Publishes the fused maps that are ready, oldest first (QoS 0: a map superseded by the next
-/// is not worth a retransmission).
-fn publish_ready(fuser: &mut Fuser, session: &Session, topic: &str, out: &mut [u8]) -> Result<()> {
+/// Where the fused maps and their tracks go.
+struct OutTopics {
+    map: String,
+    tracks: String,
+}
+
+/// Publishes the fused maps that are ready, oldest first, each followed by its tracks record
+/// (QoS 0: a map superseded by the next is not worth a retransmission).
+fn publish_ready(
+    fuser: &mut Fuser,
+    layers: &mut Pipeline<'_>,
+    session: &Session,
+    topics: &OutTopics,
+    out: &mut [u8],
+) -> Result<()> {
     for fused in fuser.take_ready() {
         let n = encode_frame(&fused.meta, &fused.map, out).context("encoding the fused map")?;
         let _ = session
             .client
-            .try_publish(topic, QoS::AtMostOnce, false, out[..n].to_vec());
+            .try_publish(&topics.map, QoS::AtMostOnce, false, out[..n].to_vec());
+        layers
+            .step_map(&fused.map)
+            .context("the long-term layers of a fused map")?;
+        let record = tracks_record(layers, &fused).to_string();
+        let _ = session
+            .client
+            .try_publish(&topics.tracks, QoS::AtMostOnce, false, record);
     }
     Ok(())
 }
+
+/// The tracks record of a fused group after `layers` has taken its map: the record of
+/// `tracks.jsonl` ([`frame_value`]) plus `group` (the group's sequence number),
+/// `timestamp_us` (its earliest capture time), `nodes` (whose frames are in it) and `missing`
+/// (the expected nodes whose frames are not).
+pub fn tracks_record(layers: &Pipeline<'_>, fused: &FusedMap) -> serde_json::Value {
+    let mut v = frame_value(layers);
+    if let Some(o) = v.as_object_mut() {
+        let names = |ids: &[NodeId]| -> Vec<String> { ids.iter().map(|n| n.to_string()).collect() };
+        o.insert("group".into(), fused.meta.seq.into());
+        o.insert("timestamp_us".into(), fused.meta.timestamp_us.into());
+        o.insert("nodes".into(), names(&fused.nodes).into());
+        o.insert("missing".into(), names(&fused.missing).into());
+    }
+    v
+}
+
+/// The keys [`tracks_record`] adds to the record of `tracks.jsonl`.
+pub const GROUP_KEYS: [&str; 4] = ["group", "timestamp_us", "nodes", "missing"];

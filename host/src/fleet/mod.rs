@@ -9,7 +9,7 @@
 //! | `node.rs` | a node: some cameras of a site, the streaming kernel, one frame per message |
 //! | `fuse.rs` | the fuser's state: grouping, OR of the evidence, rejections, offline nodes |
 //! | `fuse_tests.rs` | the tests of the fuser's state |
-//! | `fuser.rs` | the fuser over MQTT |
+//! | `fuser.rs` | the fuser over MQTT: fused maps, their tracks, its status |
 //! | `gateway.rs` | a board's UART (or a TCP stream) of COBS-framed map frames to its node topic |
 //! | `load.rs` | the fuser under load: simulated nodes on the broker, and the fuser's own cost |
 //! | `board.rs` | a simulated board on a UART for the check: frames over loopback TCP with noise |
@@ -24,8 +24,9 @@
 //! also takes a message without the trailing zero. The site id in every frame is the CRC-32 of
 //! the site's LUT.
 //!
-//! May use [`crate::io`], [`crate::setup`], [`crate::firmware`] (the site id) and core's
-//! `stream`, `evidence` and `wire`.
+//! May use [`crate::io`], [`crate::setup`], [`crate::firmware`] (the site id),
+//! [`crate::longterm`] (the layers behind the tracks topic), [`crate::sim`] (the check's
+//! scene) and core's `stream`, `evidence` and `wire`.
 
 pub mod board;
 pub mod broker;

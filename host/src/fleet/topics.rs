@@ -6,6 +6,7 @@
 //! | `freespace/<site>/node/<node>/status` | a node (its last will: `offline`) | JSON ([`super::status::NodeStatus`]) | 1, yes |
 //! | `freespace/<site>/map` | the fuser | one fused map frame | 0, no |
 //! | `freespace/<site>/status` | the fuser | JSON ([`super::status::FuserStatus`]) | 1, yes |
+//! | `freespace/<site>/tracks` | the fuser | JSON: a fused group's obstacles and tracks ([`super::fuser::tracks_record`]) | 0, no |
 //!
 //! A site name and a node id are one topic level each: 1 to [`MAX_NAME_LEN`] bytes of ASCII
 //! letters, digits, `-` and `_`. That keeps out the MQTT wildcards `+` and `#`, the level
@@ -170,6 +171,11 @@ impl Topics {
     /// `freespace/<site>/map`: the fused map frames.
     pub fn site_map(&self) -> String {
         format!("{ROOT}/{}/map", self.site)
+    }
+
+    /// `freespace/<site>/tracks`: the obstacles and tracks of every fused group.
+    pub fn site_tracks(&self) -> String {
+        format!("{ROOT}/{}/tracks", self.site)
     }
 
     /// `freespace/<site>/status`: the fuser's status.

@@ -39,7 +39,9 @@ pub mod scenario;
 pub use command::{run, CostMode, Options, Report};
 pub use cost::{cost_text, costs, Cost, CostFigures, StepTime};
 pub use evaluation::{evaluate, EvalOptions, Figures};
-pub use outputs::{demo_outputs, frame_json, layers_image, track_colour, write_static_map};
+pub use outputs::{
+    demo_outputs, frame_json, frame_value, layers_image, track_colour, write_static_map,
+};
 pub use pipeline::{plane_luts, Pipeline, PipelineOptions, SiteLuts};
 pub use scenario::{brighten, eval_site, placed_object, scene_at, PLACED_AT};
 

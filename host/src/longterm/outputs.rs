@@ -30,9 +30,16 @@ fn state_name(s: TrackState) -> &'static str {
 }
 
 /// One JSON line of a frame: what did not fit the obstacle capacities (`dropped`: runs and
-/// obstacles), its obstacles (centroid, boxes, area, cells, height, mm) and confirmed tracks (id, state, position mm, velocity mm/s, age and last seen in frames,
-/// height mm).
+/// obstacles), its obstacles (centroid, boxes, area, cells, height, mm) and confirmed tracks
+/// (id, state, position mm, velocity mm/s, age and last seen in frames, height mm). The line
+/// is [`frame_value`] as text.
 pub fn frame_json(p: &Pipeline<'_>) -> String {
+    frame_value(p).to_string()
+}
+
+/// The record of a frame as [`frame_json`] writes it, as a JSON object (for callers that add
+/// fields of their own, such as the fuser's group).
+pub fn frame_value(p: &Pipeline<'_>) -> serde_json::Value {
     let obstacles: Vec<serde_json::Value> = p
         .obstacles()
         .iter()
@@ -74,7 +81,6 @@ pub fn frame_json(p: &Pipeline<'_>) -> String {
         "obstacles": obstacles,
         "tracks": tracks,
     })
-    .to_string()
 }
 
 /// Colour of track `id` (a fixed palette).

@@ -287,6 +287,46 @@ impl<'a> Pipeline<'a> {
         })
     }
 
+    /// A pipeline fed with kernel maps made elsewhere ([`Pipeline::step_map`]), such as the
+    /// fuser's fused maps: no camera images, so no backgrounds and no heights (`luts` needs
+    /// only its floor record).
+    pub fn for_maps(
+        site: &Site,
+        luts: &'a SiteLuts,
+        opts: PipelineOptions,
+    ) -> Result<Pipeline<'a>> {
+        let mut p = Pipeline::new(site, luts, &[], opts)?;
+        p.planes.clear();
+        Ok(p)
+    }
+
+    /// Runs one kernel map of the site's grid (a fused map, say) through the layers after the
+    /// kernel: blocks, the temporal filter and static layer, obstacles and tracking, every
+    /// camera counted as trusted; no background adaptation and no heights (they need images).
+    /// Returns the time of each stage (the kernel's and the backgrounds' are zero).
+    pub fn step_map<S: AsRef<[u8]> + AsMut<[u8]>>(
+        &mut self,
+        map: &OccupancyMap<S>,
+    ) -> Result<StepTime> {
+        if (map.cols(), map.rows()) != (self.kernel_grid.cols, self.kernel_grid.rows) {
+            bail!(
+                "a {} x {} map does not fit the site's {} x {} grid",
+                map.cols(),
+                map.rows(),
+                self.kernel_grid.cols,
+                self.kernel_grid.rows
+            );
+        }
+        let mut time = StepTime::default();
+        let mut clock = Clock::start();
+        let n = self.raw.cell_count();
+        self.raw.cells_mut()[..n].copy_from_slice(&map.as_bytes()[..n]);
+        self.layers(true, &[], &mut time, &mut clock, false)?;
+        self.trusted = true;
+        self.frame += 1;
+        Ok(time)
+    }
+
     /// The floor LUT.
     pub fn lut(&self) -> &Lut<'a> {
         &self.lut
@@ -346,6 +386,23 @@ impl<'a> Pipeline<'a> {
             self.map_frame(live)?;
         }
         time.background = clock.lap();
+        self.layers(trusted, live, &mut time, &mut clock, true)?;
+        self.trusted = trusted;
+        self.frame += 1;
+        Ok(time)
+    }
+
+    /// The layers after the kernel's map in [`Pipeline::raw`]: blocks, the active layer, then
+    /// obstacles and tracking (heights from `live` when `heights`), or only coasting the
+    /// tracks when a camera is not `trusted`.
+    fn layers(
+        &mut self,
+        trusted: bool,
+        live: &[&[u8]],
+        time: &mut StepTime,
+        clock: &mut Clock,
+        heights: bool,
+    ) -> Result<()> {
         self.blocks.reduce(&self.raw, &mut self.cells)?;
         time.blocks = clock.lap();
         self.update.update(
@@ -357,14 +414,12 @@ impl<'a> Pipeline<'a> {
         )?;
         time.active = clock.lap();
         if trusted {
-            self.objects(live, &mut time, &mut clock);
+            self.objects(live, time, clock, heights);
         } else {
             self.tracker.coast();
             time.tracking = clock.lap();
         }
-        self.trusted = trusted;
-        self.frame += 1;
-        Ok(time)
+        Ok(())
     }
 
     /// Fills the kernel's background of every camera that re-learns; whether all are trusted.
@@ -395,7 +450,7 @@ impl<'a> Pipeline<'a> {
     }
 
     /// Obstacles, tracking and heights of a frame whose cameras are all trusted.
-    fn objects(&mut self, live: &[&[u8]], time: &mut StepTime, clock: &mut Clock) {
+    fn objects(&mut self, live: &[&[u8]], time: &mut StepTime, clock: &mut Clock, heights: bool) {
         self.extract = self.obstacles.extract_mask(
             self.update.obstacle_mask(),
             self.grid.cols,
@@ -406,7 +461,7 @@ impl<'a> Pipeline<'a> {
         time.obstacles = clock.lap();
         self.tracker.update(self.obstacles.obstacles());
         time.tracking = clock.lap();
-        if !self.planes.is_empty() {
+        if heights && !self.planes.is_empty() {
             self.track_heights(live);
         }
         time.heights = clock.lap();
@@ -587,6 +642,38 @@ mod tests {
                 obstacles_dropped: 2
             }
         );
+    }
+
+    /// The layers fed with the kernel's maps ([`Pipeline::step_map`], as the fuser runs
+    /// them) give the records of the layers fed with the images, when the images' pipeline
+    /// neither adapts its backgrounds nor estimates heights.
+    #[test]
+    fn layers_of_given_maps_are_the_layers_of_the_images() {
+        let dir = tempfile::tempdir().unwrap();
+        let rig = Rig::new(320, 160, 1, dir.path()).unwrap();
+        let luts = plane_luts(&rig.site, false).unwrap();
+        let opts = PipelineOptions {
+            adapt: false,
+            ..PipelineOptions::default()
+        };
+        let mut images = Pipeline::new(&rig.site, &luts, &rig.backgrounds, opts).unwrap();
+        let mut maps = Pipeline::for_maps(&rig.site, &luts, opts).unwrap();
+        let mut tracked = 0;
+        for f in 0..30 {
+            let live = rig.render(&scene_at(&rig.scene, f, true), f, 1.0);
+            images.step(&refs(&live)).unwrap();
+            maps.step_map(&images.raw).unwrap();
+            let (a, b) = (
+                crate::longterm::frame_value(&images),
+                crate::longterm::frame_value(&maps),
+            );
+            assert_eq!(a, b, "frame {f}");
+            tracked += maps.confirmed().count();
+        }
+        assert!(tracked > 0, "the frames have tracks");
+        let small = OccupancyMap::new(4, 4, vec![0; 17]).unwrap();
+        let e = maps.step_map(&small).unwrap_err().to_string();
+        assert!(e.contains("does not fit the site's"), "{e}");
     }
 
     /// The site's LUT file with each pixel on the cell under its centre only (no extra
