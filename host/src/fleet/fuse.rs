@@ -377,14 +377,24 @@ impl Fuser {
                 else {
                     return;
                 };
-                self.open.push(Group {
-                    seq,
-                    timestamp_us: meta.timestamp_us,
-                    deadline: now + self.cfg.group_timeout,
-                    evidence,
-                    nodes: BTreeSet::new(),
-                });
-                self.open.len() - 1
+                // In capture order, not arrival order: a node that lags (or comes back
+                // later after a broker restart) opens groups older than some already open.
+                let before = |g: &Group| match self.cfg.grouping {
+                    Grouping::Sequence => (meta.seq.wrapping_sub(g.seq) as i32) < 0,
+                    Grouping::Timestamp { .. } => meta.timestamp_us < g.timestamp_us,
+                };
+                let i = self.open.iter().position(before).unwrap_or(self.open.len());
+                self.open.insert(
+                    i,
+                    Group {
+                        seq,
+                        timestamp_us: meta.timestamp_us,
+                        deadline: now + self.cfg.group_timeout,
+                        evidence,
+                        nodes: BTreeSet::new(),
+                    },
+                );
+                i
             }
         };
         let Some(g) = self.open.get_mut(at) else {
@@ -420,8 +430,8 @@ impl Fuser {
         }
     }
 
-    /// Publishes the open groups `0..=i` (open groups are kept in arrival order, which is
-    /// capture order for every node).
+    /// Publishes the open groups `0..=i` (open groups are kept in capture order: sequence
+    /// numbers, or timestamps).
     fn publish_through(&mut self, i: usize) {
         let expected = self.expected();
         let cells = self.cells();

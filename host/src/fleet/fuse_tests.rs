@@ -123,6 +123,26 @@ fn a_newer_complete_group_publishes_the_older_ones_first() {
     assert_eq!(seqs, vec![0, 1]);
 }
 
+/// After a broker restart, a node that lags behind the others comes back with older frames
+/// than theirs: the groups it opens are still published in capture order.
+#[test]
+fn an_older_group_opened_later_is_published_first() {
+    let t0 = Instant::now();
+    let mut f = Fuser::new(cfg(Grouping::Sequence, Some(&["a", "b"])), t0);
+    f.frame(&id("a"), &frame(5, "F......."), t0);
+    f.frame(&id("b"), &frame(3, ".F......"), t0);
+    f.frame(&id("b"), &frame(5, ".F......"), t0);
+    let ready = f.take_ready();
+    let seqs: Vec<u32> = ready.iter().map(|m| m.meta.seq).collect();
+    assert_eq!(seqs, vec![3, 5]);
+    assert_eq!(ready[0].missing, vec![id("a")]);
+    // Nothing older than what was published is fused any more.
+    f.frame(&id("a"), &frame(4, "F......."), t0);
+    f.tick(t0 + Duration::from_millis(500));
+    assert!(f.take_ready().is_empty());
+    assert_eq!(f.status(State::Online, t0, None).nodes["a"].late, 1);
+}
+
 #[test]
 fn frames_of_another_site_size_or_damaged_are_counted_and_never_fused() {
     let t0 = Instant::now();
