@@ -41,6 +41,10 @@ pub struct Args {
     /// Stop once every node heard of is offline.
     #[arg(long)]
     pub until_all_offline: bool,
+    /// Also write every tracks record to this file, one JSON line per fused map (the lines of
+    /// the tracks topic, whether or not the broker is reachable).
+    #[arg(long, value_name = "FILE")]
+    pub tracks_file: Option<PathBuf>,
 }
 
 /// Runs the fuser until Ctrl-C (or every node is offline, with `--until-all-offline`).
@@ -66,6 +70,7 @@ pub fn run(a: Args) -> Result<()> {
         nodes,
         status_every: Duration::from_millis(a.status_every_ms),
         until_all_offline: a.until_all_offline,
+        tracks_file: a.tracks_file,
         connect_timeout: Duration::from_secs(a.mqtt.connect_timeout),
     };
     let stop = Arc::new(AtomicBool::new(false));

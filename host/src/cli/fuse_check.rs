@@ -88,14 +88,28 @@ fn print_report(r: &CheckReport) {
         .map(|(n, k)| format!("{n} {k}"))
         .collect();
     println!(
-        "tracks records: {} ({} missing), {} equal to the long-term layers of one process on the same maps, {} differ; at most {} confirmed tracks in one; scene objects under a published obstacle, of {} records before the kill: {}",
+        "tracks records: {} on the topic ({} fused maps without one, {} unlike the fuser's file), {} in the fuser's file: {} equal to the long-term layers of one process on the same maps, {} differ; at most {} confirmed tracks in one; scene objects under a published obstacle, of {} records before the kill: {}",
         r.tracks_records,
         r.tracks_missing.len(),
+        r.tracks_topic_differs.len(),
+        r.tracks_file_records,
         r.tracks_equal,
         r.tracks_differ.len(),
         r.tracks_most_confirmed,
         r.tracks_records_before_kill,
         found.join(", ")
+    );
+    let rs = &r.restart;
+    println!(
+        "broker restarted: down {:.0} ms, every client back {:.0} ms after the stop, nodes' frames of one group within {:.0} ms; groups lost across the restart: {} {:?} (bound ceil((back + spread) x fps) + 1 = {}); frames dropped while disconnected: {:?}; retained statuses after it: {}",
+        rs.down_ms,
+        rs.back_ms,
+        rs.spread_ms,
+        rs.lost.len(),
+        rs.lost,
+        rs.bound,
+        rs.dropped_frames,
+        rs.retained.len()
     );
     println!("wrong password: {}", r.wrong_password);
     println!(

@@ -86,10 +86,12 @@ pub enum Command {
     /// node topic over MQTT; bad frames are counted in its status, never published.
     Gateway(gateway::Args),
     /// Fuse the map frames of a site's nodes over MQTT into the site's map: group them, OR
-    /// their evidence, publish the fused map and a status naming every node.
+    /// their evidence, publish the fused map, its obstacles and tracks, and a status naming
+    /// every node.
     Fuse(fuse::Args),
     /// The end-to-end check of nodes and fuser on a real mosquitto with passwords and an ACL:
-    /// fused maps against the single-process map, a node killed, intruders, a stale LUT.
+    /// fused maps and tracks against the single-process ones, a broker restart, a node killed,
+    /// intruders, a stale LUT.
     FuseCheck(fuse_check::Args),
     /// Measure the fuser under load: simulated nodes on a real mosquitto (fused maps per
     /// second, latency, CPU) and its own cost per map for 8, 16, 32 nodes and three map sizes.

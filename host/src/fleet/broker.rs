@@ -1,6 +1,7 @@
 //! A real mosquitto broker for tests and checks: started on a free loopback port with a
 //! generated configuration (no anonymous clients, a password file written by
-//! `mosquitto_passwd`, an ACL file), stopped when dropped. Its log is kept in its folder.
+//! `mosquitto_passwd`, an ACL file), restarted on the same port on request, stopped when
+//! dropped. Its log is kept in its folder.
 //! Uses std only (and the `mosquitto` and `mosquitto_passwd` programs).
 
 use anyhow::{bail, Context, Result};
@@ -36,6 +37,8 @@ pub struct TestBroker {
     /// Its loopback port.
     pub port: u16,
     log: PathBuf,
+    program: PathBuf,
+    conf: PathBuf,
 }
 
 /// Finds a program on `PATH` or in the system folders Debian puts it in.
@@ -124,33 +127,27 @@ impl TestBroker {
         );
         std::fs::write(&conf, body).with_context(|| format!("{}: cannot write", conf.display()))?;
         let log = dir.join("mosquitto.log");
-        let log_file = std::fs::File::create(&log)
-            .with_context(|| format!("{}: cannot write", log.display()))?;
-        let child = Command::new(&mosquitto)
-            .arg("-c")
-            .arg(&conf)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(log_file)
-            .spawn()
-            .with_context(|| format!("{}: cannot start", mosquitto.display()))?;
-        let mut broker = TestBroker { child, port, log };
-        let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
-            if TcpStream::connect(("127.0.0.1", port)).is_ok() {
-                return Ok(broker);
-            }
-            if let Ok(Some(status)) = broker.child.try_wait() {
-                bail!(
-                    "mosquitto exited ({status}) at start: {}",
-                    broker.log_text().lines().last().unwrap_or("")
-                );
-            }
-            if Instant::now() > deadline {
-                bail!("mosquitto does not accept connections on port {port} after 10 s");
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        let child = launch(&mosquitto, &conf, &log, port, false)?;
+        Ok(TestBroker {
+            child,
+            port,
+            log,
+            program: mosquitto,
+            conf,
+        })
+    }
+
+    /// Stops mosquitto (SIGKILL: no clean goodbye to its clients, no last wills), waits
+    /// `pause`, and starts it again on the same port with the same configuration; returns once
+    /// it accepts connections. Retained messages and sessions are lost with the process
+    /// (`persistence false`): clients must publish their retained messages again. Its log goes
+    /// on in the same file.
+    pub fn restart(&mut self, pause: Duration) -> Result<()> {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        std::thread::sleep(pause);
+        self.child = launch(&self.program, &self.conf, &self.log, self.port, true)?;
+        Ok(())
     }
 
     /// `mqtt://127.0.0.1:PORT`.
@@ -169,9 +166,92 @@ impl TestBroker {
     }
 }
 
+/// Starts `program` with `conf` (which listens on `port`), its log into `log` (appended to
+/// when `append`), and waits up to 10 s for the port to accept connections.
+fn launch(program: &Path, conf: &Path, log: &Path, port: u16, append: bool) -> Result<Child> {
+    let log_file = std::fs::OpenOptions::new()
+        .create(true)
+        .write(true)
+        .append(append)
+        .truncate(!append)
+        .open(log)
+        .with_context(|| format!("{}: cannot write", log.display()))?;
+    let mut child = Command::new(program)
+        .arg("-c")
+        .arg(conf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(log_file)
+        .spawn()
+        .with_context(|| format!("{}: cannot start", program.display()))?;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return Ok(child);
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            let text = std::fs::read_to_string(log).unwrap_or_default();
+            bail!(
+                "mosquitto exited ({status}) at start: {}",
+                text.lines().last().unwrap_or("")
+            );
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            bail!("mosquitto does not accept connections on port {port} after 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 impl Drop for TestBroker {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fleet::mqtt::{BrokerConfig, BrokerUrl, Credentials, Event, Session};
+
+    /// A session comes back by itself after the broker restarts on the same port, and the
+    /// broker's log goes on in the same file.
+    #[test]
+    fn sessions_reconnect_after_a_restart_on_the_same_port() {
+        if find_program("mosquitto").is_none() {
+            eprintln!("mosquitto not installed: skipped");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let users = [User {
+            name: "u".into(),
+            password: "p".into(),
+            acl: vec![(Access::Write, "t/#".into()), (Access::Read, "t/#".into())],
+        }];
+        let mut broker = TestBroker::start(dir.path(), &users).unwrap();
+        let cfg = BrokerConfig::new(
+            BrokerUrl::parse(&broker.url()).unwrap(),
+            Some(Credentials::new("u", "p")),
+        );
+        let s = Session::start(&cfg, "restart-test", None).unwrap();
+        s.wait_connected(Duration::from_secs(5), &mut |_| {})
+            .unwrap();
+        let port = broker.port;
+        broker.restart(Duration::from_millis(100)).unwrap();
+        assert_eq!(broker.port, port);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let (mut broke, mut back) = (false, false);
+        while Instant::now() < deadline && !back {
+            match s.events.recv_timeout(Duration::from_millis(100)) {
+                Ok(Event::Error(_)) => broke = true,
+                Ok(Event::Connected) => back = broke,
+                _ => {}
+            }
+        }
+        assert!(broke && back, "the session saw the restart and came back");
+        assert!(broker.log_text().matches("mosquitto version").count() >= 2);
     }
 }

@@ -2,6 +2,12 @@
 //! password file and an ACL, the demo site's cameras split over three `freespace node`
 //! processes replaying one recording at its recorded speed, one `freespace fuse`, and faults:
 //!
+//! - the broker is stopped (SIGKILL) a quarter of the way in and started again 0.7 s later on
+//!   the same port with the same configuration: the nodes, the gateway and the fuser reconnect
+//!   through their sessions' event loops and publish their retained statuses again (a new
+//!   subscriber must get them all), the groups lost across it (never fused, or fused without
+//!   a node) must stay within [`RestartReport`]'s bound, and the maps after it must equal the
+//!   single-process maps again;
 //! - the last node is killed (SIGKILL) halfway: from the group after its last frame on, the
 //!   fused map must equal the map of the other nodes' cameras, and the fuser must name it
 //!   offline (its last will);
@@ -17,14 +23,16 @@
 //! of the remaining cameras (their evidence, camera by camera). Every fused map must come with
 //! its record on the tracks topic, equal to the record the long-term layers of one process
 //! ([`crate::longterm::Pipeline::step_map`]) give for the same maps in the same order, and the
-//! scene's objects must be under the published obstacles. Uses `broker.rs`, the session,
+//! scene's objects must be under the published obstacles. The fuser writes its records to a
+//! file too: the checker follows every one of them (the topic's QoS 0 messages published
+//! while a client is away are lost) and compares those the topic brought with the file's. Uses `broker.rs`, the session,
 //! `io::recording`, `setup::lutgen`, `longterm`, `sim::scene` and core's kernel, evidence and
 //! wire.
 
 use super::broker::{Access, TestBroker, User};
 use super::gateway::GatewayStatus;
 use super::mqtt::{BrokerConfig, BrokerUrl, Credentials, Event, Session, PASSWORD_ENV};
-use super::status::FuserStatus;
+use super::status::{FuserStatus, NodeStatus};
 use super::topics::{Incoming, NodeId, NodeTopic, Topics};
 use crate::io::recording::{render_demo, Replay};
 use crate::setup::lutgen;
@@ -102,16 +110,17 @@ pub struct CheckReport {
     pub fuse_latency_ms: (f64, f64),
     /// Tracks records received on `freespace/<site>/tracks`.
     pub tracks_records: usize,
-    /// Of those, records equal to what the long-term layers of one process compute from the
-    /// single-process maps of the same groups, in the same order.
+    /// Records of the fuser's file equal to what the long-term layers of one process compute
+    /// from the single-process maps of the same groups, in the same order.
     pub tracks_equal: usize,
     /// Groups whose tracks record differs from that.
     pub tracks_differ: Vec<u32>,
     /// Fused groups whose tracks record never came.
     pub tracks_missing: Vec<u32>,
-    /// The group at which the records' frame count showed fused groups the checker never
-    /// saw (the layers' state cannot be followed after it); `None`: no such group.
-    pub tracks_unfollowed_from: Option<u32>,
+    /// Records in the fuser's tracks file (every record it made, those the broker lost too).
+    pub tracks_file_records: usize,
+    /// Groups whose record on the topic differs from the one in the fuser's file.
+    pub tracks_topic_differs: Vec<u32>,
     /// The scene's obstacles and in how many of the records before the kill a published
     /// obstacle overlaps their footprint.
     pub tracks_objects_found: Vec<(String, usize)>,
@@ -126,8 +135,52 @@ pub struct CheckReport {
     pub board_served: super::board::Served,
     /// What the gateway counted: good frames, published, bad frames.
     pub gateway_counted: (u64, u64, u64),
+    /// The broker's restart.
+    pub restart: RestartReport,
+    /// Late and duplicate frames counted for the nodes whose topics were forged, in the
+    /// fuser's last status before the restart (the forged frames were sent before it) and in
+    /// its last status of all (with the frames that came late across the restart).
+    pub late_before_restart: u64,
+    /// See `late_before_restart`.
+    pub late_at_end: u64,
     /// What failed, in words; empty when the check passed.
     pub failures: Vec<String>,
+}
+
+/// The broker restart of the check: when it happened, how long every client took to come
+/// back, and the groups lost across it against their bound.
+///
+/// The bound: a group is lost when one of its node frames is published while its node is
+/// disconnected, on its way at the stop, or before the fuser has subscribed again. The nodes
+/// publish the frames of one group within `spread` of each other, and every client is back
+/// `back` after the stop, so the first node frames of the groups lost lie in an interval of
+/// `back + spread` (plus the frame on its way at the stop); at `fps` groups a second that is at
+/// most `ceil((back + spread) x fps) + 1` groups, all after the last group every node had
+/// delivered before the stop.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RestartReport {
+    /// Whether the broker was restarted.
+    pub done: bool,
+    /// The highest sequence number each node had delivered when the broker stopped.
+    pub last_before: BTreeMap<String, u32>,
+    /// The first sequence number each node delivered after the restart.
+    pub first_after: BTreeMap<String, u32>,
+    /// Milliseconds from the stop until the broker accepted connections again.
+    pub down_ms: f64,
+    /// Milliseconds from the stop until every client (the fuser and each node) had published
+    /// its status again.
+    pub back_ms: f64,
+    /// The largest time between the first and the last node frame of one group before the
+    /// stop, milliseconds.
+    pub spread_ms: f64,
+    /// Groups lost across the restart: never fused, or fused without a node.
+    pub lost: Vec<u32>,
+    /// The most groups that may be lost (see the type's documentation).
+    pub bound: u32,
+    /// The status topics a new subscriber received as retained messages after the restart.
+    pub retained: Vec<String>,
+    /// Frames the nodes (and the gateway) dropped while disconnected, by their statuses.
+    pub dropped_frames: BTreeMap<String, u64>,
 }
 
 fn password(user: &str) -> String {
@@ -223,6 +276,12 @@ struct Seen {
     gateway_status: Option<GatewayStatus>,
     /// The fuser's tracks records by group, as they came.
     tracks: BTreeMap<u32, Vec<serde_json::Value>>,
+    /// When each client's status came (`fuser` or the node id).
+    status_times: BTreeMap<String, Vec<Instant>>,
+    /// The nodes' last statuses.
+    node_status: BTreeMap<String, NodeStatus>,
+    /// The fuser's tracks file, read at the end: every record it made, in order.
+    tracks_file: Vec<serde_json::Value>,
 }
 
 impl Seen {
@@ -247,6 +306,10 @@ impl Seen {
                 }
             }
         } else if topic == topics.site_status() {
+            self.status_times
+                .entry("fuser".into())
+                .or_default()
+                .push(now);
             if let Ok(s) = serde_json::from_slice(payload) {
                 self.fuser_status = Some(s);
             }
@@ -261,15 +324,29 @@ impl Seen {
                             .or_insert(now);
                     }
                 }
-                NodeTopic::Status if id.as_str() == GATEWAY_NODE => {
-                    if let Ok(s) = serde_json::from_slice(payload) {
-                        self.gateway_status = Some(s);
+                NodeTopic::Status => {
+                    self.status_times
+                        .entry(id.to_string())
+                        .or_default()
+                        .push(now);
+                    if id.as_str() == GATEWAY_NODE {
+                        if let Ok(s) = serde_json::from_slice(payload) {
+                            self.gateway_status = Some(s);
+                        }
+                    } else if let Ok(s) = serde_json::from_slice(payload) {
+                        self.node_status.insert(id.to_string(), s);
                     }
                 }
-                NodeTopic::Status => {}
             }
         }
     }
+}
+
+/// The checker's one subscription: everything of the site.
+fn subscribe_all(session: &Session, topics: &Topics) {
+    let _ = session
+        .client
+        .subscribe(format!("freespace/{}/#", topics.site()), QoS::AtMostOnce);
 }
 
 fn drain(session: &Session, topics: &Topics, seen: &mut Seen, wait: Duration) {
@@ -280,7 +357,9 @@ fn drain(session: &Session, topics: &Topics, seen: &mut Seen, wait: Duration) {
             .events
             .recv_timeout(left.max(Duration::from_millis(1)))
         {
-            Ok(Event::Message { topic, payload }) => seen.take(topics, &topic, &payload),
+            Ok(Event::Message { topic, payload, .. }) => seen.take(topics, &topic, &payload),
+            // A clean session forgets its subscription (the broker restarted, say).
+            Ok(Event::Connected) => subscribe_all(session, topics),
             Ok(_) => {}
             Err(_) => {}
         }
@@ -352,7 +431,7 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
             .map(|x| x.password.clone())
             .unwrap_or_default()
     };
-    let broker = TestBroker::start(dir, &users)?;
+    let mut broker = TestBroker::start(dir, &users)?;
     let url = broker.url();
     log(&format!("mosquitto on {url} with passwords and an ACL"));
     let cfg = |user: &str, password: &str| -> Result<BrokerConfig> {
@@ -361,11 +440,9 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
             Some(Credentials::new(user, password)),
         ))
     };
-    let checker = Session::start(&cfg("checker", &pw("checker"))?, "freespace-check", None)?;
+    let mut checker = Session::start(&cfg("checker", &pw("checker"))?, "freespace-check", None)?;
     checker.wait_connected(Duration::from_secs(10), log)?;
-    checker
-        .client
-        .subscribe(format!("freespace/{}/#", site.name), QoS::AtMostOnce)?;
+    subscribe_all(&checker, &topics);
     let mut seen = Seen::default();
     let site_arg = opts.site.display().to_string();
     let lut_arg = lut_path.display().to_string();
@@ -373,6 +450,8 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
     let mut procs = Procs {
         children: Vec::new(),
     };
+    let tracks_path = dir.join("fuser-tracks.jsonl");
+    let tracks_arg = tracks_path.display().to_string();
     let fuser_args: Vec<String> = [
         "fuse",
         &site_arg,
@@ -391,6 +470,8 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
         "--status-every-ms",
         "200",
         "--until-all-offline",
+        "--tracks-file",
+        &tracks_arg,
     ]
     .iter()
     .map(|s| s.to_string())
@@ -508,8 +589,47 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
         Duration::from_secs_f64(opts.frames as f64 / opts.fps.max(0.1)) + Duration::from_secs(40);
     let mut intruded = false;
     let mut killed = false;
+    let mut restart = Restart::default();
     loop {
         drain(&checker, &topics, &mut seen, Duration::from_millis(20));
+        if intruded
+            && restart.stopped.is_none()
+            && seen
+                .node_seqs
+                .get(first)
+                .is_some_and(|m| m.len() as u32 >= opts.frames / 4)
+        {
+            restart_broker(
+                &mut broker,
+                &mut restart,
+                &mut report,
+                &seen,
+                &node_list,
+                log,
+            )?;
+            // A new session at once, not the old one's back-off: the checker is subscribed
+            // before the nodes and the fuser come back (their next try is 1.4 s after the
+            // stop), so it sees every message published after the restart.
+            checker = Session::start(
+                &cfg("checker", &pw("checker"))?,
+                "freespace-check-after-restart",
+                None,
+            )?;
+            checker.wait_connected(Duration::from_secs(10), log)?;
+            subscribe_all(&checker, &topics);
+        }
+        if restart.stopped.is_some() && !restart.probed {
+            probe_retained(
+                &mut restart,
+                &mut report,
+                &seen,
+                &cfg,
+                &pw,
+                &node_list,
+                &topics,
+                log,
+            )?;
+        }
         let victim_seen = seen.node_seqs.get(&victim).map_or(0, |m| m.len() as u32);
         if !intruded && seen.node_seqs.get(first).is_some_and(|m| m.len() >= 3) {
             intruded = true;
@@ -553,15 +673,152 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
     if let Some(b) = board {
         report.board_served = b.join().unwrap_or_default();
     }
+    seen.tracks_file = std::fs::read_to_string(&tracks_path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
     report.broker_denied = broker.log_text().matches("Denied PUBLISH").count();
+    for (n, st) in &seen.node_status {
+        report.restart.dropped_frames.insert(n.clone(), st.dropped);
+    }
+    if let Some(g) = &seen.gateway_status {
+        report
+            .restart
+            .dropped_frames
+            .insert(GATEWAY_NODE.into(), g.dropped);
+    }
     let last_victim = seen
         .node_seqs
         .get(&victim)
         .and_then(|m| m.keys().next_back().copied());
     report.killed = last_victim.map(|s| (victim.clone(), s));
     compare(opts, &site, &enc.bytes, &parts, &seen, &mut report)?;
-    judge(&seen, &victim, first, &parts, &mut report);
+    judge(&seen, &victim, first, &parts, opts.fps, &mut report);
     Ok(report)
+}
+
+/// Where the check's broker restart is.
+#[derive(Default)]
+struct Restart {
+    /// When the broker was stopped.
+    stopped: Option<Instant>,
+    /// Whether every client is back and the retained statuses were looked at.
+    probed: bool,
+}
+
+/// Stops the broker and starts it again (a pause of 700 ms between: the clients, whose tries
+/// are 0.2, 0.6 and 1.4 s after the connection broke, find it down twice), noting what every
+/// node had delivered of the recording and the fuser's counts of the forged nodes before.
+fn restart_broker(
+    broker: &mut TestBroker,
+    restart: &mut Restart,
+    report: &mut CheckReport,
+    seen: &Seen,
+    nodes: &[&str],
+    log: &mut dyn FnMut(&str),
+) -> Result<()> {
+    for n in nodes {
+        // Of the recording's groups: the damaged messages carry a sequence number beyond.
+        let recorded =
+            |m: &BTreeMap<u32, Instant>| m.range(..report.frames).next_back().map(|(s, _)| *s);
+        if let Some(last) = seen.node_seqs.get(*n).and_then(recorded) {
+            report.restart.last_before.insert(n.to_string(), last);
+        }
+    }
+    report.late_before_restart = seen
+        .fuser_status
+        .as_ref()
+        .map_or(0, |st| forged_late(st, &nodes[1.min(nodes.len())..]));
+    let t = Instant::now();
+    restart.stopped = Some(t);
+    broker
+        .restart(Duration::from_millis(700))
+        .context("restarting mosquitto")?;
+    report.restart.done = true;
+    report.restart.down_ms = t.elapsed().as_secs_f64() * 1e3;
+    log(&format!(
+        "broker stopped and started again on the same port ({:.0} ms down)",
+        report.restart.down_ms
+    ));
+    Ok(())
+}
+
+/// Late and duplicate frames the fuser counted for `nodes`.
+fn forged_late(st: &FuserStatus, nodes: &[&str]) -> u64 {
+    nodes
+        .iter()
+        .filter_map(|n| st.nodes.get(*n))
+        .map(|n| n.duplicate + n.late)
+        .sum()
+}
+
+/// Once the fuser and every node have published a status after the restart: notes when, and
+/// subscribes a new client to the status topics to see which came back as retained messages.
+#[allow(clippy::too_many_arguments)]
+fn probe_retained(
+    restart: &mut Restart,
+    report: &mut CheckReport,
+    seen: &Seen,
+    cfg: &dyn Fn(&str, &str) -> Result<BrokerConfig>,
+    pw: &dyn Fn(&str) -> String,
+    nodes: &[&str],
+    topics: &Topics,
+    log: &mut dyn FnMut(&str),
+) -> Result<()> {
+    let Some(stopped) = restart.stopped else {
+        return Ok(());
+    };
+    let mut back = stopped;
+    for who in std::iter::once("fuser").chain(nodes.iter().copied()) {
+        let after = seen
+            .status_times
+            .get(who)
+            .and_then(|v| v.iter().find(|t| **t > stopped));
+        match after {
+            Some(t) => back = back.max(*t),
+            None => {
+                if stopped.elapsed() > Duration::from_secs(20) {
+                    restart.probed = true;
+                    log(&format!(
+                        "{who} did not come back within 20 s of the restart"
+                    ));
+                }
+                return Ok(());
+            }
+        }
+    }
+    restart.probed = true;
+    report.restart.back_ms = (back - stopped).as_secs_f64() * 1e3;
+    let probe = Session::start(
+        &cfg("checker", &pw("checker"))?,
+        "freespace-check-retained",
+        None,
+    )?;
+    probe.wait_connected(Duration::from_secs(5), log)?;
+    for t in [topics.site_status(), topics.all_node_status()] {
+        probe.client.subscribe(t, QoS::AtMostOnce)?;
+    }
+    let deadline = Instant::now() + Duration::from_millis(500);
+    let mut retained = std::collections::BTreeSet::new();
+    while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+        if let Ok(Event::Message {
+            topic,
+            retained: true,
+            ..
+        }) = probe.events.recv_timeout(left)
+        {
+            retained.insert(topic);
+        }
+    }
+    probe.close();
+    report.restart.retained = retained.into_iter().collect();
+    log(&format!(
+        "every client back {:.0} ms after the stop; retained statuses: {}",
+        report.restart.back_ms,
+        report.restart.retained.len()
+    ));
+    Ok(())
 }
 
 /// The node whose cameras are mapped by a (simulated) board and reach the broker through

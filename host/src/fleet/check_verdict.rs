@@ -12,6 +12,7 @@ use freespace_core::evidence::Evidence;
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::OccupancyMap;
 use freespace_luts::LutStack;
+use std::time::Instant;
 
 /// The single-process maps of the recording: all cameras (fast kernel), and the cameras of
 /// every node but the killed one, or of the nodes a fused group names (evidence camera by
@@ -46,6 +47,12 @@ pub(super) fn compare(
     let mut replay = Replay::open(&opts.dir.join("recording"))?;
     let last = report.killed.as_ref().map(|(_, s)| *s);
     let cells = lut.cell_count();
+    let filed: std::collections::BTreeMap<u32, &serde_json::Value> = seen
+        .tracks_file
+        .iter()
+        .filter_map(|r| Some((r["group"].as_u64()? as u32, r)))
+        .collect();
+    report.tracks_file_records = seen.tracks_file.len();
     let mut seq = 0u32;
     while let Some(group) = replay.next_group() {
         let live: Vec<&[u8]> = group
@@ -69,9 +76,11 @@ pub(super) fn compare(
         };
         let part = nodes_map(survivors)?;
         let after_kill = last.is_some_and(|l| seq > l);
-        let record = seen.tracks.get(&seq).and_then(|v| v.first());
+        // The fuser's own record of the group, and the one the topic brought.
+        let record = filed.get(&seq).copied();
+        let sent = seen.tracks.get(&seq).and_then(|v| v.first());
         // The nodes the fuser says are in the group; without its record, those expected.
-        let named: Option<Vec<&str>> = record.and_then(|r| {
+        let named: Option<Vec<&str>> = record.or(sent).and_then(|r| {
             r["nodes"]
                 .as_array()
                 .map(|a| a.iter().filter_map(|n| n.as_str()).collect())
@@ -112,27 +121,30 @@ pub(super) fn compare(
                 } else {
                     report.mismatched.push(seq);
                 }
-                if record.is_none() {
+                if sent.is_none() {
                     report.tracks_missing.push(seq);
                 }
             }
         }
-        // The fuser's layers took this group's map if it published the map or the record.
-        if !fused.is_empty() || record.is_some() {
+        if let (Some(a), Some(b)) = (record, sent) {
+            if a != b {
+                report.tracks_topic_differs.push(seq);
+            }
+        }
+        // The fuser's layers took this group's map when it made a record of it.
+        if let Some(r) = record {
             let map = match (&partial_map, after_kill) {
                 (Some(m), _) => m,
                 (None, true) => &part,
                 (None, false) => &full,
             };
             layers.step_map(map)?;
-            if let Some(r) = record {
-                follow_tracks(r, &layers, seq, report);
-                if !after_kill {
-                    report.tracks_records_before_kill += 1;
-                    for (k, o) in scene.obstacles.iter().enumerate() {
-                        if overlaps(r, &o.aabb(seq)) {
-                            found[k] += 1;
-                        }
+            follow_tracks(r, &layers, seq, report);
+            if !after_kill {
+                report.tracks_records_before_kill += 1;
+                for (k, o) in scene.obstacles.iter().enumerate() {
+                    if overlaps(r, &o.aabb(seq)) {
+                        found[k] += 1;
                     }
                 }
             }
@@ -173,23 +185,65 @@ pub(super) fn compare(
     Ok(())
 }
 
+/// The site's name as the fuser's status gives it.
+fn site_of(seen: &Seen) -> String {
+    seen.fuser_status
+        .as_ref()
+        .map(|s| s.site.clone())
+        .unwrap_or_default()
+}
+
+/// The groups the broker's restart may have lost, `(lo, hi]`, and the figures behind them
+/// (the spread of the nodes' frames and the bound, see [`super::RestartReport`]); `None`
+/// without a restart every client came back from.
+fn restart_window(
+    seen: &Seen,
+    parts: &[(String, Vec<usize>)],
+    fps: f64,
+    r: &mut CheckReport,
+) -> Option<(u32, u32)> {
+    for (n, m) in &seen.node_seqs {
+        if let Some(last) = r.restart.last_before.get(n) {
+            if let Some(first) = m.keys().find(|s| *s > last) {
+                r.restart.first_after.insert(n.clone(), *first);
+            }
+        }
+    }
+    if !r.restart.done || r.restart.back_ms == 0.0 {
+        return None;
+    }
+    let lo = parts
+        .iter()
+        .map(|(n, _)| r.restart.last_before.get(n).copied())
+        .collect::<Option<Vec<u32>>>()?
+        .into_iter()
+        .min()?;
+    let mut spread = 0.0f64;
+    for seq in 0..=lo {
+        let times: Option<Vec<Instant>> = parts
+            .iter()
+            .map(|(n, _)| seen.node_seqs.get(n).and_then(|m| m.get(&seq)).copied())
+            .collect();
+        if let Some(t) = times {
+            let (a, b) = (t.iter().min()?, t.iter().max()?);
+            spread = spread.max((*b - *a).as_secs_f64());
+        }
+    }
+    r.restart.spread_ms = spread * 1e3;
+    let span = r.restart.back_ms / 1e3 + spread;
+    r.restart.bound = (span * fps).ceil() as u32 + 1;
+    Some((lo, lo + r.restart.bound))
+}
+
 /// Compares the fuser's record of `group` with the layers of one process after the same
-/// maps (the record less the group's keys); once the record's frame count is ahead of theirs
-/// (the fuser fused a group the checker never saw), records can no longer be followed.
+/// maps (the record less the group's keys).
 fn follow_tracks(
     record: &serde_json::Value,
     layers: &Pipeline<'_>,
     group: u32,
     report: &mut CheckReport,
 ) {
-    if report.tracks_unfollowed_from.is_some() {
-        return;
-    }
     let mine = frame_value(layers);
-    if record["frame"] != mine["frame"] {
-        report.tracks_unfollowed_from = Some(group);
-        return;
-    }
     let mut theirs = record.clone();
     if let Some(o) = theirs.as_object_mut() {
         for k in GROUP_KEYS {
@@ -224,9 +278,28 @@ pub(super) fn judge(
     victim: &str,
     first: &str,
     parts: &[(String, Vec<usize>)],
+    fps: f64,
     r: &mut CheckReport,
 ) {
     let mut failures = Vec::new();
+    let window = restart_window(seen, parts, fps, r);
+    let in_window = |s: &u32| window.is_some_and(|(lo, hi)| lo < *s && *s <= hi);
+    let mut lost: Vec<u32> = r.missing.iter().chain(&r.partial).copied().collect();
+    lost.retain(in_window);
+    lost.sort_unstable();
+    r.restart.lost = lost;
+    let missing: Vec<u32> = r
+        .missing
+        .iter()
+        .copied()
+        .filter(|s| !in_window(s))
+        .collect();
+    let partial: Vec<u32> = r
+        .partial
+        .iter()
+        .copied()
+        .filter(|s| !in_window(s))
+        .collect();
     let mut fail = |s: String| failures.push(s);
     if !r.mismatched.is_empty() {
         fail(format!(
@@ -234,16 +307,37 @@ pub(super) fn judge(
             r.mismatched
         ));
     }
-    if !r.missing.is_empty() {
-        fail(format!("groups never fused: {:?}", r.missing));
+    if !missing.is_empty() {
+        fail(format!("groups never fused: {missing:?}"));
+    }
+    let rs = &r.restart;
+    if !rs.done {
+        fail("the broker was not restarted".into());
+    } else if rs.back_ms == 0.0 {
+        fail("not every client came back after the broker's restart".into());
+    } else if window.is_none() {
+        fail("no node had delivered a frame before the broker's restart".into());
+    }
+    if rs.done {
+        let mut want = vec![format!("freespace/{}/status", site_of(seen))];
+        want.extend(
+            parts
+                .iter()
+                .map(|(n, _)| format!("freespace/{}/node/{n}/status", site_of(seen))),
+        );
+        let absent: Vec<&String> = want.iter().filter(|t| !rs.retained.contains(t)).collect();
+        if !absent.is_empty() {
+            fail(format!(
+                "statuses not retained by the broker after its restart: {absent:?}"
+            ));
+        }
     }
     if !r.duplicated.is_empty() {
         fail(format!("groups fused more than once: {:?}", r.duplicated));
     }
-    if !r.partial.is_empty() {
+    if !partial.is_empty() {
         fail(format!(
-            "groups fused without every online node: {:?}",
-            r.partial
+            "groups fused without every online node: {partial:?}"
         ));
     }
     if r.tracks_records == 0 {
@@ -261,9 +355,10 @@ pub(super) fn judge(
             r.tracks_differ
         ));
     }
-    if let Some(g) = r.tracks_unfollowed_from {
+    if !r.tracks_topic_differs.is_empty() {
         fail(format!(
-            "from group {g} on, the tracks records count fused groups the checker never saw"
+            "tracks records on the topic differ from the fuser's own at groups {:?}",
+            r.tracks_topic_differs
         ));
     }
     if r.tracks_most_confirmed == 0 {
@@ -306,12 +401,15 @@ pub(super) fn judge(
     if !r.wrong_password.contains("refused") {
         fail(format!("wrong password: {}", r.wrong_password));
     }
-    let others: u64 = parts
+    r.late_at_end = parts
         .iter()
         .skip(1)
         .filter_map(|(n, _)| st.nodes.get(n))
         .map(|n| n.duplicate + n.late)
-        .sum::<u64>()
+        .sum::<u64>();
+    // The forged frames were sent before the restart: the late frames counted after it are
+    // the nodes' own, delayed across it.
+    let others: u64 = r.late_before_restart
         + st.nodes
             .get("intruder")
             .map_or(0, |n| n.fused + n.other_site)
@@ -319,6 +417,12 @@ pub(super) fn judge(
     r.forged_counted = others;
     if others > 0 {
         fail(format!("{others} forged frames reached the fuser"));
+    }
+    if r.tracks_file_records as u64 != st.groups || r.tracks_file_records == 0 {
+        fail(format!(
+            "the fuser's tracks file holds {} records for {} fused groups",
+            r.tracks_file_records, st.groups
+        ));
     }
     let f = st.nodes.get(first).cloned().unwrap_or_default();
     r.damaged_counted = (f.truncated, f.corrupt, f.wrong_size);
@@ -338,10 +442,11 @@ pub(super) fn judge(
     let g = seen.gateway_status.clone().unwrap_or_default();
     r.gateway_counted = (g.frames, g.published, g.truncated + g.corrupt + g.overflow);
     let b = r.board_served;
-    if (g.frames, g.published) != (b.frames, b.frames) || b.frames != r.frames as u64 {
+    // The gateway drops what it reads while the broker is away (lost groups, bounded above).
+    if g.frames != b.frames || g.published + g.dropped != g.frames || b.frames != r.frames as u64 {
         fail(format!(
-            "gateway: {} good frames read and {} published of {} the board sent ({} recorded)",
-            g.frames, g.published, b.frames, r.frames
+            "gateway: {} good frames read, {} published and {} dropped of {} the board sent ({} recorded)",
+            g.frames, g.published, g.dropped, b.frames, r.frames
         ));
     }
     if r.gateway_counted.2 != b.bad {

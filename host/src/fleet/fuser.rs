@@ -48,6 +48,8 @@ pub struct FuserOptions {
     pub until_all_offline: bool,
     /// How long to wait for the first connection.
     pub connect_timeout: Duration,
+    /// A file that gets every tracks record too, one JSON line each.
+    pub tracks_file: Option<PathBuf>,
 }
 
 /// Runs the fuser until `stop` is set (or, with `until_all_offline`, every node is offline).
@@ -112,9 +114,20 @@ pub fn run(
             .try_publish(status_topic.clone(), QoS::AtLeastOnce, true, body);
     };
     publish_status(&fuser, State::Online, None);
-    let out_topics = OutTopics {
+    let tracks_file = match &opts.tracks_file {
+        Some(path) => Some((
+            std::io::BufWriter::new(
+                std::fs::File::create(path)
+                    .with_context(|| format!("{}: cannot write", path.display()))?,
+            ),
+            path.clone(),
+        )),
+        None => None,
+    };
+    let mut out_topics = OutTopics {
         map: topics.site_map(),
         tracks: topics.site_tracks(),
+        file: tracks_file,
     };
     let mut out = vec![0u8; max_frame_len(lut.cell_count())];
     let mut last_status = Instant::now();
@@ -123,7 +136,7 @@ pub fn run(
     while !stop.load(Ordering::Relaxed) {
         let mut changed = false;
         match session.events.recv_timeout(tick) {
-            Ok(Event::Message { topic, payload }) => match topics.classify(&topic) {
+            Ok(Event::Message { topic, payload, .. }) => match topics.classify(&topic) {
                 Incoming::Node(id, NodeTopic::Map) => fuser.frame(&id, &payload, Instant::now()),
                 Incoming::Node(id, NodeTopic::Status) => {
                     fuser.status_message(&id, &payload, Instant::now())
@@ -157,7 +170,7 @@ pub fn run(
             log(&n.to_string());
             changed = true;
         }
-        publish_ready(&mut fuser, &mut layers, &session, &out_topics, &mut out)?;
+        publish_ready(&mut fuser, &mut layers, &session, &mut out_topics, &mut out)?;
         if changed || last_status.elapsed() >= opts.status_every {
             publish_status(&fuser, State::Online, last_error.clone());
             last_status = Instant::now();
@@ -167,7 +180,7 @@ pub fn run(
         }
     }
     fuser.flush();
-    publish_ready(&mut fuser, &mut layers, &session, &out_topics, &mut out)?;
+    publish_ready(&mut fuser, &mut layers, &session, &mut out_topics, &mut out)?;
     let status = fuser.status(State::Offline, Instant::now(), last_error);
     let body = serde_json::to_vec(&status).unwrap_or_default();
     let _ = session
@@ -181,6 +194,8 @@ pub fn run(
 struct OutTopics {
     map: String,
     tracks: String,
+    /// The tracks file and its path, if any.
+    file: Option<(std::io::BufWriter<std::fs::File>, PathBuf)>,
 }
 
 /// Publishes the fused maps that are ready, oldest first, each followed by its tracks record
@@ -189,7 +204,7 @@ fn publish_ready(
     fuser: &mut Fuser,
     layers: &mut Pipeline<'_>,
     session: &Session,
-    topics: &OutTopics,
+    topics: &mut OutTopics,
     out: &mut [u8],
 ) -> Result<()> {
     for fused in fuser.take_ready() {
@@ -201,6 +216,12 @@ fn publish_ready(
             .step_map(&fused.map)
             .context("the long-term layers of a fused map")?;
         let record = tracks_record(layers, &fused).to_string();
+        if let Some((f, path)) = &mut topics.file {
+            use std::io::Write as _;
+            writeln!(f, "{record}")
+                .and_then(|()| f.flush())
+                .with_context(|| format!("{}: cannot write", path.display()))?;
+        }
         let _ = session
             .client
             .try_publish(&topics.tracks, QoS::AtMostOnce, false, record);

@@ -208,7 +208,11 @@ pub fn run(
         };
         while let Ok(ev) = session.events.try_recv() {
             match ev {
-                Event::Connected => connected = true,
+                Event::Connected => {
+                    // The broker may have restarted without its retained messages.
+                    connected = true;
+                    publish_status(&fwd.status);
+                }
                 Event::Refused(e) | Event::Error(e) => {
                     connected = false;
                     fwd.status.last_error = Some(format!("{}: {e}", session.url));

@@ -347,7 +347,10 @@ fn broker_run(
                 .saturating_duration_since(Instant::now())
                 .max(Duration::from_micros(1)),
         ) {
-            if let Event::Message { topic, mut payload } = ev {
+            if let Event::Message {
+                topic, mut payload, ..
+            } = ev
+            {
                 if topic == topics.site_map() {
                     if payload.last() == Some(&0) {
                         payload.pop();

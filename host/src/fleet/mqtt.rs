@@ -278,6 +278,9 @@ pub enum Event {
         topic: String,
         /// Its payload.
         payload: Vec<u8>,
+        /// Whether the broker kept it for new subscribers (a retained message sent on
+        /// subscribing).
+        retained: bool,
     },
     /// The broker refused the connection; the reason in words.
     Refused(String),
@@ -351,6 +354,7 @@ impl Session {
                     Ok(rumqttc::Event::Incoming(Packet::Publish(p))) => Some(Event::Message {
                         topic: p.topic,
                         payload: p.payload.to_vec(),
+                        retained: p.retain,
                     }),
                     Ok(_) => None,
                     Err(ConnectionError::ConnectionRefused(code)) => {
