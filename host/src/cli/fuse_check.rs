@@ -125,8 +125,13 @@ fn print_report(r: &CheckReport) {
         r.stale_rejected.0, r.stale_rejected.1
     );
     println!(
-        "gateway for n2 (a board on a TCP link, noise injected): {} good frames read, {} published, {} bad frames counted; the board sent {} good and {} bad",
-        r.gateway_counted.0, r.gateway_counted.1, r.gateway_counted.2, r.board_served.frames, r.board_served.bad
+        "gateway for n2 (a board on a TCP link, noise injected): {} good frames read, {} published ({} dropped while the broker was away), {} bad frames counted; the board sent {} good and {} bad",
+        r.gateway_counted.0,
+        r.gateway_counted.1,
+        r.restart.dropped_frames.get("n2").copied().unwrap_or(0),
+        r.gateway_counted.2,
+        r.board_served.frames,
+        r.board_served.bad
     );
     println!(
         "latency from a group's last node frame to its fused map: median {:.1} ms, p99 {:.1} ms",

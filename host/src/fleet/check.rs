@@ -679,7 +679,11 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect();
     report.broker_denied = broker.log_text().matches("Denied PUBLISH").count();
-    for (n, st) in &seen.node_status {
+    for (n, st) in seen
+        .node_status
+        .iter()
+        .filter(|(n, _)| node_list.contains(&n.as_str()))
+    {
         report.restart.dropped_frames.insert(n.clone(), st.dropped);
     }
     if let Some(g) = &seen.gateway_status {

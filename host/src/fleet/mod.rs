@@ -13,7 +13,7 @@
 //! | `gateway.rs` | a board's UART (or a TCP stream) of COBS-framed map frames to its node topic |
 //! | `load.rs` | the fuser under load: simulated nodes on the broker, and the fuser's own cost |
 //! | `board.rs` | a simulated board on a UART for the check: frames over loopback TCP with noise |
-//! | `broker.rs` | a real mosquitto on a loopback port with password and ACL files, for checks |
+//! | `broker.rs` | a real mosquitto on a loopback port with password and ACL files, restartable, for checks |
 //! | `check.rs` | the end-to-end check: nodes, fuser, faults and intruders on that broker |
 //! | `check_verdict.rs` | the check's verdict: fused maps against the single-process maps, failures |
 //!
