@@ -25,9 +25,10 @@
 //! ([`crate::longterm::Pipeline::step_map`]) give for the same maps in the same order, and the
 //! scene's objects must be under the published obstacles. The fuser writes its records to a
 //! file too: the checker follows every one of them (the topic's QoS 0 messages published
-//! while a client is away are lost) and compares those the topic brought with the file's. Uses `broker.rs`, the session,
-//! `io::recording`, `setup::lutgen`, `longterm`, `sim::scene` and core's kernel, evidence and
-//! wire.
+//! while a client is away are lost) and compares those the topic brought with the file's.
+//!
+//! Uses `broker.rs`, the session, `io::recording`, `setup::lutgen`, `longterm`, `sim::scene`
+//! and core's kernel, evidence and wire.
 
 use super::broker::{Access, TestBroker, User};
 use super::gateway::GatewayStatus;
@@ -121,8 +122,8 @@ pub struct CheckReport {
     pub tracks_file_records: usize,
     /// Groups whose record on the topic differs from the one in the fuser's file.
     pub tracks_topic_differs: Vec<u32>,
-    /// The scene's obstacles and in how many of the records before the kill a published
-    /// obstacle overlaps their footprint.
+    /// The scene's obstacles and in how many of the fuser's records before the kill a
+    /// published obstacle overlaps their footprint (all but two are expected).
     pub tracks_objects_found: Vec<(String, usize)>,
     /// Records before the kill (the base of `tracks_objects_found`).
     pub tracks_records_before_kill: usize,
@@ -607,9 +608,11 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
                 &node_list,
                 log,
             )?;
-            // A new session at once, not the old one's back-off: the checker is subscribed
-            // before the nodes and the fuser come back (their next try is 1.4 s after the
-            // stop), so it sees every message published after the restart.
+            // What the old session took in before the stop, then a new session at once, not
+            // the old one's back-off: the checker is subscribed before the nodes and the
+            // fuser come back (their next try is 1.4 s after the stop), so it sees every
+            // message published after the restart.
+            drain(&checker, &topics, &mut seen, Duration::from_millis(10));
             checker = Session::start(
                 &cfg("checker", &pw("checker"))?,
                 "freespace-check-after-restart",

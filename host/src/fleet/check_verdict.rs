@@ -316,7 +316,7 @@ pub(super) fn judge(
     } else if rs.back_ms == 0.0 {
         fail("not every client came back after the broker's restart".into());
     } else if window.is_none() {
-        fail("no node had delivered a frame before the broker's restart".into());
+        fail("a node had delivered no frame before the broker's restart".into());
     }
     if rs.done {
         let mut want = vec![format!("freespace/{}/status", site_of(seen))];
@@ -364,8 +364,8 @@ pub(super) fn judge(
     if r.tracks_most_confirmed == 0 {
         fail("no tracks record holds a confirmed track".into());
     }
-    // The temporal filter takes a few frames to show an object: half the records suffice.
-    let need = r.tracks_records_before_kill.div_ceil(2);
+    // Every record but two: the temporal filter may take a frame or two to show an object.
+    let need = r.tracks_records_before_kill.saturating_sub(2).max(1);
     for (name, n) in &r.tracks_objects_found {
         if *n < need {
             fail(format!(
