@@ -11,7 +11,8 @@ pub struct Args {
     /// Site file [default: the bundled luts/demo/site.toml; the recording is its scene].
     #[arg(long)]
     pub site: Option<PathBuf>,
-    /// Frames of the recording the nodes replay.
+    /// Frames of the recording the nodes replay (at least 6 s of them: the broker restart
+    /// and the node kill both need room).
     #[arg(long, default_value_t = 60)]
     pub frames: u32,
     /// Its frame rate; the nodes replay at this speed.

@@ -394,6 +394,16 @@ fn uniform_frame(site_id: u32, seq: u32, cols: u32, rows: u32, cell: Cell) -> Ve
 /// long function on purpose: a scenario whose steps (broker, fuser, nodes, gateway, intruders,
 /// the kill) share their processes and timing reads best in order.
 pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport> {
+    let seconds = opts.frames as f64 / opts.fps;
+    if seconds.is_nan() || seconds < MIN_SECONDS {
+        bail!(
+            "{} frames at {} fps last {seconds:.1} s: the check needs at least {MIN_SECONDS} s \
+             (the broker's restart costs about 2 s of groups, and the node is killed once half \
+             of its frames have come)",
+            opts.frames,
+            opts.fps
+        );
+    }
     let site = Site::load(&opts.site)?;
     let topics = Topics::new(&site.name)?;
     std::fs::create_dir_all(&opts.dir)
@@ -827,6 +837,9 @@ fn probe_retained(
     ));
     Ok(())
 }
+
+/// The shortest recording the check runs, seconds.
+pub const MIN_SECONDS: f64 = 6.0;
 
 /// The node whose cameras are mapped by a (simulated) board and reach the broker through
 /// `freespace gateway`.
