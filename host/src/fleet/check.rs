@@ -8,7 +8,7 @@
 //!   subscriber must get them all), the groups lost across it (never fused, or fused without
 //!   a node) must stay within [`RestartReport`]'s bound, and the maps after it must equal the
 //!   single-process maps again;
-//! - the last node is killed (SIGKILL) halfway: from the group after its last frame on, the
+//! - the last node is killed (SIGKILL) once half of its frames have come: from the group after its last frame on, the
 //!   fused map must equal the map of the other nodes' cameras, and the fuser must name it
 //!   offline (its last will);
 //! - a client with a wrong password is refused;
