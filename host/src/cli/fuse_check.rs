@@ -11,7 +11,8 @@ pub struct Args {
     /// Site file [default: the bundled luts/demo/site.toml; the recording is its scene].
     #[arg(long)]
     pub site: Option<PathBuf>,
-    /// Frames of the recording the nodes replay.
+    /// Frames of the recording the nodes replay (at least 6 s of them: the broker restart
+    /// and the node kill both need room).
     #[arg(long, default_value_t = 60)]
     pub frames: u32,
     /// Its frame rate; the nodes replay at this speed.
@@ -82,6 +83,35 @@ fn print_report(r: &CheckReport) {
         );
     }
     println!("maps that differ: {}", r.mismatched.len());
+    let found: Vec<String> = r
+        .tracks_objects_found
+        .iter()
+        .map(|(n, k)| format!("{n} {k}"))
+        .collect();
+    println!(
+        "tracks records: {} on the topic ({} fused maps without one, {} unlike the fuser's file), {} in the fuser's file: {} equal to the long-term layers of one process on the same maps, {} differ; at most {} confirmed tracks in one; scene objects under a published obstacle, of {} records before the kill: {}",
+        r.tracks_records,
+        r.tracks_missing.len(),
+        r.tracks_topic_differs.len(),
+        r.tracks_file_records,
+        r.tracks_equal,
+        r.tracks_differ.len(),
+        r.tracks_most_confirmed,
+        r.tracks_records_before_kill,
+        found.join(", ")
+    );
+    let rs = &r.restart;
+    println!(
+        "broker restarted: down {:.0} ms, every client back {:.0} ms after the stop, nodes' frames of one group within {:.0} ms; groups lost across the restart: {} {:?} (bound ceil((back + spread) x fps) + 1 = {}); frames dropped while disconnected: {:?}; retained statuses after it: {}",
+        rs.down_ms,
+        rs.back_ms,
+        rs.spread_ms,
+        rs.lost.len(),
+        rs.lost,
+        rs.bound,
+        rs.dropped_frames,
+        rs.retained.len()
+    );
     println!("wrong password: {}", r.wrong_password);
     println!(
         "forged frames under other nodes' topics: {} sent, {} reached the fuser ({} publishes denied in the broker's log)",
@@ -96,8 +126,13 @@ fn print_report(r: &CheckReport) {
         r.stale_rejected.0, r.stale_rejected.1
     );
     println!(
-        "gateway for n2 (a board on a TCP link, noise injected): {} good frames read, {} published, {} bad frames counted; the board sent {} good and {} bad",
-        r.gateway_counted.0, r.gateway_counted.1, r.gateway_counted.2, r.board_served.frames, r.board_served.bad
+        "gateway for n2 (a board on a TCP link, noise injected): {} good frames read, {} published ({} dropped while the broker was away), {} bad frames counted; the board sent {} good and {} bad",
+        r.gateway_counted.0,
+        r.gateway_counted.1,
+        r.restart.dropped_frames.get("n2").copied().unwrap_or(0),
+        r.gateway_counted.2,
+        r.board_served.frames,
+        r.board_served.bad
     );
     println!(
         "latency from a group's last node frame to its fused map: median {:.1} ms, p99 {:.1} ms",

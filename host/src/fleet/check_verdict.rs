@@ -2,17 +2,23 @@
 //! fused maps, and the figures turned into failures.
 
 use super::{CheckOptions, CheckReport, Seen};
+use crate::fleet::fuser::GROUP_KEYS;
 use crate::io::recording::Replay;
+use crate::longterm::{frame_value, Pipeline, PipelineOptions, SiteLuts};
 use crate::setup::site::Site;
+use crate::sim::scene::{Aabb, Scene};
 use anyhow::{Context, Result};
 use freespace_core::evidence::Evidence;
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::OccupancyMap;
 use freespace_luts::LutStack;
+use std::time::Instant;
 
 /// The single-process maps of the recording: all cameras (fast kernel), and the cameras of
-/// every node but the killed one (evidence camera by camera); compares each fused map, and
-/// measures the fusing latency (one pass over the recording does both).
+/// every node but the killed one, or of the nodes a fused group names (evidence camera by
+/// camera); compares each fused map, runs the long-term layers over those maps in the
+/// fuser's order and compares the tracks records, and measures the fusing latency (one pass
+/// over the recording does all of it).
 pub(super) fn compare(
     opts: &CheckOptions,
     site: &Site,
@@ -30,14 +36,23 @@ pub(super) fn compare(
         &opts.dir.join("recording"),
     )?;
     let bg_refs: Vec<&[u8]> = bgs.iter().map(|b| b.as_slice()).collect();
-    let survivors: Vec<usize> = parts
-        .iter()
-        .take(parts.len().saturating_sub(1))
-        .flat_map(|(_, c)| c.iter().copied())
-        .collect();
+    let all_nodes: Vec<&str> = parts.iter().map(|(n, _)| n.as_str()).collect();
+    let survivors = &all_nodes[..all_nodes.len().saturating_sub(1)];
+    let luts = SiteLuts {
+        bytes: lut.as_bytes().to_vec(),
+    };
+    let mut layers = Pipeline::for_maps(site, &luts, PipelineOptions::default())?;
+    let scene = Scene::demo();
+    let mut found = vec![0usize; scene.obstacles.len()];
     let mut replay = Replay::open(&opts.dir.join("recording"))?;
     let last = report.killed.as_ref().map(|(_, s)| *s);
     let cells = lut.cell_count();
+    let filed: std::collections::BTreeMap<u32, &serde_json::Value> = seen
+        .tracks_file
+        .iter()
+        .filter_map(|r| Some((r["group"].as_u64()? as u32, r)))
+        .collect();
+    report.tracks_file_records = seen.tracks_file.len();
     let mut seq = 0u32;
     while let Some(group) = replay.next_group() {
         let live: Vec<&[u8]> = group
@@ -48,21 +63,55 @@ pub(super) fn compare(
         let frames = FrameSet::new(&lut, &live, &bg_refs).context("recorded frames")?;
         let mut full = OccupancyMap::new(lut.cols(), lut.rows(), vec![0; cells + 1])?;
         compute(&frames, Variant::Fast, &mut full)?;
-        let mut ev = Evidence::new(cells, vec![0; Evidence::<Vec<u8>>::storage_len(cells)])?;
-        for &c in &survivors {
-            ev.add_camera(&lut, c, live[c], bg_refs[c])?;
-        }
-        let mut part = OccupancyMap::new(lut.cols(), lut.rows(), vec![0; cells + 1])?;
-        ev.write_map(&mut part)?;
-        match seen.fused.get(&seq).map(|v| v.as_slice()) {
-            None | Some([]) => report.missing.push(seq),
-            Some(got) => {
+        let nodes_map = |nodes: &[&str]| -> Result<OccupancyMap<Vec<u8>>> {
+            let mut ev = Evidence::new(cells, vec![0; Evidence::<Vec<u8>>::storage_len(cells)])?;
+            for (_, cams) in parts.iter().filter(|(n, _)| nodes.contains(&n.as_str())) {
+                for &c in cams {
+                    ev.add_camera(&lut, c, live[c], bg_refs[c])?;
+                }
+            }
+            let mut m = OccupancyMap::new(lut.cols(), lut.rows(), vec![0; cells + 1])?;
+            ev.write_map(&mut m)?;
+            Ok(m)
+        };
+        let part = nodes_map(survivors)?;
+        let after_kill = last.is_some_and(|l| seq > l);
+        // The fuser's own record of the group, and the one the topic brought.
+        let record = filed.get(&seq).copied();
+        let sent = seen.tracks.get(&seq).and_then(|v| v.first());
+        // The nodes the fuser says are in the group; without its record, those expected.
+        let named: Option<Vec<&str>> = record.or(sent).and_then(|r| {
+            r["nodes"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|n| n.as_str()).collect())
+        });
+        let expected: &[&str] = if after_kill { survivors } else { &all_nodes };
+        let partial = named.as_ref().filter(|n| {
+            let mut n = n.to_vec();
+            n.sort_unstable();
+            let mut e = expected.to_vec();
+            e.sort_unstable();
+            n != e
+        });
+        let partial_map = match partial {
+            Some(n) => Some(nodes_map(n)?),
+            None => None,
+        };
+        let fused = seen.fused.get(&seq).map(|v| v.as_slice()).unwrap_or(&[]);
+        match fused {
+            [] => report.missing.push(seq),
+            got => {
                 if got.len() > 1 {
                     report.duplicated.push(seq);
                 }
                 let cells_got = &got[0].0;
-                let after_kill = last.is_some_and(|l| seq > l);
-                if !after_kill && cells_got.as_slice() == &full.as_bytes()[..cells] {
+                if let Some(m) = &partial_map {
+                    if cells_got.as_slice() == &m.as_bytes()[..cells] {
+                        report.partial.push(seq);
+                    } else {
+                        report.mismatched.push(seq);
+                    }
+                } else if !after_kill && cells_got.as_slice() == &full.as_bytes()[..cells] {
                     report.equal_all_cameras += 1;
                 } else if after_kill && cells_got.as_slice() == &part.as_bytes()[..cells] {
                     report.equal_without_killed += 1;
@@ -72,10 +121,50 @@ pub(super) fn compare(
                 } else {
                     report.mismatched.push(seq);
                 }
+                if sent.is_none() {
+                    report.tracks_missing.push(seq);
+                }
+            }
+        }
+        if let (Some(a), Some(b)) = (record, sent) {
+            if a != b {
+                report.tracks_topic_differs.push(seq);
+            }
+        }
+        // The fuser's layers took this group's map when it made a record of it.
+        if let Some(r) = record {
+            let map = match (&partial_map, after_kill) {
+                (Some(m), _) => m,
+                (None, true) => &part,
+                (None, false) => &full,
+            };
+            layers.step_map(map)?;
+            follow_tracks(r, &layers, seq, report);
+            if !after_kill {
+                report.tracks_records_before_kill += 1;
+                for (k, o) in scene.obstacles.iter().enumerate() {
+                    if overlaps(r, &o.aabb(seq)) {
+                        found[k] += 1;
+                    }
+                }
             }
         }
         seq += 1;
     }
+    report.tracks_records = seen.tracks.values().map(|v| v.len()).sum();
+    report.tracks_most_confirmed = seen
+        .tracks
+        .values()
+        .flatten()
+        .filter_map(|r| r["tracks"].as_array().map(|t| t.len()))
+        .max()
+        .unwrap_or(0);
+    report.tracks_objects_found = scene
+        .obstacles
+        .iter()
+        .zip(found)
+        .map(|(o, n)| (o.name.clone(), n))
+        .collect();
     report.fused = seen.fused.values().map(|v| v.len()).sum();
     let mut lat: Vec<f64> = seen
         .fused
@@ -96,6 +185,92 @@ pub(super) fn compare(
     Ok(())
 }
 
+/// The site's name as the fuser's status gives it.
+fn site_of(seen: &Seen) -> String {
+    seen.fuser_status
+        .as_ref()
+        .map(|s| s.site.clone())
+        .unwrap_or_default()
+}
+
+/// The groups the broker's restart may have lost, `(lo, hi]`, and the figures behind them
+/// (the spread of the nodes' frames and the bound, see [`super::RestartReport`]); `None`
+/// without a restart every client came back from.
+fn restart_window(
+    seen: &Seen,
+    parts: &[(String, Vec<usize>)],
+    fps: f64,
+    r: &mut CheckReport,
+) -> Option<(u32, u32)> {
+    for (n, m) in &seen.node_seqs {
+        if let Some(last) = r.restart.last_before.get(n) {
+            if let Some(first) = m.keys().find(|s| *s > last) {
+                r.restart.first_after.insert(n.clone(), *first);
+            }
+        }
+    }
+    if !r.restart.done || r.restart.back_ms == 0.0 {
+        return None;
+    }
+    let lo = parts
+        .iter()
+        .map(|(n, _)| r.restart.last_before.get(n).copied())
+        .collect::<Option<Vec<u32>>>()?
+        .into_iter()
+        .min()?;
+    let mut spread = 0.0f64;
+    for seq in 0..=lo {
+        let times: Option<Vec<Instant>> = parts
+            .iter()
+            .map(|(n, _)| seen.node_seqs.get(n).and_then(|m| m.get(&seq)).copied())
+            .collect();
+        if let Some(t) = times {
+            let (a, b) = (t.iter().min()?, t.iter().max()?);
+            spread = spread.max((*b - *a).as_secs_f64());
+        }
+    }
+    r.restart.spread_ms = spread * 1e3;
+    let span = r.restart.back_ms / 1e3 + spread;
+    r.restart.bound = (span * fps).ceil() as u32 + 1;
+    Some((lo, lo + r.restart.bound))
+}
+
+/// Compares the fuser's record of `group` with the layers of one process after the same
+/// maps (the record less the group's keys).
+fn follow_tracks(
+    record: &serde_json::Value,
+    layers: &Pipeline<'_>,
+    group: u32,
+    report: &mut CheckReport,
+) {
+    let mine = frame_value(layers);
+    let mut theirs = record.clone();
+    if let Some(o) = theirs.as_object_mut() {
+        for k in GROUP_KEYS {
+            o.remove(k);
+        }
+    }
+    if theirs == mine {
+        report.tracks_equal += 1;
+    } else {
+        report.tracks_differ.push(group);
+    }
+}
+
+/// Whether one of the record's obstacles' boxes overlaps the footprint of `b`.
+fn overlaps(record: &serde_json::Value, b: &Aabb) -> bool {
+    let Some(obstacles) = record["obstacles"].as_array() else {
+        return false;
+    };
+    obstacles.iter().any(|o| {
+        let a: Vec<f64> = o["aabb"]
+            .as_array()
+            .map(|v| v.iter().filter_map(|x| x.as_f64()).collect())
+            .unwrap_or_default();
+        a.len() == 4 && a[0] <= b.max[0] && a[2] >= b.min[0] && a[1] <= b.max[1] && a[3] >= b.min[1]
+    })
+}
+
 /// Turns the figures into failures (one check after the other, each a few lines: kept in one
 /// list so that every failure condition is in one place).
 pub(super) fn judge(
@@ -103,9 +278,28 @@ pub(super) fn judge(
     victim: &str,
     first: &str,
     parts: &[(String, Vec<usize>)],
+    fps: f64,
     r: &mut CheckReport,
 ) {
     let mut failures = Vec::new();
+    let window = restart_window(seen, parts, fps, r);
+    let in_window = |s: &u32| window.is_some_and(|(lo, hi)| lo < *s && *s <= hi);
+    let mut lost: Vec<u32> = r.missing.iter().chain(&r.partial).copied().collect();
+    lost.retain(in_window);
+    lost.sort_unstable();
+    r.restart.lost = lost;
+    let missing: Vec<u32> = r
+        .missing
+        .iter()
+        .copied()
+        .filter(|s| !in_window(s))
+        .collect();
+    let partial: Vec<u32> = r
+        .partial
+        .iter()
+        .copied()
+        .filter(|s| !in_window(s))
+        .collect();
     let mut fail = |s: String| failures.push(s);
     if !r.mismatched.is_empty() {
         fail(format!(
@@ -113,11 +307,72 @@ pub(super) fn judge(
             r.mismatched
         ));
     }
-    if !r.missing.is_empty() {
-        fail(format!("groups never fused: {:?}", r.missing));
+    if !missing.is_empty() {
+        fail(format!("groups never fused: {missing:?}"));
+    }
+    let rs = &r.restart;
+    if !rs.done {
+        fail("the broker was not restarted".into());
+    } else if rs.back_ms == 0.0 {
+        fail("not every client came back after the broker's restart".into());
+    } else if window.is_none() {
+        fail("a node had delivered no frame before the broker's restart".into());
+    }
+    if rs.done {
+        let mut want = vec![format!("freespace/{}/status", site_of(seen))];
+        want.extend(
+            parts
+                .iter()
+                .map(|(n, _)| format!("freespace/{}/node/{n}/status", site_of(seen))),
+        );
+        let absent: Vec<&String> = want.iter().filter(|t| !rs.retained.contains(t)).collect();
+        if !absent.is_empty() {
+            fail(format!(
+                "statuses not retained by the broker after its restart: {absent:?}"
+            ));
+        }
     }
     if !r.duplicated.is_empty() {
         fail(format!("groups fused more than once: {:?}", r.duplicated));
+    }
+    if !partial.is_empty() {
+        fail(format!(
+            "groups fused without every online node: {partial:?}"
+        ));
+    }
+    if r.tracks_records == 0 {
+        fail("no tracks record on the tracks topic".into());
+    }
+    if !r.tracks_missing.is_empty() {
+        fail(format!(
+            "fused groups without a tracks record: {:?}",
+            r.tracks_missing
+        ));
+    }
+    if !r.tracks_differ.is_empty() {
+        fail(format!(
+            "tracks records differ from the long-term layers of one process at groups {:?}",
+            r.tracks_differ
+        ));
+    }
+    if !r.tracks_topic_differs.is_empty() {
+        fail(format!(
+            "tracks records on the topic differ from the fuser's own at groups {:?}",
+            r.tracks_topic_differs
+        ));
+    }
+    if r.tracks_most_confirmed == 0 {
+        fail("no tracks record holds a confirmed track".into());
+    }
+    // Every record but two: the temporal filter may take a frame or two to show an object.
+    let need = r.tracks_records_before_kill.saturating_sub(2).max(1);
+    for (name, n) in &r.tracks_objects_found {
+        if *n < need {
+            fail(format!(
+                "{name} is under a published obstacle in {n} of {} records before the kill (at least {need} expected)",
+                r.tracks_records_before_kill
+            ));
+        }
     }
     let Some(st) = &seen.fuser_status else {
         fail("no status from the fuser".into());
@@ -146,12 +401,15 @@ pub(super) fn judge(
     if !r.wrong_password.contains("refused") {
         fail(format!("wrong password: {}", r.wrong_password));
     }
-    let others: u64 = parts
+    r.late_at_end = parts
         .iter()
         .skip(1)
         .filter_map(|(n, _)| st.nodes.get(n))
         .map(|n| n.duplicate + n.late)
-        .sum::<u64>()
+        .sum::<u64>();
+    // The forged frames were sent before the restart: the late frames counted after it are
+    // the nodes' own, delayed across it.
+    let others: u64 = r.late_before_restart
         + st.nodes
             .get("intruder")
             .map_or(0, |n| n.fused + n.other_site)
@@ -159,6 +417,12 @@ pub(super) fn judge(
     r.forged_counted = others;
     if others > 0 {
         fail(format!("{others} forged frames reached the fuser"));
+    }
+    if r.tracks_file_records as u64 != st.groups || r.tracks_file_records == 0 {
+        fail(format!(
+            "the fuser's tracks file holds {} records for {} fused groups",
+            r.tracks_file_records, st.groups
+        ));
     }
     let f = st.nodes.get(first).cloned().unwrap_or_default();
     r.damaged_counted = (f.truncated, f.corrupt, f.wrong_size);
@@ -178,10 +442,11 @@ pub(super) fn judge(
     let g = seen.gateway_status.clone().unwrap_or_default();
     r.gateway_counted = (g.frames, g.published, g.truncated + g.corrupt + g.overflow);
     let b = r.board_served;
-    if (g.frames, g.published) != (b.frames, b.frames) || b.frames != r.frames as u64 {
+    // The gateway drops what it reads while the broker is away (lost groups, bounded above).
+    if g.frames != b.frames || g.published + g.dropped != g.frames || b.frames != r.frames as u64 {
         fail(format!(
-            "gateway: {} good frames read and {} published of {} the board sent ({} recorded)",
-            g.frames, g.published, b.frames, r.frames
+            "gateway: {} good frames read, {} published and {} dropped of {} the board sent ({} recorded)",
+            g.frames, g.published, g.dropped, b.frames, r.frames
         ));
     }
     if r.gateway_counted.2 != b.bad {
