@@ -45,6 +45,10 @@ pub struct Args {
     /// the tracks topic, whether or not the broker is reachable).
     #[arg(long, value_name = "FILE")]
     pub tracks_file: Option<PathBuf>,
+    /// Publish Home Assistant's MQTT discovery config of every zone of the site (retained,
+    /// under PREFIX/binary_sensor/), so that each appears as an occupancy sensor
+    #[arg(long, value_name = "PREFIX", num_args = 0..=1, default_missing_value = "homeassistant")]
+    pub homeassistant: Option<String>,
 }
 
 /// Runs the fuser until Ctrl-C (or every node is offline, with `--until-all-offline`).
@@ -57,6 +61,13 @@ pub fn run(a: Args) -> Result<()> {
         ),
         None => None,
     };
+    if let Some(p) = &a.homeassistant {
+        if p.is_empty() || p.contains(['+', '#']) || p.starts_with('/') || p.ends_with('/') {
+            anyhow::bail!(
+                "--homeassistant `{p}`: a discovery prefix is one or more topic levels, without `+`, `#` or a leading or trailing `/` (Home Assistant's default: homeassistant)"
+            );
+        }
+    }
     let opts = FuserOptions {
         site: a.site,
         lut: a.lut,
@@ -71,6 +82,7 @@ pub fn run(a: Args) -> Result<()> {
         status_every: Duration::from_millis(a.status_every_ms),
         until_all_offline: a.until_all_offline,
         tracks_file: a.tracks_file,
+        homeassistant: a.homeassistant,
         connect_timeout: Duration::from_secs(a.mqtt.connect_timeout),
     };
     let stop = Arc::new(AtomicBool::new(false));

@@ -100,6 +100,15 @@ fn print_report(r: &CheckReport) {
         r.tracks_records_before_kill,
         found.join(", ")
     );
+    for z in &r.zones {
+        println!(
+            "zone {}: states {} on its topic, {} from the same layers in one process; Home Assistant discovery config: {}",
+            z.name,
+            z.received.join(" -> "),
+            z.expected.join(" -> "),
+            if z.discovery { "yes" } else { "MISSING" }
+        );
+    }
     let rs = &r.restart;
     println!(
         "broker restarted: down {:.0} ms, every client back {:.0} ms after the stop, nodes' frames of one group within {:.0} ms; groups lost across the restart: {} {:?} (bound ceil((back + spread) x fps) + 1 = {}); frames dropped while disconnected: {:?}; retained statuses after it: {}",

@@ -35,6 +35,7 @@ use super::gateway::GatewayStatus;
 use super::mqtt::{BrokerConfig, BrokerUrl, Credentials, Event, Session, PASSWORD_ENV};
 use super::status::{FuserStatus, NodeStatus};
 use super::topics::{Incoming, NodeId, NodeTopic, Topics};
+use super::zones::HOMEASSISTANT_PREFIX;
 use crate::io::recording::{render_demo, Replay};
 use crate::setup::lutgen;
 use crate::setup::site::Site;
@@ -129,6 +130,9 @@ pub struct CheckReport {
     pub tracks_records_before_kill: usize,
     /// The most confirmed tracks in one record.
     pub tracks_most_confirmed: usize,
+    /// Per zone of the site: the states its topic brought (repeats folded), and those the
+    /// same layers of one process give for the fuser's records, in order.
+    pub zones: Vec<ZoneReport>,
     /// Groups fused without every node that was online (their maps equal the single-process
     /// map of the nodes they name).
     pub partial: Vec<u32>,
@@ -212,12 +216,20 @@ fn users(site: &str, nodes: &[&str]) -> Vec<User> {
                 (Access::Write, format!("{base}/map")),
                 (Access::Write, format!("{base}/status")),
                 (Access::Write, format!("{base}/tracks")),
+                (Access::Write, format!("{base}/zone/#")),
+                (
+                    Access::Write,
+                    format!("{HOMEASSISTANT_PREFIX}/binary_sensor/freespace_{site}/#"),
+                ),
             ],
         },
         User {
             name: "checker".into(),
             password: password("checker"),
-            acl: vec![(Access::Read, format!("{base}/#"))],
+            acl: vec![
+                (Access::Read, format!("{base}/#")),
+                (Access::Read, format!("{HOMEASSISTANT_PREFIX}/#")),
+            ],
         },
     ];
     for n in nodes {
@@ -283,6 +295,10 @@ struct Seen {
     node_status: BTreeMap<String, NodeStatus>,
     /// The fuser's tracks file, read at the end: every record it made, in order.
     tracks_file: Vec<serde_json::Value>,
+    /// Zone states as they came: zone name and payload.
+    zone_states: Vec<(String, String)>,
+    /// Home Assistant discovery configs, by topic.
+    discovery: BTreeMap<String, serde_json::Value>,
 }
 
 impl Seen {
@@ -305,6 +321,18 @@ impl Seen {
                 if let Some(g) = v["group"].as_u64() {
                     self.tracks.entry(g as u32).or_default().push(v);
                 }
+            }
+        } else if let Some(zone) = topic
+            .strip_prefix(&format!("freespace/{}/zone/", topics.site()))
+            .and_then(|t| t.strip_suffix("/state"))
+        {
+            self.zone_states.push((
+                zone.to_string(),
+                String::from_utf8_lossy(payload).into_owned(),
+            ));
+        } else if topic.starts_with(HOMEASSISTANT_PREFIX) {
+            if let Ok(v) = serde_json::from_slice(payload) {
+                self.discovery.insert(topic.to_string(), v);
             }
         } else if topic == topics.site_status() {
             self.status_times
@@ -343,11 +371,28 @@ impl Seen {
     }
 }
 
-/// The checker's one subscription: everything of the site.
+/// A zone's states in the check.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ZoneReport {
+    /// The zone.
+    pub name: String,
+    /// The states received on its topic, consecutive repeats folded (`ON`/`OFF`).
+    pub received: Vec<String>,
+    /// The states one process computes from the fuser's records, in order.
+    pub expected: Vec<String>,
+    /// Whether Home Assistant's discovery config of the zone came, as an occupancy sensor on
+    /// the zone's state topic.
+    pub discovery: bool,
+}
+
+/// The checker's subscriptions: everything of the site, and Home Assistant's discovery.
 fn subscribe_all(session: &Session, topics: &Topics) {
     let _ = session
         .client
         .subscribe(format!("freespace/{}/#", topics.site()), QoS::AtMostOnce);
+    let _ = session
+        .client
+        .subscribe(format!("{HOMEASSISTANT_PREFIX}/#"), QoS::AtMostOnce);
 }
 
 fn drain(session: &Session, topics: &Topics, seen: &mut Seen, wait: Duration) {
@@ -483,6 +528,7 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
         "--until-all-offline",
         "--tracks-file",
         &tracks_arg,
+        "--homeassistant",
     ]
     .iter()
     .map(|s| s.to_string())

@@ -1,7 +1,7 @@
 //! The verdict of the end-to-end check: the single-process maps of the recording against the
 //! fused maps, and the figures turned into failures.
 
-use super::{CheckOptions, CheckReport, Seen};
+use super::{CheckOptions, CheckReport, Seen, ZoneReport};
 use crate::fleet::fuser::GROUP_KEYS;
 use crate::io::recording::Replay;
 use crate::longterm::{frame_value, Pipeline, PipelineOptions, SiteLuts};
@@ -42,6 +42,8 @@ pub(super) fn compare(
         bytes: lut.as_bytes().to_vec(),
     };
     let mut layers = Pipeline::for_maps(site, &luts, PipelineOptions::default())?;
+    let mut zones = crate::fleet::zones::ZoneTracker::new(site);
+    let mut zone_changes: Vec<(String, bool)> = Vec::new();
     let scene = Scene::demo();
     let mut found = vec![0usize; scene.obstacles.len()];
     let mut replay = Replay::open(&opts.dir.join("recording"))?;
@@ -140,6 +142,11 @@ pub(super) fn compare(
             };
             layers.step_map(map)?;
             follow_tracks(r, &layers, seq, report);
+            let t_us = r["timestamp_us"].as_u64().unwrap_or(0);
+            let cells = (0..layers.obstacles().len()).flat_map(|k| layers.obstacle_cells(k));
+            for c in zones.update(cells, t_us) {
+                zone_changes.push((c.name, c.on));
+            }
             if !after_kill {
                 report.tracks_records_before_kill += 1;
                 for (k, o) in scene.obstacles.iter().enumerate() {
@@ -151,6 +158,7 @@ pub(super) fn compare(
         }
         seq += 1;
     }
+    report.zones = zone_report(site, seen, &zone_changes);
     report.tracks_records = seen.tracks.values().map(|v| v.len()).sum();
     report.tracks_most_confirmed = seen
         .tracks
@@ -374,6 +382,23 @@ pub(super) fn judge(
             ));
         }
     }
+    if !r.zones.is_empty() && !r.zones.iter().any(|z| z.expected.iter().any(|s| s == "ON")) {
+        fail("no zone of the site turned ON: the check's scene should cross one".into());
+    }
+    for z in &r.zones {
+        if z.received != z.expected {
+            fail(format!(
+                "zone {}: states {:?} on its topic, {:?} from the fuser's records",
+                z.name, z.received, z.expected
+            ));
+        }
+        if !z.discovery {
+            fail(format!(
+                "zone {}: no Home Assistant discovery config as an occupancy sensor",
+                z.name
+            ));
+        }
+    }
     let Some(st) = &seen.fuser_status else {
         fail("no status from the fuser".into());
         r.failures.extend(failures);
@@ -456,4 +481,49 @@ pub(super) fn judge(
         ));
     }
     r.failures.extend(failures);
+}
+
+/// Each zone's received and expected states (`changes`: the zone changes one process computes
+/// from the fuser's records, in order), repeats folded, and whether its discovery config came.
+fn zone_report(site: &Site, seen: &Seen, changes: &[(String, bool)]) -> Vec<ZoneReport> {
+    let fold = |states: Vec<&str>| -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for s in states {
+            if out.last().map(String::as_str) != Some(s) {
+                out.push(s.to_string());
+            }
+        }
+        out
+    };
+    let topics = crate::fleet::topics::Topics::new(&site.name).ok();
+    site.zones
+        .iter()
+        .map(|z| {
+            let received = seen
+                .zone_states
+                .iter()
+                .filter(|(n, _)| *n == z.name)
+                .map(|(_, p)| p.as_str())
+                .collect();
+            let expected = changes
+                .iter()
+                .filter(|(n, _)| *n == z.name)
+                .map(|(_, on)| crate::fleet::zones::state_payload(*on))
+                .collect();
+            let discovery = topics.as_ref().is_some_and(|t| {
+                let (topic, want) = crate::fleet::zones::discovery(
+                    t,
+                    crate::fleet::zones::HOMEASSISTANT_PREFIX,
+                    &z.name,
+                );
+                seen.discovery.get(&topic) == Some(&want)
+            });
+            ZoneReport {
+                name: z.name.clone(),
+                received: fold(received),
+                expected: fold(expected),
+                discovery,
+            }
+        })
+        .collect()
 }

@@ -1,7 +1,8 @@
 //! The fuser over MQTT: subscribes to every node of a site, feeds [`Fuser`] and publishes the
 //! fused map frames (`freespace/<site>/map`), the obstacles and tracks of every fused map
-//! (`freespace/<site>/tracks`) and its retained status (`freespace/<site>/status`, last will
-//! `offline`).
+//! (`freespace/<site>/tracks`), the site's zone states (`freespace/<site>/zone/<zone>/state`,
+//! retained, see [`super::zones`]; with Home Assistant's discovery configs when asked) and its
+//! retained status (`freespace/<site>/status`, last will `offline`).
 //!
 //! The tracks come from the long-term layers ([`crate::longterm::Pipeline::step_map`]) run on
 //! the fused maps in the order they are published: one record per fused group, the record
@@ -14,6 +15,7 @@ use super::fuse::{FuseConfig, FusedMap, Fuser, Grouping};
 use super::mqtt::{BrokerConfig, Event, Session, Will};
 use super::status::{FuserStatus, State, OFFLINE};
 use super::topics::{Incoming, NodeId, NodeTopic, Topics};
+use super::zones::{self, ZoneTracker};
 use crate::longterm::{frame_value, Pipeline, PipelineOptions, SiteLuts};
 use crate::setup::lutgen;
 use crate::setup::site::Site;
@@ -50,6 +52,9 @@ pub struct FuserOptions {
     pub connect_timeout: Duration,
     /// A file that gets every tracks record too, one JSON line each.
     pub tracks_file: Option<PathBuf>,
+    /// Publish Home Assistant's discovery config of every zone under this prefix
+    /// (`homeassistant`); `None`: zone states only.
+    pub homeassistant: Option<String>,
 }
 
 /// Runs the fuser until `stop` is set (or, with `until_all_offline`, every node is offline).
@@ -114,6 +119,20 @@ pub fn run(
             .try_publish(status_topic.clone(), QoS::AtLeastOnce, true, body);
     };
     publish_status(&fuser, State::Online, None);
+    // Retained, so that Home Assistant finds the zones whenever it starts; again after every
+    // reconnection, as a restarted broker without persistence has forgotten them.
+    let publish_discovery = |s: &Session| {
+        let Some(prefix) = &opts.homeassistant else {
+            return;
+        };
+        for zone in &site.zones {
+            let (topic, config) = zones::discovery(&topics, prefix, &zone.name);
+            let _ = s
+                .client
+                .try_publish(topic, QoS::AtLeastOnce, true, config.to_string());
+        }
+    };
+    publish_discovery(&session);
     let tracks_file = match &opts.tracks_file {
         Some(path) => Some((
             std::io::BufWriter::new(
@@ -128,6 +147,8 @@ pub fn run(
         map: topics.site_map(),
         tracks: topics.site_tracks(),
         file: tracks_file,
+        zones: ZoneTracker::new(&site),
+        topics: topics.clone(),
     };
     let mut out = vec![0u8; max_frame_len(lut.cell_count())];
     let mut last_status = Instant::now();
@@ -153,6 +174,8 @@ pub fn run(
                 log(&format!("reconnected to {}", session.url));
                 // A clean session forgets subscriptions.
                 subscribe(&session);
+                publish_discovery(&session);
+                out_topics.republish_zones(&session);
                 changed = true;
             }
             Ok(Event::Refused(e) | Event::Error(e)) => {
@@ -196,6 +219,31 @@ struct OutTopics {
     tracks: String,
     /// The tracks file and its path, if any.
     file: Option<(std::io::BufWriter<std::fs::File>, PathBuf)>,
+    /// The zones' states.
+    zones: ZoneTracker,
+    /// The site's topics (for the zones').
+    topics: Topics,
+}
+
+impl OutTopics {
+    /// Publishes zone `name`'s state, retained.
+    fn publish_zone(&self, session: &Session, name: &str, on: bool) {
+        let _ = session.client.try_publish(
+            zones::state_topic(&self.topics, name),
+            QoS::AtLeastOnce,
+            true,
+            zones::state_payload(on),
+        );
+    }
+
+    /// Publishes every decided zone state again (after a reconnection).
+    fn republish_zones(&self, session: &Session) {
+        for (name, on) in self.zones.states() {
+            if let Some(on) = on {
+                self.publish_zone(session, name, on);
+            }
+        }
+    }
 }
 
 /// Publishes the fused maps that are ready, oldest first, each followed by its tracks record
@@ -225,6 +273,12 @@ fn publish_ready(
         let _ = session
             .client
             .try_publish(&topics.tracks, QoS::AtMostOnce, false, record);
+        if !topics.zones.is_empty() {
+            let cells = (0..layers.obstacles().len()).flat_map(|k| layers.obstacle_cells(k));
+            for change in topics.zones.update(cells, fused.meta.timestamp_us) {
+                topics.publish_zone(session, &change.name, change.on);
+            }
+        }
     }
     Ok(())
 }

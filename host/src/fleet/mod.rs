@@ -9,7 +9,8 @@
 //! | `node.rs` | a node: some cameras of a site, the streaming kernel, one frame per message |
 //! | `fuse.rs` | the fuser's state: grouping, OR of the evidence, rejections, offline nodes |
 //! | `fuse_tests.rs` | the tests of the fuser's state |
-//! | `fuser.rs` | the fuser over MQTT: fused maps, their tracks, its status |
+//! | `fuser.rs` | the fuser over MQTT: fused maps, their tracks, zone states, its status |
+//! | `zones.rs` | zone occupancy (`ON`/`OFF` with a hold-off) and Home Assistant's discovery configs |
 //! | `gateway.rs` | a board's UART (or a TCP stream) of COBS-framed map frames to its node topic |
 //! | `load.rs` | the fuser under load: simulated nodes on the broker, and the fuser's own cost |
 //! | `board.rs` | a simulated board on a UART for the check: frames over loopback TCP with noise |
@@ -39,3 +40,4 @@ pub mod mqtt;
 pub mod node;
 pub mod status;
 pub mod topics;
+pub mod zones;

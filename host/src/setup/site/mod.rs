@@ -68,8 +68,10 @@ use crate::setup::camera_file::CalibError;
 mod floor_mask;
 mod parse;
 mod validate;
+mod zone;
 
 pub use floor_mask::{FloorMask, MaskImageError};
+pub use zone::{Zone, DEFAULT_MIN_AREA_M2, DEFAULT_OFF_DELAY_S};
 
 /// The threshold used when a camera does not set one (the paper's useful range is 15 to 35).
 pub const DEFAULT_THRESHOLD: u8 = 25;
@@ -88,6 +90,9 @@ pub struct Site {
     pub grid: Grid,
     /// The cameras, in file order (at least one, at most [`MAX_CAMERAS`]).
     pub cameras: Vec<SiteCamera>,
+    /// The zones on the floor whose occupancy the fuser publishes (the `[[zone]]` tables),
+    /// in file order; none when the file has none.
+    pub zones: Vec<Zone>,
 }
 
 /// One camera of a site.

@@ -19,6 +19,18 @@ struct RawSite {
     grid: Grid,
     #[serde(default)]
     camera: Vec<RawCamera>,
+    #[serde(default)]
+    zone: Vec<RawZone>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawZone {
+    name: String,
+    // Corners as lists so that `[x, y, z]` is reported rather than silently truncated.
+    polygon: Vec<Vec<f64>>,
+    min_area_m2: Option<f64>,
+    off_delay_s: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -60,11 +72,18 @@ impl Site {
             let cam = camera(cam, index, &cameras, path)?;
             cameras.push(cam);
         }
+        let mut zones = Vec::with_capacity(raw.zone.len());
+        for z in raw.zone {
+            let z = super::zone::zone(z.name, z.polygon, z.min_area_m2, z.off_delay_s, &zones)
+                .map_err(|b| b.at(path))?;
+            zones.push(z);
+        }
         Ok(Site {
             name: raw.name,
             path: path.to_path_buf(),
             grid: raw.grid,
             cameras,
+            zones,
         })
     }
 }

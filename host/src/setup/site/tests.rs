@@ -571,3 +571,51 @@ fn causes_are_said_once() {
     );
     assert_eq!(msg.matches(&io).count(), 1, "{msg}");
 }
+
+#[test]
+fn zones_are_read_checked_and_named_in_errors() {
+    let dir = site_dir();
+    let with = |zones: &str| format!("{}\n{zones}", site_with_camera(CAM0));
+    let site = parse(
+        &dir,
+        &with(
+            "[[zone]]\nname = \"door\"\npolygon = [[0, 0], [100, 0], [100, 100]]\n\
+             [[zone]]\nname = \"desk\"\npolygon = [[0, 0], [10, 0], [0, 10]]\nmin_area_m2 = 0.1\noff_delay_s = 0\n",
+        ),
+    )
+    .unwrap();
+    assert_eq!(site.zones.len(), 2);
+    assert_eq!(site.zones[0].name, "door");
+    assert_eq!(
+        site.zones[0].polygon,
+        vec![[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]
+    );
+    assert_eq!(site.zones[0].off_delay_s, DEFAULT_OFF_DELAY_S);
+    assert_eq!(
+        (site.zones[1].min_area_m2, site.zones[1].off_delay_s),
+        (0.1, 0.0)
+    );
+    // A site without zones has none.
+    assert!(parse(&dir, &site_with_camera(CAM0))
+        .unwrap()
+        .zones
+        .is_empty());
+    let msg = error(
+        &dir,
+        &with("[[zone]]\nname = \"a/b\"\npolygon = [[0, 0], [1, 0], [0, 1]]\n"),
+    );
+    assert!(
+        msg.contains("zone \"a/b\" name") && msg.contains("'/' is not allowed"),
+        "{msg}"
+    );
+    let msg = error(
+        &dir,
+        &with("[[zone]]\nname = \"a\"\npolygon = [[0, 0], [1, 0]]\n"),
+    );
+    assert!(msg.contains("at least 3 corners"), "{msg}");
+    let msg = error(
+        &dir,
+        &with("[[zone]]\nname = \"a\"\npolygon = [[0, 0], [1, 0], [0, 1]]\ncolour = 3\n"),
+    );
+    assert!(msg.contains("colour"), "{msg}");
+}

@@ -18,7 +18,7 @@ pub(super) struct Bad {
 }
 
 impl Bad {
-    fn new(field: impl Into<String>, reason: impl Into<String>) -> Bad {
+    pub(super) fn new(field: impl Into<String>, reason: impl Into<String>) -> Bad {
         Bad {
             field: field.into(),
             reason: reason.into(),
