@@ -49,6 +49,10 @@ pub struct Args {
     /// under PREFIX/binary_sensor/), so that each appears as an occupancy sensor
     #[arg(long, value_name = "PREFIX", num_args = 0..=1, default_missing_value = "homeassistant")]
     pub homeassistant: Option<String>,
+    /// Serve the live page of the fused map (one status line per node) on this loopback port;
+    /// 0 picks a free one (the URL is printed)
+    #[arg(long, value_name = "PORT")]
+    pub page_port: Option<u16>,
 }
 
 /// Runs the fuser until Ctrl-C (or every node is offline, with `--until-all-offline`).
@@ -83,6 +87,7 @@ pub fn run(a: Args) -> Result<()> {
         until_all_offline: a.until_all_offline,
         tracks_file: a.tracks_file,
         homeassistant: a.homeassistant,
+        page_port: a.page_port,
         connect_timeout: Duration::from_secs(a.mqtt.connect_timeout),
     };
     let stop = Arc::new(AtomicBool::new(false));

@@ -100,6 +100,19 @@ fn print_report(r: &CheckReport) {
         r.tracks_records_before_kill,
         found.join(", ")
     );
+    if let Some(p) = &r.page {
+        let rows: Vec<String> = p.rows.iter().map(|(n, s)| format!("{n} {s}")).collect();
+        println!(
+            "fuser's page {} before the kill: {} (every node in its table: {}), map picture {}, {} of {} cells counted{}",
+            p.url,
+            rows.join(", "),
+            if p.html_names_rows { "yes" } else { "no" },
+            p.map_png.map_or("missing".to_string(), |(w, h)| format!("{w}x{h}")),
+            p.cells,
+            p.map_cells,
+            p.error.as_ref().map_or(String::new(), |e| format!("; error: {e}"))
+        );
+    }
     for z in &r.zones {
         println!(
             "zone {}: states {} on its topic, {} from the same layers in one process; Home Assistant discovery config: {}",

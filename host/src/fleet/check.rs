@@ -133,6 +133,8 @@ pub struct CheckReport {
     /// Per zone of the site: the states its topic brought (repeats folded), and those the
     /// same layers of one process give for the fuser's records, in order.
     pub zones: Vec<ZoneReport>,
+    /// The fuser's live page as fetched just before the kill.
+    pub page: Option<PageReport>,
     /// Groups fused without every node that was online (their maps equal the single-process
     /// map of the nodes they name).
     pub partial: Vec<u32>,
@@ -371,6 +373,112 @@ impl Seen {
     }
 }
 
+/// The fuser's live page as the check fetched it.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PageReport {
+    /// Where it was served, from the fuser's log (empty if the log never said).
+    pub url: String,
+    /// The page's rows (node, state) from `/status.json`.
+    pub rows: Vec<(String, String)>,
+    /// Whether `/` names every row's node in its table.
+    pub html_names_rows: bool,
+    /// The size of `/map.png`, and the cells the status counted (free + occupied + unknown).
+    pub map_png: Option<(u32, u32)>,
+    /// Free, occupied and unknown cells on the page.
+    pub cells: usize,
+    /// The map's cell count, for comparison.
+    pub map_cells: usize,
+    /// What went wrong fetching it.
+    pub error: Option<String>,
+}
+
+/// The cells of the site's LUT (0 when it does not parse).
+fn lut_cells(lut: &[u8]) -> usize {
+    LutStack::parse(lut).map_or(0, |s| s.floor().cell_count())
+}
+
+/// One GET on loopback, HTTP/1.0: the status code and the body.
+fn http_get(addr: &str, path: &str) -> Result<(u16, Vec<u8>)> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).with_context(|| format!("connect {addr}"))?;
+    s.set_read_timeout(Some(Duration::from_secs(5)))?;
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n")?;
+    let mut out = Vec::new();
+    s.read_to_end(&mut out)?;
+    let split = out
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .context("no end of the headers")?;
+    let head = String::from_utf8_lossy(&out[..split]);
+    let code = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .context("no status code")?;
+    Ok((code, out[split + 4..].to_vec()))
+}
+
+/// Fetches the fuser's page (its address from the fuser's log `log`): `/status.json` for the
+/// rows and counts, `/` for the table, `/map.png` for the picture.
+fn probe_page(log: &Path, map_cells: usize) -> PageReport {
+    let mut r = PageReport {
+        map_cells,
+        ..PageReport::default()
+    };
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let Some(addr) = text.lines().find_map(|l| {
+        l.split("fused map page on http://")
+            .nth(1)
+            .map(|a| a.trim_end_matches('/').to_string())
+    }) else {
+        r.error = Some(format!("{} names no page", log.display()));
+        return r;
+    };
+    r.url = format!("http://{addr}/");
+    let result = (|| -> Result<()> {
+        let (code, body) = http_get(&addr, "/status.json")?;
+        if code != 200 {
+            bail!("/status.json: HTTP {code}");
+        }
+        let v: serde_json::Value = serde_json::from_slice(&body)?;
+        r.rows = v["cameras"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|c| {
+                (
+                    c["name"].as_str().unwrap_or("").to_string(),
+                    c["state"].as_str().unwrap_or("").to_string(),
+                )
+            })
+            .collect();
+        r.cells = ["free", "occupied", "unknown"]
+            .iter()
+            .map(|k| v[*k].as_u64().unwrap_or(0) as usize)
+            .sum();
+        let (code, html) = http_get(&addr, "/")?;
+        if code != 200 {
+            bail!("/: HTTP {code}");
+        }
+        let html = String::from_utf8_lossy(&html);
+        r.html_names_rows = html.contains("<th>node</th>")
+            && r.rows
+                .iter()
+                .all(|(n, _)| html.contains(&format!("<td>{n}</td>")));
+        let (code, png) = http_get(&addr, "/map.png")?;
+        if code != 200 {
+            bail!("/map.png: HTTP {code}");
+        }
+        let img = image::load_from_memory_with_format(&png, image::ImageFormat::Png)?;
+        r.map_png = Some((img.width(), img.height()));
+        Ok(())
+    })();
+    if let Err(e) = result {
+        r.error = Some(format!("{e:#}"));
+    }
+    r
+}
+
 /// A zone's states in the check.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct ZoneReport {
@@ -529,6 +637,8 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
         "--tracks-file",
         &tracks_arg,
         "--homeassistant",
+        "--page-port",
+        "0",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -706,6 +816,7 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
         }
         if !killed && victim_seen >= opts.frames / 2 {
             killed = true;
+            report.page = Some(probe_page(&dir.join("fuser.log"), lut_cells(&enc.bytes)));
             if let Some((_, c)) = procs.children.iter_mut().find(|(n, _)| *n == victim) {
                 let _ = c.kill();
                 let _ = c.wait();

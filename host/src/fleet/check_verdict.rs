@@ -382,6 +382,26 @@ pub(super) fn judge(
             ));
         }
     }
+    match &r.page {
+        None => fail("the fuser's page was not fetched".into()),
+        Some(p) => {
+            let nodes: Vec<&str> = parts.iter().map(|(n, _)| n.as_str()).collect();
+            let online = nodes
+                .iter()
+                .all(|n| p.rows.iter().any(|(m, s)| m == n && s == "online"));
+            if p.error.is_some()
+                || !online
+                || !p.html_names_rows
+                || p.map_png.is_none()
+                || p.cells != p.map_cells
+            {
+                fail(format!(
+                    "the fuser's page: {:?} (rows {:?}, every node in the table {}, map picture {:?}, {} of {} cells counted)",
+                    p.error, p.rows, p.html_names_rows, p.map_png, p.cells, p.map_cells
+                ));
+            }
+        }
+    }
     if !r.zones.is_empty() && !r.zones.iter().any(|z| z.expected.iter().any(|s| s == "ON")) {
         fail("no zone of the site turned ON: the check's scene should cross one".into());
     }

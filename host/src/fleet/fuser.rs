@@ -16,15 +16,18 @@ use super::mqtt::{BrokerConfig, Event, Session, Will};
 use super::status::{FuserStatus, State, OFFLINE};
 use super::topics::{Incoming, NodeId, NodeTopic, Topics};
 use super::zones::{self, ZoneTracker};
+use crate::live::page;
 use crate::longterm::{frame_value, Pipeline, PipelineOptions, SiteLuts};
 use crate::setup::lutgen;
 use crate::setup::site::Site;
 use anyhow::{Context, Result};
+use freespace_core::map::Cell;
 use freespace_core::wire::{encode_frame, max_frame_len};
 use freespace_luts::LutStack;
 use rumqttc::QoS;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// Everything the fuser needs.
@@ -55,6 +58,9 @@ pub struct FuserOptions {
     /// Publish Home Assistant's discovery config of every zone under this prefix
     /// (`homeassistant`); `None`: zone states only.
     pub homeassistant: Option<String>,
+    /// Serve the live page of the fused map on this loopback port (0: any free one); `None`:
+    /// no page.
+    pub page_port: Option<u16>,
 }
 
 /// Runs the fuser until `stop` is set (or, with `until_all_offline`, every node is offline).
@@ -143,12 +149,29 @@ pub fn run(
         )),
         None => None,
     };
+    let page = match opts.page_port {
+        Some(port) => {
+            let nodes: Vec<String> = opts.nodes.iter().flatten().map(|n| n.to_string()).collect();
+            let status = Arc::new(Mutex::new(page::Status::for_nodes(
+                &site,
+                format!("fused from the nodes on {}", session.url),
+                lut.cell_count(),
+                &nodes,
+            )));
+            let server = page::Server::start(port, status.clone())?;
+            log(&format!("fused map page on http://{}/", server.addr()));
+            Some((status, server))
+        }
+        None => None,
+    };
     let mut out_topics = OutTopics {
         map: topics.site_map(),
         tracks: topics.site_tracks(),
         file: tracks_file,
         zones: ZoneTracker::new(&site),
         topics: topics.clone(),
+        page: page.as_ref().map(|(s, _)| s.clone()),
+        started: Instant::now(),
     };
     let mut out = vec![0u8; max_frame_len(lut.cell_count())];
     let mut last_status = Instant::now();
@@ -210,6 +233,9 @@ pub fn run(
         .client
         .try_publish(status_topic.clone(), QoS::AtLeastOnce, true, body);
     session.close();
+    if let Some((_, server)) = page {
+        server.stop();
+    }
     Ok(status)
 }
 
@@ -223,6 +249,10 @@ struct OutTopics {
     zones: ZoneTracker,
     /// The site's topics (for the zones').
     topics: Topics,
+    /// The live page's status, when it is served.
+    page: Option<Arc<Mutex<page::Status>>>,
+    /// When the fuser started (the page's map rate).
+    started: Instant,
 }
 
 impl OutTopics {
@@ -273,6 +303,9 @@ fn publish_ready(
         let _ = session
             .client
             .try_publish(&topics.tracks, QoS::AtMostOnce, false, record);
+        if let Some(page) = &topics.page {
+            show(page, fuser, &fused, topics.started);
+        }
         if !topics.zones.is_empty() {
             let cells = (0..layers.obstacles().len()).flat_map(|k| layers.obstacle_cells(k));
             for change in topics.zones.update(cells, fused.meta.timestamp_us) {
@@ -301,3 +334,31 @@ pub fn tracks_record(layers: &Pipeline<'_>, fused: &FusedMap) -> serde_json::Val
 
 /// The keys [`tracks_record`] adds to the record of `tracks.jsonl`.
 pub const GROUP_KEYS: [&str; 4] = ["group", "timestamp_us", "nodes", "missing"];
+
+/// Puts fused map `fused` on the live page: its counts and picture, and one row per node with
+/// its state, frames fused, groups missed and why it is offline or rejected.
+fn show(page: &Mutex<page::Status>, fuser: &Fuser, fused: &FusedMap, started: Instant) {
+    let mut png = std::io::Cursor::new(Vec::new());
+    let scale = (640 / fused.map.cols().max(1)).clamp(1, 4);
+    let _ = crate::io::picture::map_image(&fused.map, scale)
+        .write_to(&mut png, image::ImageFormat::Png);
+    let status = fuser.status(State::Online, Instant::now(), None);
+    let mut st = page.lock().unwrap_or_else(|e| e.into_inner());
+    st.frame = u64::from(fused.meta.seq);
+    st.free = fused.map.count(Cell::Free);
+    st.occupied = fused.map.count(Cell::Occupied);
+    st.unknown = fused.map.count(Cell::Unknown);
+    st.maps_per_second = status.groups as f64 / started.elapsed().as_secs_f64().max(1e-9);
+    st.map_png = Arc::new(png.into_inner());
+    st.cameras = status
+        .nodes
+        .iter()
+        .map(|(id, n)| page::CameraStatus {
+            name: id.clone(),
+            state: n.state.clone(),
+            detail: n.reason.clone().unwrap_or_default(),
+            frames: n.fused,
+            missed: n.missed_groups,
+        })
+        .collect();
+}

@@ -30,7 +30,7 @@
 
 mod http;
 mod output;
-mod page;
+pub(crate) mod page;
 mod source;
 
 pub use output::{MapFiles, DEFAULT_KEEP, MAX_WARNINGS};

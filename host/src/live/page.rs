@@ -9,6 +9,9 @@
 //!
 //! The server is [`super::http`] (one client cannot stall another; only GET and HEAD).
 //!
+//! The fuser serves the same page for its fused map (`freespace fuse --page-port`), one row
+//! per node instead of per camera and without camera views ([`Status::for_nodes`]).
+//!
 //! May use [`crate::setup::site`] and [`super::http`]; nothing else of the crate.
 
 use super::http::{Handler, HttpServer, Limits, Reply};
@@ -25,7 +28,7 @@ const TEMPLATE: &str = include_str!("page.html");
 
 /// One camera's state on the page.
 #[derive(Debug, Clone, Serialize)]
-pub(super) struct CameraStatus {
+pub(crate) struct CameraStatus {
     /// The camera's name in the site.
     pub name: String,
     /// "waiting", "ok", "missed" (not in the last group) or "lost".
@@ -40,7 +43,7 @@ pub(super) struct CameraStatus {
 
 /// What the page shows; shared between the loop and the server.
 #[derive(Debug, Clone, Serialize)]
-pub(super) struct Status {
+pub(crate) struct Status {
     /// The site's name.
     pub site: String,
     /// The frame source, described.
@@ -70,9 +73,13 @@ pub(super) struct Status {
     /// The latest map as PNG.
     #[serde(skip)]
     pub map_png: Arc<Vec<u8>>,
-    /// The latest view of every camera as PNG (empty until the first).
+    /// The latest view of every camera as PNG (empty until the first); none on the fuser's
+    /// page.
     #[serde(skip)]
     pub view_png: Vec<Arc<Vec<u8>>>,
+    /// What a row of the table is: `camera`, or `node` on the fuser's page.
+    #[serde(skip)]
+    pub unit: &'static str,
 }
 
 impl Status {
@@ -104,7 +111,27 @@ impl Status {
                 .collect(),
             map_png: Arc::new(Vec::new()),
             view_png: site.cameras.iter().map(|_| Arc::new(Vec::new())).collect(),
+            unit: "camera",
         }
+    }
+
+    /// The fuser's page before the first fused map: one row per node of `nodes`, waiting,
+    /// no camera views, every one of `cells` cells unknown.
+    pub fn for_nodes(site: &Site, source: String, cells: usize, nodes: &[String]) -> Status {
+        let mut st = Status::new(site, source, cells);
+        st.cameras = nodes
+            .iter()
+            .map(|n| CameraStatus {
+                name: n.clone(),
+                state: "waiting".into(),
+                detail: String::new(),
+                frames: 0,
+                missed: 0,
+            })
+            .collect();
+        st.view_png.clear();
+        st.unit = "node";
+        st
     }
 
     /// The page, filled with this status.
@@ -128,6 +155,7 @@ impl Status {
         let views: String = self
             .cameras
             .iter()
+            .take(self.view_png.len())
             .enumerate()
             .map(|(c, cam)| {
                 format!(
@@ -148,6 +176,7 @@ impl Status {
             "free" => Some(self.free.to_string()),
             "unknown" => Some(self.unknown.to_string()),
             "skipped" => Some(self.skipped.to_string()),
+            "unit" => Some(self.unit.to_string()),
             "rows" => Some(rows.clone()),
             "views" => Some(views.clone()),
             _ => None,
@@ -191,7 +220,7 @@ fn esc(s: &str) -> String {
 
 /// A gray image as PNG, scaled down to at most `max_w` pixels wide (empty if the size is
 /// wrong).
-pub(super) fn png_gray(pixels: &[u8], w: u32, h: u32, max_w: u32) -> Vec<u8> {
+pub(crate) fn png_gray(pixels: &[u8], w: u32, h: u32, max_w: u32) -> Vec<u8> {
     let Some(img) = GrayImage::from_raw(w, h, pixels.to_vec()) else {
         return Vec::new();
     };
@@ -212,7 +241,7 @@ pub(super) fn png_gray(pixels: &[u8], w: u32, h: u32, max_w: u32) -> Vec<u8> {
 
 /// The page's server on loopback until [`Server::stop`]: [`super::http`] with its default
 /// limits, answering [`route`].
-pub(super) struct Server {
+pub(crate) struct Server {
     http: HttpServer,
 }
 
@@ -301,9 +330,11 @@ mod tests {
                 missed: 1,
             }],
             map_png: Arc::new(Vec::new()),
-            view_png: vec![],
+            view_png: vec![Arc::new(Vec::new())],
+            unit: "camera",
         };
         let page = st.page();
+        assert!(page.contains("<th>camera</th>"));
         assert!(!page.contains("{{"), "{page}");
         assert!(page.contains("<title>freespace live: demo &lt;&amp;&gt;</title>"));
         assert!(page.contains("<body data-frame=\"42\" data-running=\"true\">"));
@@ -313,5 +344,31 @@ mod tests {
         assert!(page.contains("<td class=\"detail\">gone &amp; away</td>"));
         assert!(page.contains("src=\"/camera/0.png?frame=42\""));
         assert!(page.contains("let shown = 42;"));
+    }
+
+    #[test]
+    fn the_fusers_page_has_a_row_per_node_and_no_views() {
+        let site = Site {
+            name: "s".into(),
+            path: "site.toml".into(),
+            grid: freespace_core::map::Grid {
+                origin_x: 0.0,
+                origin_y: 0.0,
+                cell_size: 50.0,
+                cols: 4,
+                rows: 3,
+            },
+            cameras: vec![],
+            zones: vec![],
+        };
+        let mut st = Status::for_nodes(&site, "fused".into(), 12, &["n1".into(), "n2".into()]);
+        assert_eq!(st.cameras[0].state, "waiting");
+        for c in &mut st.cameras {
+            c.state = "online".into();
+        }
+        let page = st.page();
+        assert!(page.contains("<th>node</th>"), "{page}");
+        assert!(page.contains("<td>n1</td>") && page.contains("<td>n2</td>"));
+        assert!(!page.contains("class=\"view\""), "no camera views: {page}");
     }
 }
