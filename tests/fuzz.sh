@@ -13,6 +13,9 @@
 #                                  executions per target
 #   tests/fuzz.sh --runs N         the same campaign, each target for N executions
 #                                  (`--runs N all` for the host's too)
+# After SECONDS or N, a selection instead of `all`: crates (`luts`, `core`, `host`) or targets
+# (`core/deframer`), so that a campaign can be split over processes:
+#   tests/fuzz.sh --runs 10000000 core/wire_round_trip core/static_record
 # The long campaign keeps inputs at most FUZZ_MAX_LEN bytes (16384: a LUT of several cameras
 # and a few thousand cells; a larger input only repeats what a small one holds, and costs
 # its CRC and checks on every execution).
@@ -24,22 +27,22 @@ cd "$(dirname "$0")/.."
 
 mode=short
 seconds=0
-which=all
 count=0
+select=()
 case "${1:-}" in
     --long)
         mode=long
         seconds=${2:?"--long needs a number of seconds per target"}
-        which=${3:-core}
+        select=("${@:3}")
         ;;
     --runs)
         mode=long
         count=${2:?"--runs needs a number of executions per target"}
-        which=${3:-core}
+        select=("${@:3}")
         ;;
     "") ;;
     *)
-        echo "usage: tests/fuzz.sh [--long SECONDS [all] | --runs N [all]]" >&2
+        echo "usage: tests/fuzz.sh [--long SECONDS | --runs N] [all | CRATE | CRATE/TARGET ...]" >&2
         exit 2
         ;;
 esac
@@ -69,9 +72,30 @@ targets() {
     esac
 }
 
-crates="luts core host"
-if [ "$mode" = long ] && [ "$which" != all ]; then
-    crates="luts core"
+# The long campaign's default: the core targets (luts, core).
+if [ "$mode" = long ] && [ ${#select[@]} -eq 0 ]; then select=(luts core); fi
+if [ ${#select[@]} -eq 1 ] && [ "${select[0]}" = all ]; then select=(luts core host); fi
+# Whether target $2 of crate $1 is selected (everything in the short mode).
+selected() {
+    [ ${#select[@]} -eq 0 ] && return 0
+    local s
+    for s in "${select[@]}"; do
+        if [ "$s" = "$1" ] || [ "$s" = "$1/$2" ]; then return 0; fi
+    done
+    return 1
+}
+crates=""
+for crate in luts core host; do
+    for t in $(targets "$crate"); do
+        if selected "$crate" "$t"; then
+            crates="$crates $crate"
+            break
+        fi
+    done
+done
+if [ -z "$crates" ]; then
+    echo "error: no fuzz target matches ${select[*]} (crates: luts core host)" >&2
+    exit 2
 fi
 
 profile=(--release)
@@ -82,6 +106,7 @@ for crate in $crates; do
     echo "==> building the fuzz targets of $crate (${profile[*]})"
     (cd "$crate" && cargo +nightly fuzz build "${profile[@]}" --target-dir "$fuzz_target_dir")
     for t in $(targets "$crate"); do
+        selected "$crate" "$t" || continue
         if [ "$mode" = short ]; then
             args=(-runs="$runs")
         elif [ "$count" -gt 0 ]; then

@@ -17,12 +17,12 @@ fuzz_target!(|data: &[u8]| {
     // run length (high 6 bits), so that long runs and noise both occur.
     let mut i = 0;
     for &x in rest.iter().cycle().take(if rest.is_empty() { 0 } else { cells }) {
-        for _ in 0..=(x >> 2) {
-            if i < cells {
-                storage[i] = (x & 3).min(2);
-                i += 1;
-            }
+        if i == cells {
+            break;
         }
+        let run = (1 + usize::from(x >> 2)).min(cells - i);
+        storage[i..i + run].fill((x & 3).min(2));
+        i += run;
     }
     let mut map = OccupancyMap::from_storage(cols, rows, storage).unwrap();
     let meta = FrameMeta {
