@@ -84,8 +84,13 @@ FREESPACE_REQUIRE_CHROMIUM=1 cargo test --workspace
 step "cargo test (live loop with V4L2 capture built in)"
 FREESPACE_REQUIRE_CHROMIUM=1 cargo test -p freespace-host --features v4l --test live
 
-step "nodes and fuser over MQTT on a real mosquitto (passwords, ACL, a node killed, intruders, a stale LUT)"
+step "nodes and fuser over MQTT on a real mosquitto (passwords, ACL, a node killed, a broker restart, intruders, a stale LUT, zones, the fused page)"
 cargo run -q -p freespace-host -- fuse-check
+
+step "mqtts:// on a TLS mosquitto (the host with its tls feature: clippy, the test)"
+cargo clippy -p freespace-host --features tls --all-targets -- -D warnings
+cargo test -p freespace-host --features tls --test mqtts
+
 step "fuzz targets (short runs)"
 tests/fuzz.sh
 

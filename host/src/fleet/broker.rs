@@ -59,17 +59,28 @@ impl TestBroker {
     /// Writes the configuration into `dir` and starts mosquitto, logging everything (denied
     /// publishes included); returns once it accepts connections.
     pub fn start(dir: &Path, users: &[User]) -> Result<TestBroker> {
-        Self::start_logging(dir, users, "all")
+        Self::start_logging(dir, users, "all", None)
+    }
+
+    /// [`TestBroker::start`] with a TLS listener (`mqtts://`) on the certificate and key of
+    /// `tls`: a client must trust `tls.ca`.
+    pub fn start_tls(dir: &Path, users: &[User], tls: &TlsFiles) -> Result<TestBroker> {
+        Self::start_logging(dir, users, "all", Some(tls))
     }
 
     /// [`TestBroker::start`] logging only errors and warnings (for load runs, where a line
     /// per message would cost the broker more than the messages).
     pub fn start_quiet(dir: &Path, users: &[User]) -> Result<TestBroker> {
-        Self::start_logging(dir, users, "error\nlog_type warning")
+        Self::start_logging(dir, users, "error\nlog_type warning", None)
     }
 
     /// Password file, ACL, configuration, start and the wait for the port, in order.
-    fn start_logging(dir: &Path, users: &[User], log_type: &str) -> Result<TestBroker> {
+    fn start_logging(
+        dir: &Path,
+        users: &[User],
+        log_type: &str,
+        tls: Option<&TlsFiles>,
+    ) -> Result<TestBroker> {
         let Some(mosquitto) = find_program("mosquitto") else {
             bail!(
                 "mosquitto not found (Debian: apt-get install mosquitto; tests/run.sh installs it)"
@@ -119,8 +130,16 @@ impl TestBroker {
         // `user root`: started as root, mosquitto would otherwise drop to its own user and
         // could not read the files of this private folder. `set_tcp_nodelay`: without it the
         // broker's small writes wait for the previous one's acknowledgement (about 40 ms).
+        let tls_lines = tls.map_or(String::new(), |t| {
+            format!(
+                "cafile {}\ncertfile {}\nkeyfile {}\n",
+                t.ca.display(),
+                t.cert.display(),
+                t.key.display()
+            )
+        });
         let body = format!(
-            "listener {port} 127.0.0.1\nallow_anonymous false\npassword_file {}\nacl_file {}\n\
+            "listener {port} 127.0.0.1\n{tls_lines}allow_anonymous false\npassword_file {}\nacl_file {}\n\
              persistence false\nset_tcp_nodelay true\nuser root\nlog_dest stderr\nlog_type {log_type}\n",
             pw.display(),
             acl.display()
@@ -153,6 +172,11 @@ impl TestBroker {
     /// `mqtt://127.0.0.1:PORT`.
     pub fn url(&self) -> String {
         format!("mqtt://127.0.0.1:{}", self.port)
+    }
+
+    /// The port it listens on (loopback).
+    pub fn port(&self) -> u16 {
+        self.port
     }
 
     /// The broker's process id.
@@ -253,5 +277,91 @@ mod tests {
         }
         assert!(broke && back, "the session saw the restart and came back");
         assert!(broker.log_text().matches("mosquitto version").count() >= 2);
+    }
+}
+
+/// A test CA and a broker certificate it signed, as PEM files.
+#[derive(Debug, Clone)]
+pub struct TlsFiles {
+    /// The CA's certificate: what clients trust (`--mqtt-ca`).
+    pub ca: PathBuf,
+    /// The broker's certificate, for `127.0.0.1` and `localhost`.
+    pub cert: PathBuf,
+    /// The broker's private key.
+    pub key: PathBuf,
+}
+
+impl TlsFiles {
+    /// Makes a CA named `name` and a broker certificate signed by it in `dir`, with the
+    /// `openssl` command (P-256 keys, valid for two days).
+    pub fn generate(dir: &Path, name: &str) -> Result<TlsFiles> {
+        let Some(openssl) = find_program("openssl") else {
+            bail!("openssl not found (Debian: apt-get install openssl)");
+        };
+        let f = |suffix: &str| dir.join(format!("{name}-{suffix}"));
+        let (ca_key, ca, key, csr, cert, ext) = (
+            f("ca.key"),
+            f("ca.pem"),
+            f("broker.key"),
+            f("broker.csr"),
+            f("broker.pem"),
+            f("broker.ext"),
+        );
+        std::fs::write(
+            &ext,
+            "subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\n",
+        )?;
+        let run = |args: &[&str]| -> Result<()> {
+            let out = Command::new(&openssl)
+                .args(args)
+                .output()
+                .with_context(|| format!("{}: cannot run", openssl.display()))?;
+            if !out.status.success() {
+                bail!(
+                    "openssl {}: {}",
+                    args.first().unwrap_or(&""),
+                    String::from_utf8_lossy(&out.stderr).trim()
+                );
+            }
+            Ok(())
+        };
+        let [ca_key_s, ca_s, key_s, csr_s, cert_s, ext_s] =
+            [&ca_key, &ca, &key, &csr, &cert, &ext].map(|x| x.display().to_string());
+        let ec = [
+            "-newkey",
+            "ec",
+            "-pkeyopt",
+            "ec_paramgen_curve:prime256v1",
+            "-nodes",
+        ];
+        let subject = format!("/CN={name} test CA");
+        let mut args = vec!["req", "-x509"];
+        args.extend(ec);
+        args.extend([
+            "-keyout", &ca_key_s, "-out", &ca_s, "-days", "2", "-subj", &subject,
+        ]);
+        run(&args)?;
+        let mut args = vec!["req"];
+        args.extend(ec);
+        args.extend(["-keyout", &key_s, "-out", &csr_s, "-subj", "/CN=127.0.0.1"]);
+        run(&args)?;
+        run(&[
+            "x509",
+            "-req",
+            "-in",
+            &csr_s,
+            "-CA",
+            &ca_s,
+            "-CAkey",
+            &ca_key_s,
+            "-CAcreateserial",
+            "-out",
+            &cert_s,
+            "-days",
+            "2",
+            "-extfile",
+            &ext_s,
+        ])?;
+        Ok(TlsFiles { ca, cert, key })
     }
 }
