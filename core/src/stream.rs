@@ -609,7 +609,7 @@ unsafe fn free_line_u16(
 /// The inner loop over a line's compact `L_I` (see [`crate::luts::compact`]): only the
 /// pixels of the row's span are read; per coded block the running cell advances by each
 /// pixel's step, and a pixel with `|live - background| <= tau` (eq. 4) marks it free (eq. 5);
-/// a raw block is read as [`free_line_u16`] reads `L_I`.
+/// a raw block is read by [`free_line_u16`] (or [`free_line_u32`]), as a row of `L_I`.
 ///
 /// # Safety
 ///
@@ -633,6 +633,7 @@ unsafe fn free_line_compact(
     if map.len() <= sentinel {
         return;
     }
+    let tau_byte = tau;
     let tau = tau as u32;
     let span = line.start as usize..line.end as usize;
     let (Some(live), Some(background)) = (live.get(span.clone()), background.get(span)) else {
@@ -645,15 +646,14 @@ unsafe fn free_line_compact(
                 // SAFETY: as this function's, passed on.
                 unsafe { free_coded(start, codes, live, background, steps, tau, map) }
             }
-            Block::Raw(t) => {
-                for (cell, (&l, &b)) in t.iter().zip(live.iter().zip(background)) {
-                    if abs_diff(l, b) <= tau {
-                        if let Some(m) = map.get_mut(cell as usize) {
-                            *m = FREE;
-                        }
-                    }
-                }
-            }
+            Block::Raw(t) => match t.width() {
+                // SAFETY: `Lut::parse` proved every raw entry at most the sentinel, and
+                // `map.len() > sentinel` was checked above: `free_line_u16`'s contract.
+                IndexWidth::U16 => unsafe {
+                    free_line_u16(t.as_bytes(), live, background, tau_byte, map, sentinel)
+                },
+                IndexWidth::U32 => free_line_u32(t.as_bytes(), live, background, tau_byte, map),
+            },
         }
     }
 }

@@ -126,6 +126,43 @@ pub fn cell_table(cols: u32, rows: u32, n: usize) -> impl Strategy<Value = Vec<u
     ]
 }
 
+/// One camera of a random site on a `cols x rows` map, of a width from `widths`: its table
+/// ([`cell_table`] and valid extras), background and live image (the background moved by up
+/// to 80 grey levels a pixel), and a threshold.
+pub fn camera(
+    cols: u32,
+    rows: u32,
+    widths: impl Strategy<Value = u32>,
+) -> impl Strategy<Value = (CameraTable, Vec<u8>, Vec<u8>)> {
+    (widths, 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
+        let n = (w * h) as usize;
+        (
+            cell_table(cols, rows, n),
+            proptest::collection::vec(any::<u8>(), n),
+            proptest::collection::vec(-80i16..80, n),
+            raw_extras(w * h, cols * rows),
+        )
+            .prop_map(move |(cells, bg, delta, raw)| {
+                let live: Vec<u8> = bg
+                    .iter()
+                    .zip(&delta)
+                    .map(|(&b, &d)| (b as i16 + d).clamp(0, 255) as u8)
+                    .collect();
+                (
+                    CameraTable {
+                        width: w,
+                        height: h,
+                        threshold: tau,
+                        extra: extras_of(&cells, raw),
+                        cells,
+                    },
+                    bg,
+                    live,
+                )
+            })
+    })
+}
+
 pub fn case() -> impl Strategy<Value = Case> {
     let sets = prop_oneof![
         Just(Tables::HOST),
@@ -137,36 +174,7 @@ pub fn case() -> impl Strategy<Value = Case> {
         Just(Tables::DEVICE),
     ];
     (1u32..12, 1u32..12, 1usize..5, sets).prop_flat_map(|(cols, rows, ncam, lut_tables)| {
-        let cells = cols * rows;
-        let cam = (prop_oneof![1u32..10, 30u32..80], 1u32..9, 0u8..60).prop_flat_map(
-            move |(w, h, tau)| {
-                let n = (w * h) as usize;
-                (
-                    cell_table(cols, rows, n),
-                    proptest::collection::vec(any::<u8>(), n),
-                    proptest::collection::vec(-80i16..80, n),
-                    raw_extras(w * h, cells),
-                )
-                    .prop_map(move |(cells, bg, delta, raw)| {
-                        let live: Vec<u8> = bg
-                            .iter()
-                            .zip(&delta)
-                            .map(|(&b, &d)| (b as i16 + d).clamp(0, 255) as u8)
-                            .collect();
-                        (
-                            CameraTable {
-                                width: w,
-                                height: h,
-                                threshold: tau,
-                                extra: extras_of(&cells, raw),
-                                cells,
-                            },
-                            bg,
-                            live,
-                        )
-                    })
-            },
-        );
+        let cam = camera(cols, rows, prop_oneof![1u32..10, 30u32..80]);
         proptest::collection::vec(cam, ncam).prop_map(move |cams| {
             let mut tables = Vec::new();
             let mut bg = Vec::new();

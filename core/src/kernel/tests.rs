@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::luts::{encode, encode_tables, CameraTable, Tables, NO_CELL};
-use crate::testcase::{cell_table, extras_of, raw_extras};
+use crate::testcase::camera;
 use proptest::prelude::*;
 use std::vec::Vec;
 
@@ -145,34 +145,7 @@ fn wide_case() -> impl Strategy<Value = Case> {
 fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
     (1u32..12, 1u32..12, 1usize..5, proptest::option::of(0u16..5)).prop_flat_map(
         move |(cols, rows, ncam, k)| {
-            let cells = cols * rows;
-            let cam = (width.clone(), 1u32..9, 0u8..60).prop_flat_map(move |(w, h, tau)| {
-                let n = (w * h) as usize;
-                (
-                    cell_table(cols, rows, n),
-                    proptest::collection::vec(any::<u8>(), n),
-                    proptest::collection::vec(-80i16..80, n),
-                    raw_extras(w * h, cells),
-                )
-                    .prop_map(move |(cells, bg, delta, raw)| {
-                        let live = bg
-                            .iter()
-                            .zip(&delta)
-                            .map(|(&b, &d)| (b as i16 + d).clamp(0, 255) as u8)
-                            .collect::<Vec<u8>>();
-                        (
-                            CameraTable {
-                                width: w,
-                                height: h,
-                                threshold: tau,
-                                extra: extras_of(&cells, raw),
-                                cells,
-                            },
-                            live,
-                            bg,
-                        )
-                    })
-            });
+            let cam = camera(cols, rows, width.clone());
             proptest::collection::vec(cam, ncam).prop_map(move |cams| {
                 let mut c = Case {
                     cols,
@@ -182,7 +155,7 @@ fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
                     bg: vec![],
                     k,
                 };
-                for (t, l, b) in cams {
+                for (t, b, l) in cams {
                     c.tables.push(t);
                     c.live.push(l);
                     c.bg.push(b);
@@ -193,18 +166,30 @@ fn case_sized(width: core::ops::Range<u32>) -> impl Strategy<Value = Case> {
     )
 }
 
+/// Every variant on every table set of [`TABLE_SETS`] gives the reference's map for `c`.
+fn agree_with_reference(c: &Case) -> Result<(), TestCaseError> {
+    for tables in TABLE_SETS {
+        let enc = encode_tables(c.cols, c.rows, &c.tables, c.k, tables).unwrap();
+        let lut = Lut::parse(&enc.bytes).unwrap();
+        let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
+        for v in variants(tables) {
+            prop_assert_eq!(
+                &run(&lut, &c.live, &c.bg, v),
+                &want,
+                "variant {} on {:?}",
+                v.name(),
+                tables
+            );
+        }
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(400))]
     #[test]
     fn variants_agree_with_reference(c in case()) {
-        for tables in TABLE_SETS {
-            let enc = encode_tables(c.cols, c.rows, &c.tables, c.k, tables).unwrap();
-            let lut = Lut::parse(&enc.bytes).unwrap();
-            let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
-            for v in variants(tables) {
-                prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {} on {:?}", v.name(), tables);
-            }
-        }
+        agree_with_reference(&c)?;
     }
 }
 
@@ -212,14 +197,7 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(150))]
     #[test]
     fn wide_images_agree(c in wide_case()) {
-        for tables in TABLE_SETS {
-            let enc = encode_tables(c.cols, c.rows, &c.tables, c.k, tables).unwrap();
-            let lut = Lut::parse(&enc.bytes).unwrap();
-            let want = reference(lut.cell_count(), &c.tables, &c.live, &c.bg);
-            for v in variants(tables) {
-                prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &want, "variant {} on {:?}", v.name(), tables);
-            }
-        }
+        agree_with_reference(&c)?;
     }
 
     #[test]
