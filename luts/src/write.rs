@@ -452,7 +452,8 @@ fn compact_table(
     let mut offsets = Vec::new();
     let mut blocks = Vec::new();
     let mut f = CompactFigures::default();
-    let mut steps = std::collections::HashMap::<(i64, i64), u64>::new();
+    // Ordered, so that the entropy sums in the same order and comes out the same bits each run.
+    let mut steps = std::collections::BTreeMap::<(i64, i64), u64>::new();
     let cols64 = cols as i64;
     let at = |x: u32| (x as i64 % cols64, x as i64 / cols64);
     for (cam, spans) in cameras.iter().zip(spans) {
