@@ -84,12 +84,14 @@ fn main() -> ! {
                 exit_failure()
             }
         };
+    // Once, at boot: it reads every pixel's cell.
+    let site_id = lut.site_id();
     defmt::info!(
         "LUT ok: {}x{} map, {}-byte cell indices, site id {=u32:#010x}",
         lut.cols(),
         lut.rows(),
         lut.cell_index_width().bytes(),
-        site_id(LUT)
+        site_id
     );
 
     let Ok(source) = HostFile::open_read(c"data/replay.bin") else {
@@ -117,7 +119,7 @@ fn main() -> ! {
             }
         };
         let meta = FrameMeta {
-            site_id: site_id(LUT),
+            site_id,
             seq,
             timestamp_us,
         };
@@ -168,12 +170,4 @@ fn main() -> ! {
         stack_peak()
     );
     exit_success()
-}
-
-/// The site id sent in every frame: the LUT's CRC-32 (its last four bytes).
-fn site_id(lut: &[u8]) -> u32 {
-    match lut {
-        [.., a, b, c, d] => u32::from_le_bytes([*a, *b, *c, *d]),
-        _ => 0,
-    }
 }

@@ -1052,6 +1052,55 @@ impl<'a> Lut<'a> {
         )
     }
 
+    /// The site id: a CRC-32 (ISO-HDLC) of the mapping this LUT describes, not of its bytes.
+    ///
+    /// It digests, in order and little-endian: the map's columns, rows and plane height; the
+    /// camera count; per camera its width, height and threshold, the cell of every pixel
+    /// (`u32`, row-major, the sentinel where the pixel views none: [`Lut::image_cells`]) and
+    /// its extra mappings (`u32` pixel, `u32` cell, as [`Lut::extras`] lists them). A site's
+    /// host LUT and its device LUT ([`Tables::DEVICE`]) hold one mapping in other tables, so
+    /// they have one id, and map frames from either fuse together; a LUT made from other
+    /// calibrations, thresholds, grid or floor mask has another (collisions aside). It reads
+    /// every pixel once: compute it at start-up, not per frame.
+    pub fn site_id(&self) -> u32 {
+        let mut d = CRC.digest();
+        d.update(&self.cols.to_le_bytes());
+        d.update(&self.rows.to_le_bytes());
+        d.update(&self.plane_z_mm().to_le_bytes());
+        d.update(&(self.camera_count() as u32).to_le_bytes());
+        // Digested in chunks of a fixed buffer: one update per value would cost more than
+        // the decoding.
+        let mut buf = [0u8; 256];
+        let mut flush = |d: &mut crc::Digest<'_, u32>, words: &mut dyn Iterator<Item = u32>| {
+            let mut n = 0;
+            for w in words {
+                if let Some(slot) = buf.get_mut(n..n + 4) {
+                    slot.copy_from_slice(&w.to_le_bytes());
+                    n += 4;
+                }
+                if n == buf.len() {
+                    d.update(&buf);
+                    n = 0;
+                }
+            }
+            d.update(buf.get(..n).unwrap_or(&[]));
+        };
+        for c in 0..self.camera_count() {
+            let Some(cam) = self.camera(c) else { break };
+            d.update(&cam.width.to_le_bytes());
+            d.update(&cam.height.to_le_bytes());
+            d.update(&[cam.threshold]);
+            flush(&mut d, &mut self.image_cells(c).into_iter().flatten());
+            let extras = self.extras(c);
+            let mut pairs = extras
+                .iter()
+                .flat_map(|x| x.iter())
+                .flat_map(|(p, x)| [p, x]);
+            flush(&mut d, &mut pairs);
+        }
+        d.finalize()
+    }
+
     /// The camera and in-image offset of a global pixel id, or `None` for the sentinel.
     pub fn locate_pixel(&self, pixel: u32) -> Option<(usize, usize)> {
         if pixel >= self.total_pixels {

@@ -886,3 +886,71 @@ proptest! {
         }
     }
 }
+
+/// The site id of `tables` in every table selection the writer offers, and as a version-2
+/// file: they must all be one.
+fn site_ids(cols: u32, rows: u32, tables: &[CameraTable]) -> Vec<u32> {
+    let mut ids = Vec::new();
+    for t in [Tables::HOST, Tables::DEVICE, PLAIN] {
+        let e = encode_tables(cols, rows, tables, None, t).unwrap();
+        ids.push(Lut::parse(&e.bytes).unwrap().site_id());
+        if t == PLAIN {
+            ids.push(Lut::parse(&downgrade(&e.bytes, 2)).unwrap().site_id());
+        }
+    }
+    ids
+}
+
+proptest! {
+    /// The site id is one mapping's: the same for every table selection and format version of
+    /// it, and another when a pixel's cell, an extra mapping, a threshold or the grid changes.
+    #[test]
+    fn site_id_names_the_mapping((cols, rows, tables) in random_tables(), pick in 0usize..64) {
+        let ids = site_ids(cols, rows, &tables);
+        prop_assert!(ids.iter().all(|&id| id == ids[0]), "{:x?}", ids);
+        let id = ids[0];
+        let cells = cols * rows;
+        let c = pick % tables.len();
+        // One pixel sees another cell (or none).
+        let mut moved = tables.clone();
+        let p = pick % moved[c].cells.len();
+        let old = moved[c].cells[p];
+        moved[c].cells[p] = if old == NO_CELL { 0 } else { (old + 1) % (cells + 1) };
+        if moved[c].cells[p] == cells {
+            moved[c].cells[p] = NO_CELL;
+        }
+        let now = moved[c].cells[p];
+        moved[c].extra.retain(|&(q, x)| q != p as u32 || x != now);
+        let e = encode(cols, rows, &moved, None).unwrap();
+        prop_assert_ne!(Lut::parse(&e.bytes).unwrap().site_id(), id);
+        // Another threshold.
+        let mut tau = tables.clone();
+        tau[c].threshold = tau[c].threshold.wrapping_add(1);
+        let e = encode(cols, rows, &tau, None).unwrap();
+        prop_assert_ne!(Lut::parse(&e.bytes).unwrap().site_id(), id);
+        // One extra mapping less.
+        if !tables[c].extra.is_empty() {
+            let mut fewer = tables.clone();
+            fewer[c].extra.pop();
+            let e = encode(cols, rows, &fewer, None).unwrap();
+            prop_assert_ne!(Lut::parse(&e.bytes).unwrap().site_id(), id);
+        }
+        // The same cells on a grid of one more column.
+        let e = encode(cols + 1, rows, &tables, None).unwrap();
+        prop_assert_ne!(Lut::parse(&e.bytes).unwrap().site_id(), id);
+    }
+}
+
+#[test]
+fn site_id_is_not_the_file_crc() {
+    let e = encode(3, 2, &tables_with_extras(), Some(2)).unwrap();
+    let d = encode_tables(3, 2, &tables_with_extras(), Some(2), Tables::DEVICE).unwrap();
+    let (host, device) = (Lut::parse(&e.bytes).unwrap(), Lut::parse(&d.bytes).unwrap());
+    let crc = |b: &[u8]| u32::from_le_bytes(b[b.len() - 4..].try_into().unwrap());
+    assert_ne!(crc(&e.bytes), crc(&d.bytes));
+    assert_eq!(host.site_id(), device.site_id());
+    // Another K (L_M's slots) changes the bytes, not the mapping.
+    let k3 = encode(3, 2, &tables_with_extras(), Some(3)).unwrap();
+    assert_ne!(crc(&k3.bytes), crc(&e.bytes));
+    assert_eq!(Lut::parse(&k3.bytes).unwrap().site_id(), host.site_id());
+}

@@ -8,7 +8,6 @@ use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
 use freespace_core::wire;
 use freespace_host::eval::{self, ObstacleMaps, StageTimes};
-use freespace_host::firmware::export;
 use freespace_host::io::{frames, picture, ros};
 use freespace_host::setup::{lutgen, site::Site};
 use freespace_luts::Lut;
@@ -43,7 +42,7 @@ pub enum Format {
     /// 205; resolution and origin from the site's grid, in metres).
     Ros,
     /// `maps.bin`: every frame's map as a wire frame (COBS-framed, one after another), with
-    /// the LUT's CRC-32 as site id and the frame number as sequence number.
+    /// the LUT's site id (`Lut::site_id`) and the frame number as sequence number.
     Wire,
 }
 
@@ -115,7 +114,7 @@ pub fn run(a: Args) -> Result<()> {
     std::fs::create_dir_all(&out)
         .with_context(|| format!("{}: cannot create the folder", out.display()))?;
     let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1])?;
-    let site_id = export::site_id(&bytes);
+    let site_id = lut.site_id();
     let wire_path = out.join("maps.bin");
     let mut wire_out = if a.format.contains(&Format::Wire) {
         let f = std::fs::File::create(&wire_path)

@@ -107,14 +107,6 @@ fn reference_map(
     Ok(OccupancyMap::from_storage(lut.cols(), lut.rows(), store)?)
 }
 
-/// The site id the firmware sends: the LUT's CRC-32 (its last four bytes).
-pub fn site_id(lut_bytes: &[u8]) -> u32 {
-    match lut_bytes {
-        [.., a, b, c, d] => u32::from_le_bytes([*a, *b, *c, *d]),
-        _ => 0,
-    }
-}
-
 /// What [`export`] wrote.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExportReport {
@@ -216,7 +208,7 @@ pub fn export(site_path: &Path, dir: &Path, frames: u32) -> Result<ExportReport>
     let bg: Vec<Vec<u8>> = views.iter().map(|v| v.background()).collect();
     write("backgrounds.bin", &bg.concat())?;
 
-    let id = site_id(&enc.bytes);
+    let id = lut.site_id();
     let mut rec = replay::header().to_vec();
     let mut expected = Vec::new();
     let mut out = vec![0u8; wire::max_frame_len(lut.cell_count())];
@@ -415,7 +407,7 @@ mod tests {
         while let Some(f) = next_map(&mut cap, &mut k, &mut start).unwrap() {
             let (seq, ts) = (f.seq, f.timestamp_us);
             let meta = FrameMeta {
-                site_id: site_id(lut_bytes),
+                site_id: Lut::parse(lut_bytes).map_or(0, |l| l.site_id()),
                 seq,
                 timestamp_us: ts,
             };

@@ -40,6 +40,7 @@ use crate::io::recording::{render_demo, Replay};
 use crate::setup::lutgen;
 use crate::setup::site::Site;
 use anyhow::{bail, Context, Result};
+use freespace_core::camera::{Camera, CameraParams};
 use freespace_core::map::{Cell, OccupancyMap};
 use freespace_core::wire::{encode_frame, max_frame_len, FrameMeta, MapFrame};
 use freespace_luts::LutStack;
@@ -562,20 +563,19 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
     std::fs::create_dir_all(&opts.dir)
         .with_context(|| format!("{}: cannot create folder", opts.dir.display()))?;
     let dir = &opts.dir;
-    log("generating the site's LUT and a stale one (made with one more L_M slot per cell) ...");
+    log("generating the site's LUT and a stale one (from before its first camera was turned) ...");
     let (enc, _) = lutgen::generate(&site, None, <dyn crate::Progress>::none())?;
     let lut_path = dir.join("site.lut");
     std::fs::write(&lut_path, &enc.bytes)?;
-    // Same grid, cameras and thresholds, so the node accepts it for the site; other bytes, so
-    // its site id (the LUT's CRC) is not the site's.
-    let (stale, _) = lutgen::generate(
-        &site,
-        Some(enc.k.saturating_add(1)),
-        <dyn crate::Progress>::none(),
-    )?;
+    // Same grid, cameras and thresholds, so the node accepts it for the site; another
+    // mapping, so its site id is not the site's.
+    let (stale, _) = lutgen::generate(&stale_site(&site)?, None, <dyn crate::Progress>::none())?;
     let stale_path = dir.join("stale.lut");
     std::fs::write(&stale_path, &stale.bytes)?;
-    let site_id = crate::firmware::export::site_id(&enc.bytes);
+    let site_id = LutStack::parse(&enc.bytes)
+        .context("the site's LUT")?
+        .floor()
+        .site_id();
     let rec = dir.join("recording");
     if !rec.join("index.csv").exists() {
         log(&format!(
@@ -1009,7 +1009,7 @@ fn board_frames(site: &Site, lut_bytes: &[u8], cams: &[usize], rec: &Path) -> Re
         .floor();
     let bgs = super::node::node_backgrounds(site, cams, rec)?;
     let mut mapper = super::node::NodeMapper::new(&lut, &bgs, cams.to_vec())?;
-    let site_id = crate::firmware::export::site_id(lut_bytes);
+    let site_id = lut.site_id();
     let mut replay = Replay::open(rec)?;
     let mut out = Vec::new();
     let mut buf = vec![0u8; max_frame_len(lut.cell_count())];
@@ -1026,6 +1026,24 @@ fn board_frames(site: &Site, lut_bytes: &[u8], cams: &[usize], rec: &Path) -> Re
         seq += 1;
     }
     Ok(out)
+}
+
+/// `site` as it was before its first camera was turned (one of its rotation angles, or its
+/// rotation vector's last component, one degree more): the LUT of a board nobody updated
+/// after a camera was knocked and calibrated again.
+fn stale_site(site: &Site) -> Result<Site> {
+    let mut old = site.clone();
+    let Some(cam) = old.cameras.first_mut() else {
+        bail!("the site has no camera");
+    };
+    let mut params = cam.params;
+    match &mut params {
+        CameraParams::Tsai(p) => p.rz += 1f64.to_radians(),
+        CameraParams::Brown(p) => p.rvec[2] += 1f64.to_radians(),
+    }
+    cam.camera = Camera::new(params).context("the turned camera")?;
+    cam.params = params;
+    Ok(old)
 }
 
 /// The wrong password, forged and damaged messages.

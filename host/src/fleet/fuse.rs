@@ -54,7 +54,7 @@ pub enum Grouping {
 pub struct FuseConfig {
     /// The site name (for the status).
     pub site: String,
-    /// The site id frames must carry (the LUT's CRC-32).
+    /// The site id frames must carry (the site LUT's `site_id`).
     pub site_id: u32,
     /// Map columns.
     pub cols: u32,

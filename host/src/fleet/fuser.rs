@@ -35,7 +35,7 @@ use std::time::{Duration, Instant};
 pub struct FuserOptions {
     /// The site file.
     pub site: PathBuf,
-    /// The site's LUT (generated from the site when `None`): its CRC is the site id.
+    /// The site's LUT (generated from the site when `None`): its site id is the one frames must carry.
     pub lut: Option<PathBuf>,
     /// The broker.
     pub broker: BrokerConfig,
@@ -75,10 +75,10 @@ pub fn run(
     let topics = Topics::new(&site.name)
         .with_context(|| format!("{}: the site's name", opts.site.display()))?;
     let lut_bytes = lutgen::site_lut(&site, opts.lut.as_deref(), <dyn crate::Progress>::none())?;
-    let site_id = crate::firmware::export::site_id(&lut_bytes);
     let lut = LutStack::parse(&lut_bytes)
         .context("LUT checked by site_lut")?
         .floor();
+    let site_id = lut.site_id();
     let luts = SiteLuts {
         bytes: lut.as_bytes().to_vec(),
     };

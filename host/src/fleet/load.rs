@@ -204,7 +204,10 @@ pub fn run(opts: &LoadOptions, log: &mut dyn FnMut(&str)) -> Result<LoadReport> 
     let (enc, _) = lutgen::generate(&site, None, <dyn crate::Progress>::none())?;
     let lut_path = opts.dir.join("site.lut");
     std::fs::write(&lut_path, &enc.bytes)?;
-    let site_id = crate::firmware::export::site_id(&enc.bytes);
+    let site_id = freespace_luts::LutStack::parse(&enc.bytes)
+        .context("the site's LUT")?
+        .floor()
+        .site_id();
     let mut broker_rows = Vec::new();
     for &n in &opts.nodes {
         log(&format!(

@@ -22,10 +22,11 @@
 //! [`freespace_core::wire::encode_frame`] writes it: COBS-encoded with its trailing zero, the
 //! same bytes a serial link carries, so a gateway forwards them unchanged and one decoder
 //! serves both (MQTT delimits the messages; the COBS overhead is one byte in 254). The fuser
-//! also takes a message without the trailing zero. The site id in every frame is the CRC-32 of
-//! the site's LUT.
+//! also takes a message without the trailing zero. The site id in every frame is the site's
+//! LUT's ([`freespace_luts::Lut::site_id`], a CRC-32 of its mapping): a board's device LUT and
+//! the host's LUT of one site have the same.
 //!
-//! May use [`crate::io`], [`crate::setup`], [`crate::firmware`] (the site id),
+//! May use [`crate::io`], [`crate::setup`],
 //! [`crate::longterm`] (the layers behind the tracks topic), [`crate::sim`] (the check's
 //! scene) and core's `stream`, `evidence` and `wire`.
 

@@ -5,8 +5,9 @@
 //! the other cameras as cameras that delivered nothing, so its map is exactly this node's
 //! evidence ([`freespace_core::evidence`]): free where one of its pixels sees the floor,
 //! occupied where its pixels see something else, unknown where none of its pixels looks.
-//! Nobody needs a LUT per node, and the frames carry the site LUT's CRC-32 as site id, so a
-//! node with a stale LUT is recognised by the fuser. The other cameras' backgrounds are never
+//! Nobody needs a LUT per node, and the frames carry the site LUT's site id (a CRC-32 of its
+//! mapping, [`freespace_luts::Lut::site_id`]), so a node with a stale LUT is recognised by
+//! the fuser. The other cameras' backgrounds are never
 //! read (zeros).
 //!
 //! Frames come from a recording (`freespace record-demo`, `freespace live --record`), at its
@@ -167,10 +168,10 @@ pub fn run(
         .with_context(|| format!("{}: the site's name", opts.site.display()))?;
     let cams = camera_indices(&site, &opts.cameras)?;
     let lut_bytes = lutgen::site_lut(&site, opts.lut.as_deref(), <dyn crate::Progress>::none())?;
-    let site_id = crate::firmware::export::site_id(&lut_bytes);
     let lut = LutStack::parse(&lut_bytes)
         .context("LUT checked by site_lut")?
         .floor();
+    let site_id = lut.site_id();
     let mut replay = Replay::open(&opts.replay)?;
     check_recording(&site, &cams, &replay, &opts.replay)?;
     let bg_dir = opts

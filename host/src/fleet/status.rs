@@ -40,7 +40,7 @@ pub struct NodeStatus {
     pub node: String,
     /// The site name.
     pub site: String,
-    /// The site id its frames carry (the LUT's CRC-32).
+    /// The site id its frames carry (the site LUT's `site_id`).
     pub site_id: u32,
     /// Its cameras.
     pub cameras: Vec<CameraStatus>,
@@ -93,7 +93,7 @@ pub struct FuserStatus {
     pub state: State,
     /// The site name.
     pub site: String,
-    /// The site id (the LUT's CRC-32).
+    /// The site id (the site LUT's `site_id`).
     pub site_id: u32,
     /// How frames are grouped: `sequence` or `timestamp`.
     pub grouping: String,
