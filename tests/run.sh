@@ -138,6 +138,11 @@ cargo run -q -p freespace-host -- check-frames firmware/data/expected.bin firmwa
 step "firmware's UART over TCP into freespace gateway and mosquitto, byte for byte"
 tests/firmware_gateway.sh
 
+FW_TARGET="${CARGO_TARGET_DIR:-firmware/target}"
+step "the firmware in QEMU as one of three nodes, fused over MQTT with two host nodes (fuse-check on the small-node site)"
+cargo run -q -p freespace-host -- fuse-check --site luts/small/site.toml \
+    --firmware "$FW_TARGET/thumbv7em-none-eabihf/release/freespace-firmware"
+
 step "firmware in QEMU: a bad LUT is a logged error and a non-zero exit"
 if (cd firmware && cargo run --release -- truncate-lut); then
     echo "error: the firmware accepted a truncated LUT" >&2
@@ -151,7 +156,6 @@ step "long-term layers on the target: per-frame cost against the kernel (QEMU in
 (cd firmware && cargo run -q --release --bin bench) | grep -v ' pass [0-9]* frame '
 
 step "firmware budget (flash, static RAM, bytes per camera, inner loop)"
-FW_TARGET="${CARGO_TARGET_DIR:-firmware/target}"
 cargo run -q -p freespace-host -- budget \
     "$FW_TARGET/thumbv7em-none-eabihf/release/freespace-firmware" --data firmware/data
 

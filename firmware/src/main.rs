@@ -10,8 +10,11 @@
 //! `-serial`; `qemu-run.sh` sends it to `data/device.bin`, or where `FIRMWARE_SERIAL` says).
 //! Zero heap: there is no allocator; the two maps and the frame buffer are statics.
 //!
-//! Semihosting command line (QEMU `-semihosting-config arg=`, see `qemu-run.sh`): `truncate-lut` hands the LUT check a truncated
-//! LUT, to show the boot-time rejection.
+//! Semihosting command line (QEMU `-semihosting-config arg=`, see `qemu-run.sh`), words:
+//! `truncate-lut` hands the LUT check a truncated LUT, to show the boot-time rejection;
+//! `camera=N` (repeated) names this node's cameras when the LUT is a whole site's and other
+//! nodes map the rest: lines of other cameras never come, and only this node's cameras are
+//! warned about when they miss lines (without it, every camera of the LUT is this node's).
 #![no_std]
 #![no_main]
 
@@ -36,11 +39,22 @@ fn main() -> ! {
         exit_failure()
     };
     start_clock(core.SYST);
-    let mut cmd = [0u8; 64];
-    // "<program> <arguments>" (see qemu-run.sh): look for the word.
-    let truncate = command_line(&mut cmd)
+    let mut cmd = [0u8; 128];
+    // "<program> <arguments>" (see qemu-run.sh): look for the words.
+    let line = command_line(&mut cmd);
+    let truncate = line.split(|&b| b == b' ').any(|w| w == b"truncate-lut");
+    let named = line
         .split(|&b| b == b' ')
-        .any(|w| w == b"truncate-lut");
+        .filter_map(|w| w.strip_prefix(b"camera="))
+        .filter_map(|n| core::str::from_utf8(n).ok()?.parse::<u32>().ok())
+        .filter(|&c| (c as usize) < CAMERAS)
+        .fold(0u32, |m, c| m | 1 << c);
+    // Bit c: camera c is this node's.
+    let mine = if named == 0 {
+        (1u32 << CAMERAS) - 1
+    } else {
+        named
+    };
     defmt::info!(
         "freespace small node: {} cameras {}x{}, LUT {} bytes, backgrounds {} bytes",
         CAMERAS,
@@ -87,11 +101,12 @@ fn main() -> ! {
     // Once, at boot: it reads every pixel's cell.
     let site_id = lut.site_id();
     defmt::info!(
-        "LUT ok: {}x{} map, {}-byte cell indices, site id {=u32:#010x}",
+        "LUT ok: {}x{} map, {}-byte cell indices, site id {=u32:#010x}; this node's cameras {=u32:#06b}",
         lut.cols(),
         lut.rows(),
         lut.cell_index_width().bytes(),
-        site_id
+        site_id,
+        mine
     );
 
     let Ok(source) = HostFile::open_read(c"data/replay.bin") else {
@@ -143,7 +158,7 @@ fn main() -> ! {
             map.count(freespace_core::map::Cell::Unknown),
             n
         );
-        for c in 0..report.cameras {
+        for c in (0..report.cameras).filter(|&c| mine & 1 << c != 0) {
             if report.missing_lines(c) > 0 {
                 defmt::warn!(
                     "frame {}: camera {} missed {} of {} lines{}",

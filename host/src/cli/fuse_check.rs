@@ -22,6 +22,13 @@ pub struct Args {
     /// [default: a temporary folder, removed at the end].
     #[arg(long)]
     pub dir: Option<PathBuf>,
+    /// Run node n2 as the firmware in QEMU (qemu-system-arm on PATH): the firmware ELF, built
+    /// for the site (`freespace export-firmware SITE firmware/data`, then `cargo build
+    /// --release` in firmware/: the small-node site luts/small/site.toml), its camera lines
+    /// fed at the recording's pace and its UART read by `freespace gateway` [default: a
+    /// simulated board, whose frames the host computes].
+    #[arg(long, value_name = "ELF")]
+    pub firmware: Option<PathBuf>,
     /// Print the figures as one JSON document on standard output.
     #[arg(long)]
     pub json: bool,
@@ -37,6 +44,7 @@ pub fn run(a: Args) -> Result<()> {
         frames: a.frames,
         fps: a.fps,
         dir: dir.clone(),
+        firmware: a.firmware,
     };
     let r = freespace_host::fleet::check::run(&opts, &mut |l| eprintln!("{l}"))?;
     if a.json {
@@ -62,7 +70,11 @@ fn print_report(r: &CheckReport) {
         .iter()
         .map(|(n, c)| format!("{n} ({})", c.join(",")))
         .collect();
-    println!("nodes: {} (n2 through freespace gateway)", nodes.join(", "));
+    println!(
+        "nodes: {} (n2 through freespace gateway: {})",
+        nodes.join(", "),
+        r.board
+    );
     println!(
         "groups fused: {} of {} recorded ({} missing, {} twice)",
         r.fused,
@@ -148,13 +160,18 @@ fn print_report(r: &CheckReport) {
         r.stale_rejected.0, r.stale_rejected.1
     );
     println!(
-        "gateway for n2 (a board on a TCP link, noise injected): {} good frames read, {} published ({} dropped while the broker was away), {} bad frames counted; the board sent {} good and {} bad",
+        "gateway for n2 (the board's link over TCP, noise injected): {} good frames read, {} published ({} dropped while the broker was away), {} bad frames counted; the link carried {} good and {} bad{}",
         r.gateway_counted.0,
         r.gateway_counted.1,
         r.restart.dropped_frames.get("n2").copied().unwrap_or(0),
         r.gateway_counted.2,
         r.board_served.frames,
-        r.board_served.bad
+        r.board_served.bad,
+        if r.firmware_fed > 0 {
+            format!("; {} groups of camera lines fed to the firmware", r.firmware_fed)
+        } else {
+            String::new()
+        }
     );
     println!(
         "latency from a group's last node frame to its fused map: median {:.1} ms, p99 {:.1} ms",

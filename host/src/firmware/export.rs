@@ -341,6 +341,10 @@ mod tests {
             );
         }
         assert_eq!((site.grid.cols, site.grid.rows), (160, 120));
+        // The same room as the demo site: its zones too.
+        let demo = Site::load(&crate::sim::demo::default_site()).unwrap();
+        assert_eq!(site.zones, demo.zones);
+        assert!(!site.zones.is_empty());
     }
 
     #[test]

@@ -1,6 +1,8 @@
 //! The end-to-end check of nodes and fuser (`freespace fuse-check`): a real mosquitto with a
-//! password file and an ACL, the demo site's cameras split over three `freespace node`
-//! processes replaying one recording at its recorded speed, one `freespace fuse`, and faults:
+//! password file and an ACL, the site's cameras split over three nodes (two `freespace node`
+//! processes replaying one recording at its recorded speed, and a board behind `freespace
+//! gateway`: the firmware in QEMU fed the same recording's lines, or a simulated board, see
+//! [`super::board`]), one `freespace fuse`, and faults:
 //!
 //! - the broker is stopped (SIGKILL) a quarter of the way in and started again 0.7 s later on
 //!   the same port with the same configuration: the nodes, the gateway and the fuser reconnect
@@ -68,6 +70,9 @@ pub struct CheckOptions {
     pub fps: f64,
     /// Working folder (broker files, recording, logs).
     pub dir: PathBuf,
+    /// The firmware ELF that maps node [`GATEWAY_NODE`]'s cameras in QEMU, built for the site;
+    /// `None` for a simulated board (the host computes its frames).
+    pub firmware: Option<PathBuf>,
 }
 
 /// The figures of a run.
@@ -139,8 +144,12 @@ pub struct CheckReport {
     /// Groups fused without every node that was online (their maps equal the single-process
     /// map of the nodes they name).
     pub partial: Vec<u32>,
-    /// What the simulated board wrote to the gateway's link: good and bad frames.
+    /// The board behind the gateway: the firmware in QEMU, or a simulated one.
+    pub board: String,
+    /// What the board's link carried to the gateway: good and bad frames.
     pub board_served: super::board::Served,
+    /// Groups of camera lines fed to the firmware (0 for a simulated board).
+    pub firmware_fed: u32,
     /// What the gateway counted: good frames, published, bad frames.
     pub gateway_counted: (u64, u64, u64),
     /// The broker's restart.
@@ -663,13 +672,46 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
     };
     let rec_arg = rec.display().to_string();
     let mut board = None;
+    let firmware = match &opts.firmware {
+        Some(elf) => {
+            let cams = parts
+                .iter()
+                .find(|(n, _)| n == GATEWAY_NODE)
+                .map(|(_, c)| c.clone())
+                .unwrap_or_default();
+            log(&format!(
+                "starting the firmware {} in QEMU as node {GATEWAY_NODE} ...",
+                elf.display()
+            ));
+            let fw = super::board::Firmware::start(&super::board::FirmwareRun {
+                elf,
+                dir: &dir.join("firmware"),
+                cameras: &cams,
+                recording: &rec,
+                fps: opts.fps,
+            })?;
+            report.board = format!("the firmware in QEMU ({})", elf.display());
+            Some(fw)
+        }
+        None => {
+            report.board = "a simulated board (the host computes its frames)".into();
+            None
+        }
+    };
     let nodes_start = Instant::now();
     for (name, cams) in &parts {
         let cam_names: Vec<String> = cams.iter().map(|&c| site.cameras[c].name.clone()).collect();
         report.nodes.push((name.clone(), cam_names.clone()));
         if name == GATEWAY_NODE {
-            let frames = board_frames(&site, &enc.bytes, cams, &rec)?;
-            let (port, served) = super::board::serve(frames, opts.fps, nodes_start)?;
+            let source = match &firmware {
+                Some(fw) => super::board::Board::Uart(fw.uart.try_clone()?),
+                None => super::board::Board::Simulated {
+                    frames: board_frames(&site, &enc.bytes, cams, &rec)?,
+                    fps: opts.fps,
+                    start: nodes_start,
+                },
+            };
+            let (port, served) = super::board::serve(source)?;
             let link = format!("tcp:127.0.0.1:{port}");
             let args: Vec<String> = [
                 "gateway",
@@ -743,6 +785,9 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
         "stale".into(),
         spawn(&opts.exe, &stale_args, &pw("stale"), &dir.join("stale.log"))?,
     ));
+    if let Some(fw) = &firmware {
+        let _ = fw.go.send(nodes_start);
+    }
     let first = &parts[0].0;
     let victim = parts.last().map(|(n, _)| n.clone()).unwrap_or_default();
     log(&format!(
@@ -843,6 +888,18 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
     if let Some(b) = board {
         report.board_served = b.join().unwrap_or_default();
     }
+    if let Some(mut fw) = firmware {
+        match fw.fed() {
+            Some(Ok(n)) => report.firmware_fed = n,
+            Some(Err(e)) => report
+                .failures
+                .push(format!("feeding the firmware failed: {e:#}")),
+            None => report.failures.push(format!(
+                "the firmware did not take its last lines (see {})",
+                fw.log.display()
+            )),
+        }
+    }
     seen.tracks_file = std::fs::read_to_string(&tracks_path)
         .unwrap_or_default()
         .lines()
@@ -869,6 +926,25 @@ pub fn run(opts: &CheckOptions, log: &mut dyn FnMut(&str)) -> Result<CheckReport
     report.killed = last_victim.map(|s| (victim.clone(), s));
     compare(opts, &site, &enc.bytes, &parts, &seen, &mut report)?;
     judge(&seen, &victim, first, &parts, opts.fps, &mut report);
+    let board_node = seen
+        .fuser_status
+        .as_ref()
+        .and_then(|st| st.nodes.get(GATEWAY_NODE));
+    if let (Some(elf), Some(n)) = (&opts.firmware, board_node) {
+        if n.state == "rejected" {
+            report.failures.insert(
+                0,
+                format!(
+                    "the fuser rejected the firmware's frames ({}): {} was built for another \
+                     site; build it for this one (freespace export-firmware {} firmware/data, \
+                     then cargo build --release in firmware/)",
+                    n.reason.clone().unwrap_or_default(),
+                    elf.display(),
+                    opts.site.display()
+                ),
+            );
+        }
+    }
     Ok(report)
 }
 
