@@ -10,8 +10,7 @@ use freespace_host::live::{self, LiveOptions, SourceSpec};
 use freespace_host::setup::site::Site;
 use freespace_host::{io::picture, setup::lutgen, sim::demo};
 use freespace_luts::Lut;
-use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpStream};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -187,12 +186,11 @@ fn bad_sources_are_clear_errors() {
     }
 }
 
+/// The body of `path`, empty when the page does not answer.
 fn http_get(addr: SocketAddr, path: &str) -> String {
-    let mut s = TcpStream::connect(addr).unwrap();
-    write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n").unwrap();
-    let mut out = String::new();
-    let _ = s.read_to_string(&mut out);
-    out
+    live::http_get(&addr.to_string(), path)
+        .map(|(_, body)| String::from_utf8_lossy(&body).into_owned())
+        .unwrap_or_default()
 }
 
 fn chromium() -> Option<PathBuf> {

@@ -22,8 +22,6 @@ use freespace_host::capture::v4l2::{
 };
 use freespace_host::io::luma::PixelFormat;
 use freespace_host::live::{self, LiveOptions, SourceSpec};
-use std::io::{Read, Write};
-use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -111,15 +109,11 @@ fn changed(frame: &[u8], bg: &[u8]) -> f64 {
     n as f64 / frame.len().max(1) as f64
 }
 
+/// The body of `path`, empty when the page does not answer.
 fn http_get(addr: std::net::SocketAddr, path: &str) -> String {
-    let Ok(mut s) = TcpStream::connect_timeout(&addr, Duration::from_secs(2)) else {
-        return String::new();
-    };
-    let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
-    let _ = write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n");
-    let mut out = Vec::new();
-    let _ = s.read_to_end(&mut out);
-    String::from_utf8_lossy(&out).into_owned()
+    freespace_host::live::http_get(&addr.to_string(), path)
+        .map(|(_, body)| String::from_utf8_lossy(&body).into_owned())
+        .unwrap_or_default()
 }
 
 fn set_all(ck: &mut Check, paths: &[PathBuf], name: &str, value: i64) {

@@ -407,27 +407,6 @@ fn lut_cells(lut: &[u8]) -> usize {
     LutStack::parse(lut).map_or(0, |s| s.floor().cell_count())
 }
 
-/// One GET on loopback, HTTP/1.0: the status code and the body.
-fn http_get(addr: &str, path: &str) -> Result<(u16, Vec<u8>)> {
-    use std::io::{Read, Write};
-    let mut s = std::net::TcpStream::connect(addr).with_context(|| format!("connect {addr}"))?;
-    s.set_read_timeout(Some(Duration::from_secs(5)))?;
-    write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n")?;
-    let mut out = Vec::new();
-    s.read_to_end(&mut out)?;
-    let split = out
-        .windows(4)
-        .position(|w| w == b"\r\n\r\n")
-        .context("no end of the headers")?;
-    let head = String::from_utf8_lossy(&out[..split]);
-    let code = head
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .context("no status code")?;
-    Ok((code, out[split + 4..].to_vec()))
-}
-
 /// Fetches the fuser's page (its address from the fuser's log `log`): `/status.json` for the
 /// rows and counts, `/` for the table, `/map.png` for the picture.
 fn probe_page(log: &Path, map_cells: usize) -> PageReport {
@@ -446,7 +425,7 @@ fn probe_page(log: &Path, map_cells: usize) -> PageReport {
     };
     r.url = format!("http://{addr}/");
     let result = (|| -> Result<()> {
-        let (code, body) = http_get(&addr, "/status.json")?;
+        let (code, body) = crate::live::http_get(&addr, "/status.json")?;
         if code != 200 {
             bail!("/status.json: HTTP {code}");
         }
@@ -466,7 +445,7 @@ fn probe_page(log: &Path, map_cells: usize) -> PageReport {
             .iter()
             .map(|k| v[*k].as_u64().unwrap_or(0) as usize)
             .sum();
-        let (code, html) = http_get(&addr, "/")?;
+        let (code, html) = crate::live::http_get(&addr, "/")?;
         if code != 200 {
             bail!("/: HTTP {code}");
         }
@@ -475,7 +454,7 @@ fn probe_page(log: &Path, map_cells: usize) -> PageReport {
             && r.rows
                 .iter()
                 .all(|(n, _)| html.contains(&format!("<td>{n}</td>")));
-        let (code, png) = http_get(&addr, "/map.png")?;
+        let (code, png) = crate::live::http_get(&addr, "/map.png")?;
         if code != 200 {
             bail!("/map.png: HTTP {code}");
         }

@@ -236,6 +236,34 @@ fn respond(mut stream: &TcpStream, head_only: bool, reply: &Reply) -> io::Result
     Ok(())
 }
 
+/// One `GET` of `path` from the server at `addr` (`host:port`), HTTP/1.0, 2 s to connect and
+/// 5 s to read: the status code and the body. The client of the checks and tests of the
+/// page; a browser is the real one.
+pub fn get(addr: &str, path: &str) -> anyhow::Result<(u16, Vec<u8>)> {
+    use anyhow::Context;
+    let to = addr
+        .parse::<SocketAddr>()
+        .with_context(|| format!("{addr}: not an address:port"))?;
+    let mut s = TcpStream::connect_timeout(&to, Duration::from_secs(2))
+        .with_context(|| format!("cannot connect to {addr}"))?;
+    s.set_read_timeout(Some(Duration::from_secs(5)))?;
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n")?;
+    let mut out = Vec::new();
+    s.read_to_end(&mut out)
+        .with_context(|| format!("reading {path} from {addr}"))?;
+    let split = out
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .with_context(|| format!("{path} from {addr}: no end of the headers"))?;
+    let head = String::from_utf8_lossy(&out[..split]);
+    let code = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .with_context(|| format!("{path} from {addr}: no status code"))?;
+    Ok((code, out[split + 4..].to_vec()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,6 +33,7 @@ mod output;
 pub(crate) mod page;
 mod source;
 
+pub use http::get as http_get;
 pub use output::{MapFiles, DEFAULT_KEEP, MAX_WARNINGS};
 
 use crate::capture::background;
