@@ -215,7 +215,17 @@ pub const MAX_PLANES: usize = 8;
 
 /// The project's one CRC: CRC-32/ISO-HDLC (the zlib / PNG CRC), over a LUT file, a map frame
 /// (`freespace_core::wire`) and a saved static layer (`freespace_core::layers::statics`).
-pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+/// With the `std` feature (a host, which checks LUTs of tens of megabytes) it runs on a 16 KiB
+/// slice-by-16 table, several times faster; without it (a device) on a 1 KiB table in flash.
+/// Both compute the same CRC.
+pub const CRC: crc::Crc<u32, CrcTable> = crc::Crc::<u32, CrcTable>::new(&crc::CRC_32_ISO_HDLC);
+
+/// The table [`CRC`] runs on: see there.
+#[cfg(feature = "std")]
+pub type CrcTable = crc::Table<16>;
+/// The table [`CRC`] runs on: see there.
+#[cfg(not(feature = "std"))]
+pub type CrcTable = crc::Table<1>;
 
 pub(crate) mod field {
     use core::ops::Range;
@@ -1071,7 +1081,8 @@ impl<'a> Lut<'a> {
         // Digested in chunks of a fixed buffer: one update per value would cost more than
         // the decoding.
         let mut buf = [0u8; 256];
-        let mut flush = |d: &mut crc::Digest<'_, u32>, words: &mut dyn Iterator<Item = u32>| {
+        let mut flush = |d: &mut crc::Digest<'_, u32, CrcTable>,
+                         words: &mut dyn Iterator<Item = u32>| {
             let mut n = 0;
             for w in words {
                 if let Some(slot) = buf.get_mut(n..n + 4) {

@@ -303,7 +303,8 @@ pub fn encode_tables(
         first += cam.cells.len() as u32;
     }
     let extra_count: u64 = extras.iter().map(|e| e.len() as u64).sum();
-    spill.sort_unstable();
+    // Pushed in ascending pixel order: sorted by cell, they are sorted by (cell, pixel).
+    sort_by_first(&mut spill, cells);
     let in_slots = mappings - spill.len() as u64;
     if !tables.map {
         spill.clear();
@@ -539,15 +540,49 @@ fn sorted_extras(
                 return Err(bad(index));
             }
         }
-        let mut order: Vec<usize> = (0..cam.extra.len()).collect();
-        order.sort_unstable_by_key(|&i| cam.extra[i]);
-        if let Some(w) = order
-            .windows(2)
-            .find(|w| cam.extra[w[0]] == cam.extra[w[1]])
-        {
-            return Err(bad(w[1].max(w[0])));
+        let mut sorted = cam.extra.clone();
+        sort_by_first(&mut sorted, cam.cells.len());
+        // Within one pixel, by cell (a LUT generator lists them by cell already).
+        for run in sorted.chunk_by_mut(|a, b| a.0 == b.0) {
+            run.sort_unstable();
         }
-        out.push(order.into_iter().map(|i| cam.extra[i]).collect());
+        if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+            // The second of the two in the caller's order.
+            let index = cam
+                .extra
+                .iter()
+                .enumerate()
+                .filter(|(_, e)| **e == w[0])
+                .nth(1)
+                .map_or(0, |(i, _)| i);
+            return Err(bad(index));
+        }
+        out.push(sorted);
     }
     Ok(out)
+}
+
+/// Sorts `pairs` by their first value, stably (pairs of one first value keep their order), in
+/// time linear in `pairs.len() + bound`: a counting sort. Every first value is below `bound`.
+fn sort_by_first(pairs: &mut Vec<(u32, u32)>, bound: usize) {
+    if pairs.is_sorted_by_key(|p| p.0) {
+        return;
+    }
+    let mut start = vec![0u32; bound + 1];
+    for &(a, _) in pairs.iter() {
+        if let Some(n) = start.get_mut(a as usize + 1) {
+            *n += 1;
+        }
+    }
+    for i in 1..start.len() {
+        start[i] += start[i - 1];
+    }
+    let mut out = vec![(0, 0); pairs.len()];
+    for &p in pairs.iter() {
+        if let Some(at) = start.get_mut(p.0 as usize) {
+            out[*at as usize] = p;
+            *at += 1;
+        }
+    }
+    *pairs = out;
 }

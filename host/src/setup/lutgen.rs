@@ -255,6 +255,17 @@ pub fn camera_table(
     z: f64,
     progress: &dyn Progress,
 ) -> (CameraTable, CameraReport) {
+    let (table, report, _) = camera_table_in_view(cam, grid, z, progress);
+    (table, report)
+}
+
+/// [`camera_table`], and the camera's cells in view ([`cells_in_view`]) it found.
+fn camera_table_in_view(
+    cam: &SiteCamera,
+    grid: &Grid,
+    z: f64,
+    progress: &dyn Progress,
+) -> (CameraTable, CameraReport, Vec<(u32, u32)>) {
     let (w, h) = (cam.width, cam.height);
     let rows: Vec<(Vec<u32>, [u64; 4])> = (0..h)
         .into_par_iter()
@@ -333,16 +344,24 @@ pub fn camera_table(
         cells,
         extra,
     };
-    (table, report)
+    (table, report, in_view)
 }
 
-/// The tables of every camera of a site, before encoding.
-pub fn site_tables(site: &Site, progress: &dyn Progress) -> (Vec<CameraTable>, Vec<CameraReport>) {
+/// The tables of every camera of a site before encoding, their reports, and each camera's
+/// cells in view.
+fn site_tables(
+    site: &Site,
+    progress: &dyn Progress,
+) -> (Vec<CameraTable>, Vec<CameraReport>, Vec<Vec<(u32, u32)>>) {
     progress.set_length(site.cameras.iter().map(|c| c.height as u64).sum());
-    site.cameras
-        .iter()
-        .map(|c| camera_table(c, &site.grid, 0.0, progress))
-        .unzip()
+    let mut out = (Vec::new(), Vec::new(), Vec::new());
+    for c in &site.cameras {
+        let (t, r, v) = camera_table_in_view(c, &site.grid, 0.0, progress);
+        out.0.push(t);
+        out.1.push(r);
+        out.2.push(v);
+    }
+    out
 }
 
 /// Below this share of its pixels mapped, a camera is reported in [`LutReport::warnings`].
@@ -437,14 +456,14 @@ pub fn generate_tables(
     progress: &dyn Progress,
 ) -> Result<(Encoded, LutReport), LutgenError> {
     limits::check_generation(site, k)?;
-    let (tables, mut cameras) = site_tables(site, progress);
+    let (tables, mut cameras, in_view) = site_tables(site, progress);
     limits::lut_size(site.grid.cols, site.grid.rows, &tables, k)?;
     let warnings = check_cameras(site, &cameras)?;
     let encoded = encode_tables(site.grid.cols, site.grid.rows, &tables, k, tables_written)?;
     let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
-    for (c, (cam, r)) in site.cameras.iter().zip(&mut cameras).enumerate() {
-        let in_view = cells_in_view(cam, &site.grid, 0.0);
-        r.in_view_without_pixel = cells_without_pixel(&lut, c, &in_view);
+    // Counted on the encoded LUT's `L_M`, which the extras were made for.
+    for (c, (r, in_view)) in cameras.iter_mut().zip(&in_view).enumerate() {
+        r.in_view_without_pixel = cells_without_pixel(&lut, c, in_view);
     }
     let mut report = report(site.grid.cols, site.grid.rows, &tables, &encoded, cameras);
     report.warnings = warnings;
