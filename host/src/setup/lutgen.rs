@@ -47,8 +47,6 @@ pub struct CameraReport {
     pub off_grid: u64,
     /// Distinct cells this camera views, by its pixels' centres and its extra mappings.
     pub cells_viewed: u64,
-    /// Cells the camera has in view (see [`cells_in_view`]).
-    pub cells_in_view: u64,
     /// Extra mappings: cells in view that no pixel centre falls in, each given the pixel its
     /// centre projects to (the cells in view without a pixel before the extras).
     pub extra_mappings: u64,
@@ -189,12 +187,22 @@ impl LutReport {
 /// and inside the camera's floor mask. `(cell, pixel offset y * width + x)`, by cell; grid
 /// rows run in parallel.
 pub fn cells_in_view(cam: &SiteCamera, grid: &Grid, z: f64) -> Vec<(u32, u32)> {
+    in_view_among(cam, grid, z, &[])
+}
+
+/// [`cells_in_view`] for the cells `known` does not mark (`known[cell]` false, or past its
+/// end): those a camera's pixel centres already map to need no projection of their own.
+fn in_view_among(cam: &SiteCamera, grid: &Grid, z: f64, known: &[bool]) -> Vec<(u32, u32)> {
     let (w, h) = (cam.width, cam.height);
     let rows: Vec<Vec<(u32, u32)>> = (0..grid.rows)
         .into_par_iter()
         .map(|row| {
             let mut out = Vec::new();
             for col in 0..grid.cols {
+                let cell = row * grid.cols + col;
+                if known.get(cell as usize).copied().unwrap_or(false) {
+                    continue;
+                }
                 let (x, y) = grid.cell_centre(col, row);
                 let Some(q) = cam.camera.project(Point3::new(x, y, z)) else {
                     continue;
@@ -204,7 +212,6 @@ pub fn cells_in_view(cam: &SiteCamera, grid: &Grid, z: f64) -> Vec<(u32, u32)> {
                 if !inside || !cam.mask.contains(px as u32, py as u32) {
                     continue;
                 }
-                let cell = row * grid.cols + col;
                 out.push((cell, py as u32 * w + px as u32));
             }
             out
@@ -259,7 +266,8 @@ pub fn camera_table(
     (table, report)
 }
 
-/// [`camera_table`], and the camera's cells in view ([`cells_in_view`]) it found.
+/// [`camera_table`], and the camera's cells in view ([`cells_in_view`]) that none of its pixel
+/// centres maps to (the cells of its extras).
 fn camera_table_in_view(
     cam: &SiteCamera,
     grid: &Grid,
@@ -315,13 +323,10 @@ fn camera_table_in_view(
     for &c in cells.iter().filter(|&&c| c != NO_CELL) {
         seen[c as usize] = true;
     }
-    let in_view = cells_in_view(cam, grid, z);
-    // A cell in view is not the cell of its pixel (it has none), so the pair is a valid extra.
-    let extra: Vec<(u32, u32)> = in_view
-        .iter()
-        .filter(|&&(cell, _)| !seen[cell as usize])
-        .map(|&(cell, pixel)| (pixel, cell))
-        .collect();
+    // The cells in view that no pixel centre maps to. Such a cell is not the cell of its
+    // pixel (it has none), so the pair is a valid extra.
+    let in_view = in_view_among(cam, grid, z, &seen);
+    let extra: Vec<(u32, u32)> = in_view.iter().map(|&(cell, pixel)| (pixel, cell)).collect();
     for &(_, cell) in &extra {
         seen[cell as usize] = true;
     }
@@ -332,7 +337,6 @@ fn camera_table_in_view(
         no_floor: counts[2],
         off_grid: counts[3],
         cells_viewed: seen.iter().filter(|&&s| s).count() as u64,
-        cells_in_view: in_view.len() as u64,
         extra_mappings: extra.len() as u64,
         // Counted on the encoded LUT by `generate`.
         in_view_without_pixel: 0,
@@ -347,12 +351,12 @@ fn camera_table_in_view(
     (table, report, in_view)
 }
 
+/// Per camera: its table, its report, its cells in view that no pixel centre maps to.
+type SiteTables = (Vec<CameraTable>, Vec<CameraReport>, Vec<Vec<(u32, u32)>>);
+
 /// The tables of every camera of a site before encoding, their reports, and each camera's
-/// cells in view.
-fn site_tables(
-    site: &Site,
-    progress: &dyn Progress,
-) -> (Vec<CameraTable>, Vec<CameraReport>, Vec<Vec<(u32, u32)>>) {
+/// cells in view that no pixel centre maps to.
+fn site_tables(site: &Site, progress: &dyn Progress) -> SiteTables {
     progress.set_length(site.cameras.iter().map(|c| c.height as u64).sum());
     let mut out = (Vec::new(), Vec::new(), Vec::new());
     for c in &site.cameras {
@@ -461,7 +465,9 @@ pub fn generate_tables(
     let warnings = check_cameras(site, &cameras)?;
     let encoded = encode_tables(site.grid.cols, site.grid.rows, &tables, k, tables_written)?;
     let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
-    // Counted on the encoded LUT's `L_M`, which the extras were made for.
+    // The cells in view that no pixel centre maps to, each checked for a pixel of the camera
+    // on the encoded LUT's `L_M` (the others have their pixel in `L_I`, which `Lut::parse`
+    // proved the same as `L_M`).
     for (c, (r, in_view)) in cameras.iter_mut().zip(&in_view).enumerate() {
         r.in_view_without_pixel = cells_without_pixel(&lut, c, in_view);
     }
@@ -923,7 +929,7 @@ height = 120
         assert_eq!(cells_without_pixel(&lut, 0, &in_view), 0);
         let r = &report.cameras[0];
         assert_eq!((r.in_view_without_pixel, r.extra_mappings), (0, holes));
-        assert_eq!(r.cells_in_view, in_view.len() as u64);
+        assert_eq!(r.cells_viewed, in_view.len() as u64);
         assert_eq!(enc.extras, holes);
         assert!(report
             .to_text()
