@@ -51,7 +51,7 @@ pub struct CameraReport {
     /// centre projects to (the cells in view without a pixel before the extras).
     pub extra_mappings: u64,
     /// Cells in view that have no pixel of this camera in the encoded LUT (target 0), counted
-    /// on its `L_M` by [`cells_without_pixel`].
+    /// by [`cells_without_pixel`].
     pub in_view_without_pixel: u64,
 }
 
@@ -221,27 +221,17 @@ fn in_view_among(cam: &SiteCamera, grid: &Grid, z: f64, known: &[bool]) -> Vec<(
 }
 
 /// How many of `in_view` (camera `camera`'s cells in view, as [`cells_in_view`] gives them)
-/// have no pixel of that camera among their mappings in `lut`'s `L_M` and spill list (which
-/// [`freespace_luts::Lut::parse`] proved the same as `L_I` with the extras): the cells in view
-/// that the camera would leave unknown.
+/// no pixel of that camera maps to in `lut`, by its `L_I` (plain or compact) and its extras:
+/// the cells in view that the camera would leave unknown. Any table selection of a LUT gives
+/// the same count ([`freespace_luts::Lut::parse`] proved `L_M` and the spill list the same
+/// mappings).
 pub fn cells_without_pixel(lut: &Lut<'_>, camera: usize, in_view: &[(u32, u32)]) -> u64 {
-    let Some(cam) = lut.camera(camera) else {
-        return in_view.len() as u64;
-    };
-    let mine = cam.first_pixel..cam.first_pixel + cam.pixel_count() as u32;
-    let sentinel = lut.pixel_sentinel();
-    let mut has: Vec<bool> = (0..lut.cell_count())
-        .map(|cell| {
-            lut.map_slots(cell).is_some_and(|s| {
-                s.iter()
-                    .take_while(|&p| p != sentinel)
-                    .any(|p| mine.contains(&p))
-            })
-        })
-        .collect();
-    for (cell, p) in lut.spill_entries() {
-        if mine.contains(&p) {
-            has[cell as usize] = true;
+    let mut has = vec![false; lut.cell_count() + 1];
+    let cells = lut.image_cells(camera).into_iter().flatten();
+    let extras = lut.extras(camera);
+    for cell in cells.chain(extras.iter().flat_map(|x| x.iter()).map(|(_, c)| c)) {
+        if let Some(h) = has.get_mut(cell as usize) {
+            *h = true;
         }
     }
     in_view
@@ -466,8 +456,7 @@ pub fn generate_tables(
     let encoded = encode_tables(site.grid.cols, site.grid.rows, &tables, k, tables_written)?;
     let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
     // The cells in view that no pixel centre maps to, each checked for a pixel of the camera
-    // on the encoded LUT's `L_M` (the others have their pixel in `L_I`, which `Lut::parse`
-    // proved the same as `L_M`).
+    // in the encoded LUT (the others have theirs in `L_I`).
     for (c, (r, in_view)) in cameras.iter_mut().zip(&in_view).enumerate() {
         r.in_view_without_pixel = cells_without_pixel(&lut, c, in_view);
     }
@@ -931,6 +920,13 @@ height = 120
         assert_eq!((r.in_view_without_pixel, r.extra_mappings), (0, holes));
         assert_eq!(r.cells_viewed, in_view.len() as u64);
         assert_eq!(enc.extras, holes);
+        // The same on a device LUT, which has no `L_M`.
+        let (dev, dev_report) =
+            generate_tables(&site, None, Tables::DEVICE, <dyn Progress>::none()).unwrap();
+        let dev = Lut::parse(&dev.bytes).unwrap();
+        assert!(!dev.tables().map);
+        assert_eq!(cells_without_pixel(&dev, 0, &in_view), 0);
+        assert_eq!(dev_report.cameras[0].in_view_without_pixel, 0);
         assert!(report
             .to_text()
             .contains("far: 0 cells in view with no pixel"));
