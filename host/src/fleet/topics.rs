@@ -9,74 +9,17 @@
 //! | `freespace/<site>/tracks` | the fuser | JSON: a fused group's obstacles and tracks ([`super::fuser::tracks_record`]) | 0, no |
 //!
 //! A site name and a node id are one topic level each: 1 to [`MAX_NAME_LEN`] bytes of ASCII
-//! letters, digits, `-` and `_`. That keeps out the MQTT wildcards `+` and `#`, the level
-//! separator `/`, spaces and control characters, so a name can never widen a subscription or an
-//! ACL entry. Uses nothing outside std.
+//! letters, digits, `-` and `_` ([`crate::setup::site::check_level`], the rule the site file's
+//! zone names follow too). That keeps out the MQTT wildcards `+` and `#`, the level separator
+//! `/`, spaces and control characters, so a name can never widen a subscription or an ACL
+//! entry. Uses the site's name rule and std.
 
 use std::fmt;
 
 /// The first topic level of every freespace topic.
 pub const ROOT: &str = "freespace";
-/// The longest site name or node id, in bytes.
-pub const MAX_NAME_LEN: usize = 64;
-
-/// Why a site name or node id cannot be used in a topic.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum NameError {
-    /// The name is empty.
-    #[error("{what}: the name is empty")]
-    Empty {
-        /// `node id` or `site name`.
-        what: &'static str,
-    },
-    /// The name is longer than [`MAX_NAME_LEN`].
-    #[error("{what} `{name}`: {len} bytes, at most {MAX_NAME_LEN} are allowed")]
-    TooLong {
-        /// `node id` or `site name`.
-        what: &'static str,
-        /// The name given.
-        name: String,
-        /// Its length in bytes.
-        len: usize,
-    },
-    /// The name holds a character that is not allowed in a topic level.
-    #[error(
-        "{what} `{name}`: {found:?} is not allowed (only letters, digits, `-` and `_`; \
-         `+`, `#` and `/` would change the MQTT topic)"
-    )]
-    Character {
-        /// `node id` or `site name`.
-        what: &'static str,
-        /// The name given.
-        name: String,
-        /// The first character that is not allowed.
-        found: char,
-    },
-}
-
-fn check_name(what: &'static str, name: &str) -> Result<(), NameError> {
-    if name.is_empty() {
-        return Err(NameError::Empty { what });
-    }
-    if name.len() > MAX_NAME_LEN {
-        return Err(NameError::TooLong {
-            what,
-            name: name.to_string(),
-            len: name.len(),
-        });
-    }
-    if let Some(found) = name
-        .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_'))
-    {
-        return Err(NameError::Character {
-            what,
-            name: name.to_string(),
-            found,
-        });
-    }
-    Ok(())
-}
+use crate::setup::site::check_level as check_name;
+pub use crate::setup::site::{NameError, MAX_NAME_LEN};
 
 /// A validated node id (one topic level).
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]

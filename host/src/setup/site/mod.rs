@@ -66,11 +66,13 @@ use freespace_core::map::Grid;
 use crate::setup::camera_file::CalibError;
 
 mod floor_mask;
+mod name;
 mod parse;
 mod validate;
 mod zone;
 
 pub use floor_mask::{FloorMask, MaskImageError};
+pub use name::{check_level, NameError, MAX_NAME_LEN};
 pub use zone::{Zone, DEFAULT_MIN_AREA_M2, DEFAULT_OFF_DELAY_S};
 
 /// The threshold used when a camera does not set one (the paper's useful range is 15 to 35).

@@ -81,17 +81,9 @@ pub(super) fn zone(
             "needs a name".to_string(),
         ));
     }
-    if let Some(c) = name
-        .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || *c == '-' || *c == '_'))
-    {
-        return Err(Bad::new(
-            field("name"),
-            format!(
-                "{c:?} is not allowed: only letters, digits, `-` and `_` (the name is a level of \
-                 the zone's MQTT topic)"
-            ),
-        ));
+    // The name is a level of the zone's MQTT topic.
+    if let Err(e) = super::check_level("zone name", &name) {
+        return Err(Bad::new(field("name"), e.to_string()));
     }
     if earlier.iter().any(|z| z.name == name) {
         return Err(Bad::new(
@@ -209,6 +201,11 @@ mod tests {
         let e = zone("a b".into(), poly(), None, None, &[]).unwrap_err();
         assert_eq!(e.field, "zone \"a b\" name");
         assert!(e.reason.contains("' ' is not allowed"), "{}", e.reason);
+        // The same rule as a site name or a node id: at most 64 bytes.
+        let long = "z".repeat(65);
+        let e = zone(long.clone(), poly(), None, None, &[]).unwrap_err();
+        assert!(e.reason.contains("65 bytes, at most 64"), "{}", e.reason);
+        assert!(zone(long[..64].into(), poly(), None, None, &[]).is_ok());
         let e = zone("a".into(), poly(), None, None, &[square("a")]).unwrap_err();
         assert!(e.reason.contains("another zone"));
         let e = zone("a".into(), poly()[..2].to_vec(), None, None, &[]).unwrap_err();
