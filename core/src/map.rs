@@ -30,8 +30,10 @@ impl Grid {
     /// The cell containing the floor point `(x, y)`, as `(col, row)`, or `None` outside the grid
     /// (paper, eq. 3: the mapping is only established inside the map).
     pub fn cell_of(&self, x: f64, y: f64) -> Option<(u32, u32)> {
-        let c = libm::floor((x - self.origin_x) / self.cell_size);
-        let r = libm::floor((y - self.origin_y) / self.cell_size);
+        let c = (x - self.origin_x) / self.cell_size;
+        let r = (y - self.origin_y) / self.cell_size;
+        // For a non-negative value below the (integer) bound, truncation is the floor and
+        // both bounds hold for the floor exactly when they hold for the value; NaN fails them.
         if c >= 0.0 && r >= 0.0 && c < self.cols as f64 && r < self.rows as f64 {
             Some((c as u32, r as u32))
         } else {
@@ -258,6 +260,33 @@ impl<S: AsRef<[u8]>> Eq for OccupancyMap<S> {}
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// `cell_of` is eq. 3 as written: the floor of the offset over the cell size, inside
+        /// the grid; also at and around cell borders, far outside, and for NaN.
+        #[test]
+        fn cell_of_is_the_floor(
+            cols in 1u32..50,
+            rows in 1u32..50,
+            size in prop_oneof![Just(1.0), Just(25.0), Just(0.3), 0.01f64..100.0],
+            cx in -3.0f64..60.0,
+            cy in -3.0f64..60.0,
+            snap in any::<bool>(),
+        ) {
+            let g = Grid { origin_x: -7.5, origin_y: 3.25, cell_size: size, cols, rows };
+            // On a border exactly, when `snap`.
+            let (cx, cy) = if snap { (cx.round(), cy.round()) } else { (cx, cy) };
+            let (x, y) = (g.origin_x + cx * size, g.origin_y + cy * size);
+            let c = ((x - g.origin_x) / size).floor();
+            let r = ((y - g.origin_y) / size).floor();
+            let want = (c >= 0.0 && r >= 0.0 && c < cols as f64 && r < rows as f64)
+                .then_some((c as u32, r as u32));
+            prop_assert_eq!(g.cell_of(x, y), want);
+            prop_assert_eq!(g.cell_of(f64::NAN, y), None);
+            prop_assert_eq!(g.cell_of(x, f64::INFINITY), None);
+        }
+    }
 
     #[test]
     fn grid_cells() {
