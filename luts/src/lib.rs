@@ -192,7 +192,7 @@ pub use agree::Extras;
 pub use compact::{Block, CompactRow, RowCells};
 pub use error::LutError;
 pub use stack::LutStack;
-pub use table::{IndexTable, IndexWidth};
+pub use table::{Entries, IndexTable, IndexWidth};
 
 /// The magic bytes that open every LUT file.
 pub const MAGIC: [u8; 4] = *b"FSLT";

@@ -96,11 +96,43 @@ impl<'a> IndexTable<'a> {
     }
 
     /// Iterates over the entries in order.
-    pub fn iter(&self) -> impl Iterator<Item = u32> + 'a {
-        let w = self.width;
-        self.bytes.chunks_exact(w.bytes()).map(move |c| match w {
-            IndexWidth::U16 => u16::from_le_bytes([c[0], c[1]]) as u32,
-            IndexWidth::U32 => u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
-        })
+    pub fn iter(&self) -> Entries<'a> {
+        Entries {
+            bytes: self.bytes,
+            width: self.width,
+        }
+    }
+}
+
+/// The entries of an [`IndexTable`] in order: [`IndexTable::iter`]. Each step takes a chunk
+/// of the width's constant size off the front (a trailing partial entry is never yielded).
+#[derive(Debug, Clone)]
+pub struct Entries<'a> {
+    bytes: &'a [u8],
+    width: IndexWidth,
+}
+
+impl Iterator for Entries<'_> {
+    type Item = u32;
+
+    #[inline]
+    fn next(&mut self) -> Option<u32> {
+        match self.width {
+            IndexWidth::U16 => {
+                let (e, rest) = self.bytes.split_first_chunk::<2>()?;
+                self.bytes = rest;
+                Some(u16::from_le_bytes(*e) as u32)
+            }
+            IndexWidth::U32 => {
+                let (e, rest) = self.bytes.split_first_chunk::<4>()?;
+                self.bytes = rest;
+                Some(u32::from_le_bytes(*e))
+            }
+        }
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let n = self.bytes.len() / self.width.bytes();
+        (n, Some(n))
     }
 }

@@ -954,3 +954,16 @@ fn site_id_is_not_the_file_crc() {
     assert_ne!(crc(&k3.bytes), crc(&e.bytes));
     assert_eq!(Lut::parse(&k3.bytes).unwrap().site_id(), host.site_id());
 }
+
+#[test]
+fn index_table_entries() {
+    let bytes = [1u8, 0, 2, 1, 0xff, 0xff, 7];
+    let t16 = IndexTable::new(&bytes, IndexWidth::U16);
+    assert_eq!(t16.iter().collect::<Vec<_>>(), vec![1, 0x0102, 0xffff]);
+    assert_eq!(t16.iter().size_hint(), (3, Some(3)));
+    let t32 = IndexTable::new(&bytes, IndexWidth::U32);
+    assert_eq!(t32.iter().collect::<Vec<_>>(), vec![0x0102_0001]);
+    for (i, x) in t16.iter().enumerate() {
+        assert_eq!(t16.get(i), Some(x));
+    }
+}
