@@ -215,17 +215,66 @@ pub const MAX_PLANES: usize = 8;
 
 /// The project's one CRC: CRC-32/ISO-HDLC (the zlib / PNG CRC), over a LUT file, a map frame
 /// (`freespace_core::wire`) and a saved static layer (`freespace_core::layers::statics`).
-/// With the `std` feature (a host, which checks LUTs of tens of megabytes) it runs on a 16 KiB
-/// slice-by-16 table, several times faster; without it (a device) on a 1 KiB table in flash.
-/// Both compute the same CRC.
-pub const CRC: crc::Crc<u32, CrcTable> = crc::Crc::<u32, CrcTable>::new(&crc::CRC_32_ISO_HDLC);
+/// With the `std` feature (a host, which checks LUTs of tens of megabytes) it runs on
+/// `crc32fast` (carry-less multiplication where the CPU has it); without it (a device) on the
+/// `crc` crate's 1 KiB table in flash. Both compute the same CRC (tested).
+pub const CRC: Crc32 = Crc32 { _private: () };
 
-/// The table [`CRC`] runs on: see there.
-#[cfg(feature = "std")]
-pub type CrcTable = crc::Table<16>;
-/// The table [`CRC`] runs on: see there.
+/// The type of [`CRC`]: a whole-buffer [`Crc32::checksum`] and an incremental
+/// [`Crc32::digest`].
+#[derive(Debug, Clone, Copy)]
+pub struct Crc32 {
+    _private: (),
+}
+
 #[cfg(not(feature = "std"))]
-pub type CrcTable = crc::Table<1>;
+static TABLE: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+impl Crc32 {
+    /// The CRC of `bytes`.
+    pub fn checksum(&self, bytes: &[u8]) -> u32 {
+        let mut d = self.digest();
+        d.update(bytes);
+        d.finalize()
+    }
+
+    /// A CRC computed over bytes given piece by piece.
+    pub fn digest(&self) -> CrcDigest {
+        CrcDigest {
+            #[cfg(feature = "std")]
+            inner: crc32fast::Hasher::new(),
+            #[cfg(not(feature = "std"))]
+            inner: TABLE.digest(),
+        }
+    }
+}
+
+/// A CRC in progress: [`Crc32::digest`].
+#[derive(Clone)]
+pub struct CrcDigest {
+    #[cfg(feature = "std")]
+    inner: crc32fast::Hasher,
+    #[cfg(not(feature = "std"))]
+    inner: crc::Digest<'static, u32>,
+}
+
+impl CrcDigest {
+    /// Adds `bytes`.
+    pub fn update(&mut self, bytes: &[u8]) {
+        self.inner.update(bytes);
+    }
+
+    /// The CRC of every byte added.
+    pub fn finalize(self) -> u32 {
+        self.inner.finalize()
+    }
+}
+
+impl core::fmt::Debug for CrcDigest {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("CrcDigest")
+    }
+}
 
 pub(crate) mod field {
     use core::ops::Range;
@@ -1081,8 +1130,7 @@ impl<'a> Lut<'a> {
         // Digested in chunks of a fixed buffer: one update per value would cost more than
         // the decoding.
         let mut buf = [0u8; 256];
-        let mut flush = |d: &mut crc::Digest<'_, u32, CrcTable>,
-                         words: &mut dyn Iterator<Item = u32>| {
+        let mut flush = |d: &mut CrcDigest, words: &mut dyn Iterator<Item = u32>| {
             let mut n = 0;
             for w in words {
                 if let Some(slot) = buf.get_mut(n..n + 4) {

@@ -967,3 +967,24 @@ fn index_table_entries() {
         assert_eq!(t16.get(i), Some(x));
     }
 }
+
+proptest! {
+    /// [`CRC`] is CRC-32/ISO-HDLC whichever implementation the build runs on (`crc32fast`
+    /// with `std`, the `crc` crate's table without), whole or piece by piece.
+    #[test]
+    fn crc_is_iso_hdlc(bytes in proptest::collection::vec(any::<u8>(), 0..3000), cut in 0usize..3000) {
+        let reference = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC).checksum(&bytes);
+        prop_assert_eq!(CRC.checksum(&bytes), reference);
+        let cut = cut.min(bytes.len());
+        let mut d = CRC.digest();
+        d.update(&bytes[..cut]);
+        d.update(&bytes[cut..]);
+        prop_assert_eq!(d.finalize(), reference);
+    }
+}
+
+#[test]
+fn crc_check_value() {
+    // The catalogue's check value of CRC-32/ISO-HDLC.
+    assert_eq!(CRC.checksum(b"123456789"), 0xCBF4_3926);
+}
