@@ -356,15 +356,10 @@ pub fn encode_tables(
         out.extend_from_slice(&[0u8; 3]);
         out.extend_from_slice(&(extra.len() as u32).to_le_bytes());
     }
-    let put = |out: &mut Vec<u8>, w: IndexWidth, v: u32| match w {
-        IndexWidth::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
-        IndexWidth::U32 => out.extend_from_slice(&v.to_le_bytes()),
-    };
     if tables.image {
         for cam in cameras {
-            for &x in &cam.cells {
-                put(&mut out, cw, if x == NO_CELL { cell_sentinel } else { x });
-            }
+            let cells = cam.cells.iter();
+            put_all(&mut out, cw, cells.map(|&x| if x == NO_CELL { cell_sentinel } else { x }));
         }
     }
     for &(start, end) in spans.iter().flatten() {
@@ -376,19 +371,11 @@ pub fn encode_tables(
     }
     out.extend_from_slice(&blocks);
     out.extend_from_slice(&coverage);
-    for &p in &slots {
-        put(&mut out, pw, p);
-    }
-    for &(c, p) in &spill {
-        put(&mut out, cw, c);
-        put(&mut out, pw, p);
-    }
+    put_all(&mut out, pw, slots.iter().copied());
+    put_pairs(&mut out, (cw, pw), spill.iter().copied());
     let mut first = 0u32;
     for (cam, extra) in cameras.iter().zip(&extras) {
-        for &(p, c) in extra {
-            put(&mut out, pw, first + p);
-            put(&mut out, cw, c);
-        }
+        put_pairs(&mut out, (pw, cw), extra.iter().map(|&(p, c)| (first + p, c)));
         first += cam.cells.len() as u32;
     }
     let crc = CRC.checksum(&out);
@@ -403,6 +390,52 @@ pub fn encode_tables(
         tables,
         compact: figures,
     })
+}
+
+/// Appends `values` little-endian in `w` bytes each (a `u32` cut to `u16` for two).
+fn put_all(out: &mut Vec<u8>, w: IndexWidth, values: impl ExactSizeIterator<Item = u32>) {
+    let start = out.len();
+    out.resize(start + values.len() * w.bytes(), 0);
+    let dst = &mut out[start..];
+    // A constant chunk size per width: each entry is one store.
+    match w {
+        IndexWidth::U16 => {
+            for (d, v) in dst.chunks_exact_mut(2).zip(values) {
+                d.copy_from_slice(&(v as u16).to_le_bytes());
+            }
+        }
+        IndexWidth::U32 => {
+            for (d, v) in dst.chunks_exact_mut(4).zip(values) {
+                d.copy_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+}
+
+/// Appends `pairs` as [`put_all`] would each value, the first in `w.0` bytes, the second in
+/// `w.1`.
+fn put_pairs(
+    out: &mut Vec<u8>,
+    w: (IndexWidth, IndexWidth),
+    pairs: impl ExactSizeIterator<Item = (u32, u32)>,
+) {
+    fn put<const A: usize, const B: usize>(
+        out: &mut Vec<u8>,
+        pairs: impl ExactSizeIterator<Item = (u32, u32)>,
+    ) {
+        let start = out.len();
+        out.resize(start + pairs.len() * (A + B), 0);
+        for (d, (a, b)) in out[start..].chunks_exact_mut(A + B).zip(pairs) {
+            d[..A].copy_from_slice(&a.to_le_bytes()[..A]);
+            d[A..].copy_from_slice(&b.to_le_bytes()[..B]);
+        }
+    }
+    match (w.0.bytes(), w.1.bytes()) {
+        (2, 2) => put::<2, 2>(out, pairs),
+        (2, 4) => put::<2, 4>(out, pairs),
+        (4, 2) => put::<4, 2>(out, pairs),
+        _ => put::<4, 4>(out, pairs),
+    }
 }
 
 /// Bytes of the compact `L_I`'s blocks that [`encode`] writes for `cameras` on a map of
