@@ -250,6 +250,10 @@ pub struct TsaiCamera {
     rotation: Matrix3<f64>,
     translation: Vector3<f64>,
     centre: Point3<f64>,
+    /// [`TsaiCamera::max_distorted_radius`], and the undistorted radius it maps to: computed
+    /// once, read by every projection.
+    rd_max: f64,
+    ru_max: f64,
 }
 
 impl TsaiCamera {
@@ -298,11 +302,24 @@ impl TsaiCamera {
         let rotation = rotation_from_rpy(p.rx, p.ry, p.rz);
         let translation = Vector3::new(p.tx, p.ty, p.tz);
         let centre = Point3::from(-(rotation.transpose() * translation));
+        let k = params.kappa1;
+        let rd_max = if k < 0.0 {
+            libm::sqrt(-1.0 / (3.0 * k))
+        } else {
+            f64::INFINITY
+        };
+        let ru_max = if k < 0.0 {
+            rd_max * (1.0 + k * rd_max * rd_max)
+        } else {
+            f64::INFINITY
+        };
         Ok(TsaiCamera {
             params,
             rotation,
             translation,
             centre,
+            rd_max,
+            ru_max,
         })
     }
 
@@ -325,12 +342,7 @@ impl TsaiCamera {
     /// `kappa1 < 0`, `Ru = Rd (1 + kappa1 Rd²)` peaks at `Rd = sqrt(-1 / (3 kappa1))`; for
     /// `kappa1 >= 0` there is no limit.
     pub fn max_distorted_radius(&self) -> f64 {
-        let k = self.params.kappa1;
-        if k < 0.0 {
-            libm::sqrt(-1.0 / (3.0 * k))
-        } else {
-            f64::INFINITY
-        }
+        self.rd_max
     }
 
     /// Undistorted sensor coordinates to distorted ones (paper, eqs. 9-10, solved for the
@@ -343,11 +355,8 @@ impl TsaiCamera {
         if k == 0.0 || ru == 0.0 {
             return Some((xu, yu));
         }
-        if k < 0.0 {
-            let rd_max = self.max_distorted_radius();
-            if ru > rd_max * (1.0 + k * rd_max * rd_max) {
-                return None;
-            }
+        if k < 0.0 && ru > self.ru_max {
+            return None;
         }
         // Newton on h(Rd) = Rd + k Rd³ - Ru from Rd = Ru. h is monotone on the branch we want
         // and convex (k > 0) or concave (k < 0) there, so the iteration approaches the root

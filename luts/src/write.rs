@@ -359,7 +359,11 @@ pub fn encode_tables(
     if tables.image {
         for cam in cameras {
             let cells = cam.cells.iter();
-            put_all(&mut out, cw, cells.map(|&x| if x == NO_CELL { cell_sentinel } else { x }));
+            put_all(
+                &mut out,
+                cw,
+                cells.map(|&x| if x == NO_CELL { cell_sentinel } else { x }),
+            );
         }
     }
     for &(start, end) in spans.iter().flatten() {
@@ -375,7 +379,11 @@ pub fn encode_tables(
     put_pairs(&mut out, (cw, pw), spill.iter().copied());
     let mut first = 0u32;
     for (cam, extra) in cameras.iter().zip(&extras) {
-        put_pairs(&mut out, (pw, cw), extra.iter().map(|&(p, c)| (first + p, c)));
+        put_pairs(
+            &mut out,
+            (pw, cw),
+            extra.iter().map(|&(p, c)| (first + p, c)),
+        );
         first += cam.cells.len() as u32;
     }
     let crc = CRC.checksum(&out);
