@@ -566,6 +566,52 @@ fn abs_diff(l: u8, b: u8) -> u32 {
     l.abs_diff(b) as u32
 }
 
+/// Eq. 4 for four pixels at once, a byte lane each (`l` live, `b` background, `tau4` the
+/// threshold in every lane): a lane is zero exactly where `|l - b| <= tau`. On a Cortex-M with
+/// the DSP extension four instructions: the two saturating differences `l - b` and `b - l`
+/// (one of them is zero), their OR `|l - b|`, and `|l - b| - tau`, saturating at zero.
+#[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
+#[inline(always)]
+fn far4(l: u32, b: u32, tau4: u32) -> u32 {
+    let d: u32;
+    // SAFETY: UQSUB8 and ORR read and write registers only; they touch no memory or stack and
+    // leave the flags as they are. The scratch register is an output distinct from the
+    // inputs, and `l`'s register, which becomes `d`, is written only after its last read. The firmware's map frames, computed with it, must equal the host's (computed
+    // with the portable definition) byte for byte, and the on-target tests compare both on
+    // every lane value: `tests/run.sh` runs them in QEMU.
+    #[allow(unsafe_code)]
+    unsafe {
+        core::arch::asm!(
+            "uqsub8 {t}, {l}, {b}",
+            "uqsub8 {l}, {b}, {l}",
+            "orr {l}, {l}, {t}",
+            "uqsub8 {l}, {l}, {tau}",
+            l = inout(reg) l => d,
+            b = in(reg) b,
+            tau = in(reg) tau4,
+            t = out(reg) _,
+            options(pure, nomem, nostack, preserves_flags)
+        );
+    }
+    d
+}
+
+/// [`far4`], portable: lane by lane.
+#[cfg(not(all(target_arch = "arm", feature = "arm-dsp")))]
+#[inline(always)]
+fn far4(l: u32, b: u32, tau4: u32) -> u32 {
+    let (l, b, t) = (l.to_le_bytes(), b.to_le_bytes(), tau4.to_le_bytes());
+    let lane = |i: usize| l[i].abs_diff(b[i]).saturating_sub(t[i]);
+    u32::from_le_bytes([lane(0), lane(1), lane(2), lane(3)])
+}
+
+/// [`far4`] as the firmware's on-target tests call it (the DSP instructions there, the
+/// portable lanes elsewhere).
+#[doc(hidden)]
+pub fn far4_for_tests(l: u32, b: u32, tau4: u32) -> u32 {
+    far4(l, b, tau4)
+}
+
 /// The inner loop for a LUT with 2-byte cell indices (paper, section 4.1, sentinel
 /// addressing): for each pixel of one line, `|live - background| <= tau` (eq. 4) marks the
 /// cell of its `L_I` entry free (eq. 5). Pixels that view no cell point at the sentinel byte
@@ -660,8 +706,8 @@ unsafe fn free_line_compact(
 
 /// One coded block of [`free_line_compact`]: the running cell from `start` by each pixel's
 /// step, a store of `Free` where the pixel shows no difference; the shortest of the three
-/// inputs bounds the loop. Two pixels per pass, so that the loop's own two instructions count
-/// once for both.
+/// inputs bounds the loop. Four pixels per pass: their differences in one word ([`far4`]),
+/// and the loop's own two instructions counted once for the four.
 ///
 /// # Safety
 ///
@@ -686,11 +732,11 @@ unsafe fn free_coded(
     // index, which keeps the loop's values in registers): `at = base + cell`.
     let mut cell = start;
     let mut at = base.wrapping_add(start as usize);
-    let mut one = |step: u32, l: u8, b: u8| {
+    let mut one = |step: u32, free: bool| {
         cell = cell.wrapping_add(step);
         // A step is a signed cell difference (`freespace_luts::compact::step`).
         at = at.wrapping_offset(step as i32 as isize);
-        if abs_diff(l, b) <= tau {
+        if free {
             debug_assert!((cell as usize) < len, "cell {cell} out of range");
             // SAFETY: `at` is `base + cell` and the decoded cell is below `map.len()` by the
             // caller's contract, so the byte is inside `map`, which this function borrows
@@ -698,15 +744,19 @@ unsafe fn free_coded(
             unsafe { *at = FREE };
         }
     };
-    let (pairs, rest) = codes.as_chunks::<2>();
-    let (lp, _) = live.as_chunks::<2>();
-    let (bp, _) = background.as_chunks::<2>();
-    for ((c, l), b) in pairs.iter().zip(lp).zip(bp) {
-        one(steps[c[0] as usize], l[0], b[0]);
-        one(steps[c[1] as usize], l[1], b[1]);
+    let tau4 = tau.min(255) * 0x0101_0101;
+    let (quads, rest) = codes.as_chunks::<4>();
+    let (lq, l_rest) = live.as_chunks::<4>();
+    let (bq, b_rest) = background.as_chunks::<4>();
+    for ((c, l), b) in quads.iter().zip(lq).zip(bq) {
+        let far = far4(u32::from_le_bytes(*l), u32::from_le_bytes(*b), tau4);
+        one(steps[c[0] as usize], far & 0xff == 0);
+        one(steps[c[1] as usize], far & 0xff00 == 0);
+        one(steps[c[2] as usize], far & 0x00ff_0000 == 0);
+        one(steps[c[3] as usize], far & 0xff00_0000 == 0);
     }
-    if let (Some(&c), Some(&l), Some(&b)) = (rest.first(), live.last(), background.last()) {
-        one(steps[c as usize], l, b);
+    for ((&c, &l), &b) in rest.iter().zip(l_rest).zip(b_rest) {
+        one(steps[c as usize], abs_diff(l, b) <= tau);
     }
 }
 

@@ -380,6 +380,30 @@ mod tests {
     }
 
     #[test]
+    fn four_lane_differences_equal_the_portable_rule() {
+        // The streaming kernel's eq. 4 for four pixels at once (UQSUB8 and ORR here), against
+        // `|l - b| - tau` saturating, lane by lane: every live value, every third background
+        // value, in every lane, for thresholds at and around the ends.
+        for tau in [0u8, 1, 25, 128, 254, 255] {
+            let tau4 = u32::from(tau) * 0x0101_0101;
+            for l in 0..=255u8 {
+                for b in (0..=255u8).step_by(3) {
+                    let lw = [l, b, l.wrapping_mul(7), 255 - l];
+                    let bw = [b, l, b.wrapping_add(13), b];
+                    let got = freespace_core::stream::far4_for_tests(
+                        u32::from_le_bytes(lw),
+                        u32::from_le_bytes(bw),
+                        tau4,
+                    );
+                    let lane = |i: usize| lw[i].abs_diff(bw[i]).saturating_sub(tau);
+                    let want = u32::from_le_bytes([lane(0), lane(1), lane(2), lane(3)]);
+                    defmt::assert_eq!(got, want);
+                }
+            }
+        }
+    }
+
+    #[test]
     fn sizes_whose_product_overflows_32_bits_are_typed_errors() {
         // 65536 x 65536 cells is 2^32: a 32-bit product wraps to 0, so storage of one byte
         // (0 cells + the sentinel) or of no words would pass for such a map or layer.

@@ -8,9 +8,11 @@
 //! demangled with `rustc-demangle`; the inner loop is found without external tools: the
 //! function `freespace_core::stream::free_coded`, over the coded blocks of the compact `L_I`
 //! (the paper's section 4.1: A. Hoover and B. D. Olsen, "A real-time occupancy map from
-//! multiple video streams"), is decoded as Thumb-2 ([`super::thumb`]), its innermost
-//! conditional backward branch over a store closes the loop, and the instructions
-//! between the branch target and the branch are the loop body. When `llvm-objdump` is on the
+//! multiple video streams"), is decoded as Thumb-2 ([`super::thumb`]), and its kernel loop
+//! found: of its innermost loops closed by a conditional backward branch over a store, the
+//! one with the most stores a pass (the four-pixel main loop, not the remainder loop for the
+//! last pixels of a block); the instructions between the branch target and the branch are
+//! the loop body. When `llvm-objdump` is on the
 //! `PATH`, the loop's disassembly is added.
 //!
 //! May use [`super::thumb`], [`freespace_luts`], the ELF crates and the table names of

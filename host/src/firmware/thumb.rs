@@ -97,11 +97,13 @@ pub fn decode_thumb(code: &[u8], addr: u32) -> Vec<Insn> {
     out
 }
 
-/// The innermost loop of decoded code: the loop head is the target of the conditional
-/// backward branch with the shortest span over at least one byte store (the map write), the
-/// loop ends at the last backward branch to that head (an unrolled or rotated loop has
-/// several). An unconditional backward branch, or one over no store, is a jump into shared
-/// code (an epilogue), not a kernel loop. Returns the loop's instructions, inclusive.
+/// The kernel loop of decoded code. A loop's head is the target of a conditional backward
+/// branch over at least one byte store (the map write), and the loop ends at the last
+/// backward branch to that head (an unrolled or rotated loop has several). An unconditional
+/// backward branch, or one over no store, is a jump into shared code (an epilogue), not a
+/// kernel loop. Of the innermost such loops (no other inside), the one with the most stores
+/// per pass: an unrolled main loop, not the remainder loop after it that takes the last few
+/// pixels; of equals, the shortest. Returns the loop's instructions, inclusive.
 pub fn innermost_loop(insns: &[Insn]) -> Option<&[Insn]> {
     // Every backward branch: (head index, branch index, whether it can close a kernel loop).
     let back: Vec<(usize, usize, bool)> = insns
@@ -119,13 +121,28 @@ pub fn innermost_loop(insns: &[Insn]) -> Option<&[Insn]> {
             Some((head, k, i.conditional && store))
         })
         .collect();
-    let head = back
+    // Each kernel loop as (head, end).
+    let mut loops: Vec<(usize, usize)> = Vec::new();
+    for &(head, _, _) in back.iter().filter(|b| b.2) {
+        if loops.iter().all(|l| l.0 != head) {
+            let end = back.iter().filter(|b| b.0 == head).map(|b| b.1).max()?;
+            loops.push((head, end));
+        }
+    }
+    let stores = |&(h, e): &(usize, usize)| {
+        insns
+            .get(h..=e)
+            .map_or(0, |b| b.iter().filter(|i| i.byte_store).count())
+    };
+    let (head, end) = loops
         .iter()
-        .filter(|b| b.2)
-        .min_by_key(|&&(s, e, _)| e - s)?
-        .0;
-    let end = back.iter().filter(|b| b.0 == head).map(|b| b.1).max()?;
-    insns.get(head..=end)
+        .filter(|&&(h, e)| {
+            !loops
+                .iter()
+                .any(|&(h2, e2)| (h2, e2) != (h, e) && h <= h2 && e2 <= e)
+        })
+        .max_by_key(|l| (stores(l), std::cmp::Reverse(l.1 - l.0)))?;
+    insns.get(*head..=*end)
 }
 
 /// Instructions of a loop body per pixel: the body's length, the pixels one pass handles
@@ -195,5 +212,14 @@ pub(super) mod tests {
         assert_eq!(insns.iter().filter(|i| i.byte_store).count(), 3);
         let body = innermost_loop(&insns).unwrap();
         assert_eq!(per_pixel(body), (7, 2, 3.5));
+        // The same main loop and after it a remainder loop of one pixel a pass, shorter:
+        // 12: ldrb ; 14: strb r0,[r1,r2] ; 16: subs ; 18: bne 0x12. The main loop is the
+        // kernel's (two stores a pass), not the shortest.
+        let mut code = code;
+        code.extend(hw(&[0x7808, 0x5488, 0x3a01, 0xd1fb]));
+        let insns = decode_thumb(&code, 0);
+        assert_eq!(insns.last().and_then(|i| i.target), Some(0x12));
+        let body = innermost_loop(&insns).unwrap();
+        assert_eq!((body[0].addr, per_pixel(body)), (0, (7, 2, 3.5)));
     }
 }
