@@ -48,38 +48,99 @@ fn split(n: u32, parts: usize) -> Vec<std::ops::Range<u32>> {
         .collect()
 }
 
-/// Image rows split into `n` ranges holding about the same number of pixels inside the row
-/// spans of all cameras (the pixels the fast kernel reads): plain equal row ranges would give
-/// one worker the rows that look at the walls and the other the floor.
+/// What one extra mapping costs the fast kernel, in pixels inside the spans: its 8 bytes and
+/// a store to a cell nowhere near the last (`freespace bench` on (a): about 1.5 ns an extra
+/// against 0.6 ns a pixel).
+const EXTRA_WEIGHT: u64 = 2;
+
+/// The fast kernel's work per image row of camera `c`: the pixels inside the row's span and
+/// [`EXTRA_WEIGHT`] for each extra mapping of a pixel in the row.
+fn row_work(lut: &Lut<'_>, c: usize) -> Vec<u64> {
+    let mut work: Vec<u64> = lut.row_spans(c).map(|(s, e)| (e - s) as u64).collect();
+    let width = lut.camera(c).map_or(1, |cam| cam.width.max(1));
+    for (p, _) in lut.extras(c).iter().flat_map(|x| x.iter()) {
+        if let Some(w) = work.get_mut((p / width) as usize) {
+            *w += EXTRA_WEIGHT;
+        }
+    }
+    work
+}
+
+/// `weights` cut into `n` consecutive ranges of about equal sums: range `k` ends where the
+/// running sum comes nearest to `k / n` of the total.
+fn balanced(weights: &[u64], n: usize) -> Vec<std::ops::Range<u32>> {
+    let total: u64 = weights.iter().sum();
+    let n = n.max(1) as u64;
+    let mut prefix = vec![0u64];
+    for w in weights {
+        prefix.push(prefix.last().copied().unwrap_or(0) + w);
+    }
+    let mut cuts = vec![0usize];
+    for k in 1..n {
+        let goal = total * k / n;
+        let from = cuts.last().copied().unwrap_or(0);
+        let best = (from..prefix.len())
+            .min_by_key(|&i| prefix[i].abs_diff(goal))
+            .unwrap_or(from);
+        cuts.push(best);
+    }
+    cuts.push(weights.len());
+    cuts.windows(2)
+        .map(|w| w[0] as u32..w[1].max(w[0]) as u32)
+        .collect()
+}
+
+/// Image rows split into `n` ranges holding about the same work of the fast kernel over all
+/// cameras ([`row_work`]: the pixels inside the row spans, and the extra mappings): plain
+/// equal row ranges would give one worker the rows that look at the walls and the other the
+/// floor, and the far rows hold most extras.
 pub fn balanced_rows(lut: &Lut<'_>, n: usize) -> Vec<std::ops::Range<u32>> {
     let h = lut.cameras().map(|c| c.height).max().unwrap_or(0) as usize;
     let mut weight = vec![0u64; h];
     for c in 0..lut.camera_count() {
-        for (row, (s, e)) in lut.row_spans(c).enumerate() {
-            weight[row] += (e - s) as u64;
+        for (row, w) in row_work(lut, c).into_iter().enumerate() {
+            weight[row] += w;
         }
     }
-    let total: u64 = weight.iter().sum();
-    let n = n.max(1);
-    let mut cuts = vec![0u32];
-    let mut acc = 0u64;
-    for (row, w) in weight.iter().enumerate() {
-        acc += w;
-        while cuts.len() < n && acc * n as u64 >= total * cuts.len() as u64 {
-            cuts.push(row as u32 + 1);
+    balanced(&weight, n)
+}
+
+/// The cameras split into `n` consecutive ranges of about the same work of the fast kernel
+/// ([`row_work`] summed): cameras of one size can differ severalfold in it.
+pub fn balanced_cameras(lut: &Lut<'_>, n: usize) -> Vec<std::ops::Range<u32>> {
+    let work: Vec<u64> = (0..lut.camera_count())
+        .map(|c| row_work(lut, c).iter().sum())
+        .collect();
+    balanced(&work, n)
+}
+
+/// How a team of `n` workers splits the work, computed once for the team's LUT: worker `k`
+/// takes `cameras[k]` (image-level) or `rows[k]` (pixel-level).
+struct Plan {
+    cameras: Vec<std::ops::Range<u32>>,
+    rows: Vec<std::ops::Range<u32>>,
+}
+
+impl Plan {
+    fn new(lut: Option<Lut<'_>>, n: usize) -> Plan {
+        match lut {
+            Some(l) => Plan {
+                cameras: balanced_cameras(&l, n),
+                rows: balanced_rows(&l, n),
+            },
+            None => Plan {
+                cameras: Vec::new(),
+                rows: Vec::new(),
+            },
         }
     }
-    while cuts.len() < n {
-        cuts.push(h as u32);
-    }
-    cuts.push(h as u32);
-    cuts.windows(2).map(|w| w[0]..w[1].max(w[0])).collect()
 }
 
 /// The work of one worker in one map frame: its part of decomposition `d` into `map` (its own
 /// map for image- and pixel-level, its rows of its own map for map-level).
 fn part(
     frames: &FrameSet<'_>,
+    plan: &Plan,
     d: Decomposition,
     k: usize,
     n: usize,
@@ -93,11 +154,12 @@ fn part(
     }
     match d {
         Decomposition::ImageLevel => {
-            let r = &split(lut.camera_count() as u32, n)[k];
+            let r = plan.cameras.get(k).cloned().unwrap_or(0..0);
             kernel::image_level(frames, r.start as usize..r.end as usize, map)
         }
         Decomposition::PixelLevel => {
-            kernel::pixel_level(frames, balanced_rows(lut, n)[k].clone(), map)
+            let r = plan.rows.get(k).cloned().unwrap_or(0..0);
+            kernel::pixel_level(frames, r, map)
         }
         Decomposition::MapLevel => {
             let r = split(lut.rows(), n)[k].clone();
@@ -141,6 +203,7 @@ pub struct Team<'s, 'f> {
     job: &'s std::sync::atomic::AtomicUsize,
     done: &'s std::sync::atomic::AtomicUsize,
     scratch: &'s [std::sync::Mutex<OccupancyMap<Vec<u8>>>],
+    plan: &'s Plan,
 }
 
 const STOP: usize = usize::MAX;
@@ -181,6 +244,8 @@ pub fn with_team<'f, R>(
         )
     };
     let scratch: Vec<_> = (1..threads).map(|_| new_map()).collect();
+    // The team's frame sets share one LUT.
+    let plan = Plan::new(lut.copied(), threads);
     let (generation, job, done) = (
         AtomicUsize::new(0),
         AtomicUsize::new(0),
@@ -188,7 +253,8 @@ pub fn with_team<'f, R>(
     );
     std::thread::scope(|s| {
         for k in 1..threads {
-            let (generation, job, done, scratch) = (&generation, &job, &done, &scratch);
+            let (generation, job, done, scratch, plan) =
+                (&generation, &job, &done, &scratch, &plan);
             s.spawn(move || {
                 let mut seen = 0;
                 loop {
@@ -206,7 +272,7 @@ pub fn with_team<'f, R>(
                     }
                     let (f, d) = decode_job(j);
                     if let (Some(frames), Ok(mut m)) = (frames.get(f), scratch[k - 1].lock()) {
-                        part(frames, d, k, threads, &mut m).ok();
+                        part(frames, plan, d, k, threads, &mut m).ok();
                     }
                     done.fetch_add(1, Ordering::AcqRel);
                 }
@@ -219,6 +285,7 @@ pub fn with_team<'f, R>(
             job: &job,
             done: &done,
             scratch: &scratch,
+            plan: &plan,
         };
         let r = body(&team);
         job.store(STOP, Ordering::Release);
@@ -247,7 +314,7 @@ impl Team<'_, '_> {
         self.done.store(0, Ordering::Release);
         self.job.store(encode_job(frame, d), Ordering::Release);
         self.generation.fetch_add(1, Ordering::AcqRel);
-        let mine = part(frames, d, 0, n, map);
+        let mine = part(frames, self.plan, d, 0, n, map);
         while self.done.load(Ordering::Acquire) < n - 1 {
             std::hint::spin_loop();
         }
@@ -308,6 +375,21 @@ mod tests {
     use super::*;
     use crate::bench::config::{configs, generate_lut, make_site};
     use crate::bench::frames::{frame_sets, make_frames, views};
+
+    #[test]
+    fn work_is_cut_where_the_running_sum_is_nearest_its_share() {
+        let r = |v: &[(u32, u32)]| v.iter().map(|&(a, b)| a..b).collect::<Vec<_>>();
+        assert_eq!(balanced(&[1, 1, 1, 1], 2), r(&[(0, 2), (2, 4)]));
+        // One heavy camera first: it is a worker's alone.
+        assert_eq!(balanced(&[5, 1, 1, 1, 1, 1], 2), r(&[(0, 1), (1, 6)]));
+        assert_eq!(balanced(&[1, 1, 1, 1, 10], 2), r(&[(0, 4), (4, 5)]));
+        // More workers than weights: some get nothing; the ranges still cover everything.
+        let three = balanced(&[4, 4], 3);
+        assert_eq!(three.len(), 3);
+        assert_eq!((three[0].start, three[2].end), (0, 2));
+        assert!(three.windows(2).all(|w| w[0].end == w[1].start));
+        assert_eq!(balanced(&[], 2), r(&[(0, 0), (0, 0)]));
+    }
 
     #[test]
     fn team_decompositions_equal_the_sequential_map() {
