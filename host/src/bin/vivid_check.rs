@@ -109,11 +109,12 @@ fn changed(frame: &[u8], bg: &[u8]) -> f64 {
     n as f64 / frame.len().max(1) as f64
 }
 
-/// The body of `path`, empty when the page does not answer.
+/// The body of `path` when the page answers it with 200 OK; empty otherwise.
 fn http_get(addr: std::net::SocketAddr, path: &str) -> String {
-    freespace_host::live::http_get(&addr.to_string(), path)
-        .map(|(_, body)| String::from_utf8_lossy(&body).into_owned())
-        .unwrap_or_default()
+    match freespace_host::live::http_get(&addr.to_string(), path) {
+        Ok((200, body)) => String::from_utf8_lossy(&body).into_owned(),
+        _ => String::new(),
+    }
 }
 
 fn set_all(ck: &mut Check, paths: &[PathBuf], name: &str, value: i64) {
@@ -365,7 +366,8 @@ fn main() {
     let (page, status) = fetched.lock().unwrap().clone();
     ck.that(
         "live page served on loopback",
-        page.contains("200 OK") && page.contains("freespace live") && page.contains("cam3"),
+        // A body at all means 200 OK.
+        page.contains("freespace live") && page.contains("cam3"),
         format!("page {} B, status {} B", page.len(), status.len()),
     );
     let replay = freespace_host::io::recording::Replay::open(&out.join("record"));
