@@ -91,7 +91,8 @@ fn balanced(weights: &[u64], n: usize) -> Vec<std::ops::Range<u32>> {
 }
 
 /// Image rows split into `n` ranges holding about the same work of the fast kernel over all
-/// cameras ([`row_work`]: the pixels inside the row spans, and the extra mappings): plain
+/// cameras (the pixels inside the row spans, and the extra mappings, each counted as two
+/// pixels: it reads 8 bytes and stores to a cell nowhere near the last): plain
 /// equal row ranges would give one worker the rows that look at the walls and the other the
 /// floor, and the far rows hold most extras.
 pub fn balanced_rows(lut: &Lut<'_>, n: usize) -> Vec<std::ops::Range<u32>> {
@@ -106,7 +107,7 @@ pub fn balanced_rows(lut: &Lut<'_>, n: usize) -> Vec<std::ops::Range<u32>> {
 }
 
 /// The cameras split into `n` consecutive ranges of about the same work of the fast kernel
-/// ([`row_work`] summed): cameras of one size can differ severalfold in it.
+/// (counted as for [`balanced_rows`]): cameras of one size can differ severalfold in it.
 pub fn balanced_cameras(lut: &Lut<'_>, n: usize) -> Vec<std::ops::Range<u32>> {
     let work: Vec<u64> = (0..lut.camera_count())
         .map(|c| row_work(lut, c).iter().sum())
