@@ -3,8 +3,10 @@
 //! between frames. The board is either the firmware itself, running in QEMU with its UART on
 //! a TCP port and its camera lines fed at the recording's pace ([`Firmware`]), or a simulation
 //! that writes the map frames the host computes for the board's cameras, COBS-framed as the
-//! firmware sends them, at the recording's pace. Uses std, core's wire and capture formats.
+//! firmware sends them, at the recording's pace. Uses std, core's capture format,
+//! `io::recording`, and the broker module's program and port look-ups.
 
+use super::broker::{find_program, free_port};
 use anyhow::{bail, Context, Result};
 use freespace_core::capture::replay;
 use std::io::{BufRead, BufReader, Write};
@@ -166,20 +168,12 @@ pub struct FirmwareRun<'a> {
     pub fps: f64,
 }
 
-fn find_on_path(name: &str) -> Option<PathBuf> {
-    std::env::var_os("PATH").and_then(|p| {
-        std::env::split_paths(&p)
-            .map(|d| d.join(name))
-            .find(|f| f.is_file())
-    })
-}
-
 impl Firmware {
     /// Starts QEMU with the firmware (the semihosting command line names the node's
     /// cameras), connects to its UART, and returns once the firmware has booted and opened
     /// its line feed (at most 60 s).
     pub fn start(run: &FirmwareRun<'_>) -> Result<Firmware> {
-        let qemu = find_on_path("qemu-system-arm").context(
+        let qemu = find_program("qemu-system-arm").context(
             "qemu-system-arm is not on PATH (the firmware's board runs in it; the README's \
              test command installs it)",
         )?;
@@ -202,10 +196,7 @@ impl Firmware {
         if !made.success() {
             bail!("{}: mkfifo failed", pipe.display());
         }
-        let port = TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .context("cannot find a free loopback port")?
-            .port();
+        let port = free_port()?;
         let mut semi = "enable=on,target=native,arg=freespace-firmware".to_string();
         for c in run.cameras {
             semi.push_str(&format!(",arg=camera={c}"));
@@ -229,7 +220,7 @@ impl Firmware {
         let mut children = Vec::new();
         let defmt = qemu.stdout.take();
         let log;
-        match (find_on_path("defmt-print"), defmt) {
+        match (find_program("defmt-print"), defmt) {
             (Some(decoder), Some(out)) => {
                 log = run.dir.join("firmware.log");
                 let f = std::fs::File::create(&log)?;
