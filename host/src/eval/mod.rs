@@ -25,7 +25,10 @@
 //! terminal.
 
 pub mod annotations;
+pub mod fill;
 pub mod matching;
+
+pub use fill::Fill;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -74,7 +77,7 @@ pub struct EvalOptions {
     /// People seen in fewer views are left out of the safety figure.
     pub safety_min_views: usize,
     /// Each camera's changed pixels are dilated by this many pixels before mapping (0: the
-    /// paper's per-pixel test alone); see [`fill_changes`].
+    /// paper's per-pixel test alone); see [`Fill::changes`].
     pub fill_px: u32,
 }
 
@@ -98,7 +101,7 @@ pub struct Detection {
 pub struct StageTimes {
     /// Image decoding to luma (the camera delivers luma: not part of a device's work).
     pub decode_ms: f64,
-    /// Filling the changed pixels ([`fill_changes`]).
+    /// Filling the changed pixels ([`Fill::changes`]).
     pub fill_ms: f64,
     /// The floor map.
     pub floor_ms: f64,
@@ -252,6 +255,15 @@ pub fn run(
     let mut mask_map = new_map()?;
     let mut per_frame = Vec::new();
     let mut all_detections = Vec::new();
+    // The filled change images and the zero background they are mapped against, kept from
+    // one instant to the next.
+    let mut fill = Fill::default();
+    let mut filled: Vec<Vec<u8>> = vec![Vec::new(); site.cameras.len()];
+    let zeros: Vec<Vec<u8>> = site
+        .cameras
+        .iter()
+        .map(|c| vec![0u8; c.width as usize * c.height as usize])
+        .collect();
     progress.set_length(frame_files.len() as u64);
     for (n, paths) in &frame_files {
         let key = *n as i64 + opts.annotation_offset;
@@ -264,26 +276,23 @@ pub fn run(
         let live = load(paths)?;
         times.decode_ms = ms(t);
         let t = Instant::now();
-        let filled: Vec<Vec<u8>>;
-        let zeros: Vec<Vec<u8>>;
         let (l, b): (Vec<&[u8]>, Vec<&[u8]>) = if opts.fill_px > 0 {
-            filled = site
+            for ((c, out), (l, b)) in site
                 .cameras
                 .iter()
-                .zip(&live)
-                .zip(&bg)
-                .map(|((c, l), b)| {
-                    fill_changes(
-                        l,
-                        b,
-                        c.width as usize,
-                        c.height as usize,
-                        c.threshold,
-                        opts.fill_px,
-                    )
-                })
-                .collect();
-            zeros = filled.iter().map(|f| vec![0u8; f.len()]).collect();
+                .zip(&mut filled)
+                .zip(live.iter().zip(&bg))
+            {
+                fill.changes(
+                    l,
+                    b,
+                    c.width as usize,
+                    c.height as usize,
+                    c.threshold,
+                    opts.fill_px,
+                    out,
+                );
+            }
             (
                 filled.iter().map(Vec::as_slice).collect(),
                 zeros.iter().map(Vec::as_slice).collect(),
@@ -755,32 +764,6 @@ pub fn obstacle_picture(
     img
 }
 
-/// A change image: 255 where a pixel within `fill` pixels (a square window) differs from its
-/// background by more than `tau`, 0 elsewhere; mapped against a zero background it gives the
-/// kernel's rule on the filled changes. Real silhouettes have holes where a person's colour
-/// matches the floor's luma; one floor-like pixel inside a silhouette frees its cell by the
-/// paper's rule, and filling closes those holes at the price of widening every silhouette by
-/// `fill` pixels.
-pub fn fill_changes(
-    live: &[u8],
-    bg: &[u8],
-    width: usize,
-    height: usize,
-    tau: u8,
-    fill: u32,
-) -> Vec<u8> {
-    let mut out: Vec<u8> = live
-        .iter()
-        .zip(bg)
-        .map(|(&l, &b)| if l.abs_diff(b) > tau { 255 } else { 0 })
-        .collect();
-    // The window of a changed pixel is 255 (an OR of 0 and 255); sizes agree by construction.
-    if obstacle_map::dilate(&mut out, width, height, fill as usize).is_err() {
-        out.fill(0);
-    }
-    out
-}
-
 /// Camera `c`'s changed pixels of one instant (white where `|live - background| > tau`), for
 /// looking at what the kernel was given.
 pub fn change_picture(view: &InstantView<'_>, site: &Site, c: usize) -> Option<image::GrayImage> {
@@ -808,43 +791,4 @@ pub fn write_detections(path: &Path, detections: &[Detection]) -> Result<()> {
         s.push('\n');
     }
     std::fs::write(path, s).with_context(|| format!("{}: cannot write", path.display()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The running-count fill equals the plain one: a pixel is set when any changed pixel lies
-    /// in the square of half-width `fill` around it.
-    #[test]
-    fn fill_equals_a_plain_window() {
-        let (w, h) = (23, 17);
-        let mut seed = 0x9e37_79b9_u32;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            (seed % 256) as u8
-        };
-        let live: Vec<u8> = (0..w * h).map(|_| next()).collect();
-        let bg: Vec<u8> = (0..w * h).map(|_| next()).collect();
-        let tau = 230;
-        for fill in 0..4u32 {
-            let got = fill_changes(&live, &bg, w, h, tau, fill);
-            let r = fill as usize;
-            for y in 0..h {
-                for x in 0..w {
-                    let any = (y.saturating_sub(r)..=(y + r).min(h - 1)).any(|yy| {
-                        (x.saturating_sub(r)..=(x + r).min(w - 1))
-                            .any(|xx| live[yy * w + xx].abs_diff(bg[yy * w + xx]) > tau)
-                    });
-                    assert_eq!(
-                        got[y * w + x],
-                        if any { 255 } else { 0 },
-                        "fill {fill} at {x},{y}"
-                    );
-                }
-            }
-        }
-    }
 }

@@ -1,0 +1,255 @@
+//! Filling the changed pixels of a camera before mapping, on bit rows.
+//!
+//! The change mask of one 1920 x 1080 camera is 2 MB as bytes, larger than a core's L2 cache,
+//! and a dilation of half-width 3 passes over it eight times. As bits (one `u64` per 64
+//! pixels) the same mask is 260 KB, and each pass is a shift and an `OR` per word: the
+//! passes run in cache, and the only byte-wide work left is the difference itself and
+//! writing the result out.
+
+/// Pixels per word of a bit row.
+const BITS: usize = 64;
+
+/// Reusable buffers for [`Fill::changes`]: the bit rows of one camera.
+#[derive(Debug, Default)]
+pub struct Fill {
+    bits: Vec<u64>,
+}
+
+impl Fill {
+    /// Writes into `out` a change image: 255 where a pixel within `fill` pixels (a square
+    /// window, clipped at the borders) differs from its background by more than `tau`, 0
+    /// elsewhere. `live` and `bg` hold `width * height` pixels, row-major (missing pixels count
+    /// as unchanged); `out` is resized to `width * height`, its allocation kept from call to
+    /// call.
+    ///
+    /// Mapped against a zero background it gives the kernel's rule on the filled changes. Real
+    /// silhouettes have holes where a person's colour matches the floor's luma; one floor-like
+    /// pixel inside a silhouette frees its cell by the paper's rule (eq. 5), and filling closes
+    /// those holes at the price of widening every silhouette by `fill` pixels.
+    #[allow(clippy::too_many_arguments)]
+    pub fn changes(
+        &mut self,
+        live: &[u8],
+        bg: &[u8],
+        width: usize,
+        height: usize,
+        tau: u8,
+        fill: u32,
+        out: &mut Vec<u8>,
+    ) {
+        out.clear();
+        out.resize(width * height, 0);
+        if width == 0 {
+            return;
+        }
+        let words = width.div_ceil(BITS);
+        let bits = &mut self.bits;
+        bits.clear();
+        bits.resize(words * height, 0);
+        for ((row, l), b) in bits
+            .chunks_exact_mut(words)
+            .zip(live.chunks(width))
+            .zip(bg.chunks(width))
+        {
+            pack_changes(l, b, tau, row);
+        }
+        let r = fill as usize;
+        for row in bits.chunks_exact_mut(words) {
+            for s in steps(r.min(width - 1), BITS - 1) {
+                or_ahead(row, s);
+            }
+            for s in steps(r.min(width - 1), BITS - 1) {
+                or_behind(row, s);
+            }
+            if let Some(last) = row.last_mut() {
+                *last &= tail_mask(width);
+            }
+        }
+        for s in steps(r.min(height.saturating_sub(1)), usize::MAX) {
+            // Row y takes row y + s, in increasing y: row y + s is still unchanged by this step.
+            for y in 0..height - s {
+                let (head, tail) = bits.split_at_mut((y + 1) * words);
+                let src = &tail[(s - 1) * words..s * words];
+                for (d, &v) in head[y * words..].iter_mut().zip(src) {
+                    *d |= v;
+                }
+            }
+        }
+        for s in steps(r.min(height.saturating_sub(1)), usize::MAX) {
+            // Row y takes row y - s, in decreasing y.
+            for y in (s..height).rev() {
+                let (head, tail) = bits.split_at_mut(y * words);
+                let src = &head[(y - s) * words..(y - s + 1) * words];
+                for (d, &v) in tail[..words].iter_mut().zip(src) {
+                    *d |= v;
+                }
+            }
+        }
+        for (dst, row) in out.chunks_exact_mut(width).zip(bits.chunks_exact(words)) {
+            unpack(row, dst);
+        }
+    }
+}
+
+/// Bit `x % 64` of `row[x / 64]` set where `|live[x] - bg[x]| > tau` (eq. 4 negated).
+fn pack_changes(live: &[u8], bg: &[u8], tau: u8, row: &mut [u64]) {
+    for ((w, l), b) in row.iter_mut().zip(live.chunks(BITS)).zip(bg.chunks(BITS)) {
+        let mut flags = [0u8; BITS];
+        for ((f, &l), &b) in flags.iter_mut().zip(l).zip(b) {
+            *f = u8::from(l.abs_diff(b) > tau);
+        }
+        *w = flags
+            .chunks_exact(8)
+            .enumerate()
+            .fold(0, |acc, (k, eight)| acc | (gather(eight) << (8 * k)));
+    }
+}
+
+/// Eight 0/1 bytes as the bits of one byte, the first byte's in bit 0: the multiply moves
+/// byte `k`'s low bit to bit `56 + k`, and no two partial products meet below bit 56.
+#[inline(always)]
+fn gather(eight: &[u8]) -> u64 {
+    let mut b = [0u8; 8];
+    b.copy_from_slice(eight);
+    (u64::from_le_bytes(b).wrapping_mul(0x0102_0408_1020_4080)) >> 56
+}
+
+/// The bytes of one bit row: 255 for a set bit, 0 for a clear one.
+fn unpack(row: &[u64], dst: &mut [u8]) {
+    let full = dst.len() / BITS;
+    let mut chunks = dst.chunks_exact_mut(BITS);
+    for (chunk, &w) in (&mut chunks).zip(row) {
+        for (k, eight) in chunk.chunks_exact_mut(8).enumerate() {
+            let byte = (w >> (8 * k)) as u8;
+            eight.copy_from_slice(&SPREAD[byte as usize].to_le_bytes());
+        }
+    }
+    let rest = chunks.into_remainder();
+    if let Some(&w) = row.get(full) {
+        for (k, d) in rest.iter_mut().enumerate() {
+            *d = if w >> k & 1 != 0 { 255 } else { 0 };
+        }
+    }
+}
+
+/// Each byte value's eight bits as eight bytes of 255 or 0, bit 0 first.
+static SPREAD: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut v = 0;
+    while v < 256 {
+        let mut k = 0;
+        while k < 8 {
+            if v & (1 << k) != 0 {
+                t[v] |= 0xff << (8 * k);
+            }
+            k += 1;
+        }
+        v += 1;
+    }
+    t
+};
+
+/// The valid bits of a row's last word (`width > 0`).
+fn tail_mask(width: usize) -> u64 {
+    match width % BITS {
+        0 => u64::MAX,
+        n => (1u64 << n) - 1,
+    }
+}
+
+/// Step sizes that grow a covered span from 0 to `r`, each at most one more than what is
+/// covered already (so nothing is skipped) and at most `max`, the last ending exactly at `r`.
+fn steps(r: usize, max: usize) -> impl Iterator<Item = usize> {
+    let mut covered = 0;
+    core::iter::from_fn(move || {
+        if covered >= r {
+            return None;
+        }
+        let s = (covered + 1).min(r - covered).min(max);
+        covered += s;
+        Some(s)
+    })
+}
+
+/// Pixel `x` takes pixel `x + s` (`0 < s < 64`), with the values of before the pass.
+fn or_ahead(row: &mut [u64], s: usize) {
+    let n = row.len();
+    for i in 0..n {
+        let next = row.get(i + 1).copied().unwrap_or(0);
+        row[i] |= (row[i] >> s) | (next << (BITS - s));
+    }
+}
+
+/// Pixel `x` takes pixel `x - s` (`0 < s < 64`), with the values of before the pass.
+fn or_behind(row: &mut [u64], s: usize) {
+    for i in (0..row.len()).rev() {
+        let prev = if i > 0 { row[i - 1] } else { 0 };
+        row[i] |= (row[i] << s) | (prev >> (BITS - s));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The plain rule: 255 where any pixel of the clipped window differs by more than `tau`.
+    fn plain(live: &[u8], bg: &[u8], w: usize, h: usize, tau: u8, r: usize) -> Vec<u8> {
+        let mut out = vec![0u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let any = (y.saturating_sub(r)..=(y + r).min(h - 1)).any(|yy| {
+                    (x.saturating_sub(r)..=(x + r).min(w - 1))
+                        .any(|xx| live[yy * w + xx].abs_diff(bg[yy * w + xx]) > tau)
+                });
+                out[y * w + x] = if any { 255 } else { 0 };
+            }
+        }
+        out
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The bit-row fill equals the plain window, for rows of one and of several words
+        /// (widths around 64 and 128 included), fills past a word, and sparse changes.
+        #[test]
+        fn fill_equals_a_plain_window(
+            w in prop_oneof![1usize..8, 60usize..70, 120usize..140],
+            h in 1usize..12,
+            fill in prop_oneof![0u32..5, 60u32..70],
+            seed in any::<u64>(),
+        ) {
+            let mut s = seed | 1;
+            let mut next = || {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 56) as u8
+            };
+            let live: Vec<u8> = (0..w * h).map(|_| next()).collect();
+            let bg: Vec<u8> = (0..w * h).map(|_| next()).collect();
+            let tau = 240;
+            let mut got = Vec::new();
+            Fill::default().changes(&live, &bg, w, h, tau, fill, &mut got);
+            prop_assert_eq!(got, plain(&live, &bg, w, h, tau, fill as usize));
+        }
+    }
+
+    /// One changed pixel in the middle of a 1920-pixel row grows to a square of side
+    /// `2 * fill + 1`, across the word boundary at pixel 1024.
+    #[test]
+    fn one_change_grows_to_a_square() {
+        let (w, h) = (1920, 9);
+        let bg = vec![100u8; w * h];
+        let mut live = bg.clone();
+        live[4 * w + 1024] = 200;
+        let mut got = Vec::new();
+        Fill::default().changes(&live, &bg, w, h, 20, 3, &mut got);
+        for y in 0..h {
+            for x in 0..w {
+                let inside = (1..=7).contains(&y) && (1021..=1027).contains(&x);
+                assert_eq!(got[y * w + x] == 255, inside, "at {x},{y}");
+            }
+        }
+    }
+}
