@@ -124,6 +124,18 @@ fn multiviewx_from_its_opencv_files_to_a_detection_score() {
     let moda = r["moda"].as_f64().unwrap();
     assert!((moda - (1.0 - (fp + fn_) as f64 / 108.0)).abs() < 1e-9);
     assert!(r["median"]["floor_ms"].as_f64().unwrap() > 0.0);
+    assert!(r["median"]["verify_ms"].as_f64().unwrap() > 0.0);
+    // The verification in the cameras removes the obstacle map's phantoms: MODA at least 60%
+    // (the detection target), well above the obstacle map's components taken as detections.
+    let c = &r["components_total"];
+    let components_moda = 1.0
+        - (c["fp"].as_u64().unwrap() + c["fn_"].as_u64().unwrap()) as f64
+            / c["gt"].as_u64().unwrap() as f64;
+    assert!(moda >= 0.60, "MODA {moda}");
+    assert!(
+        moda > components_moda + 0.2,
+        "MODA {moda}, components {components_moda}"
+    );
     let lines = std::fs::read_to_string(out.join("detections.jsonl")).unwrap();
     assert_eq!(lines.lines().count() as u64, tp + fp);
     for n in 0..5 {

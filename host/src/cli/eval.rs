@@ -73,6 +73,11 @@ pub struct Args {
     /// The floor must be occupied this close to an obstacle cell, mm.
     #[arg(long, default_value_t = eval::FLOOR_RADIUS_MM)]
     floor_radius_mm: f64,
+    /// A candidate person is kept while their silhouettes cover at least this share of the
+    /// changed pixels that the people kept before do not (mean over the cameras that see them
+    /// whole); 0 keeps every candidate of the obstacle map.
+    #[arg(long, default_value_t = 0.10)]
+    min_explained: f64,
     /// Output folder for detections.jsonl and one picture per frame [default: eval, inside
     /// the frames folder's parent].
     #[arg(short, long)]
@@ -115,6 +120,10 @@ pub fn run(a: Args) -> Result<()> {
         min_cameras: a.min_cameras,
         merge_mm: a.merge_mm,
         plane_radius_mm: a.plane_radius_mm,
+        verify: eval::verify::Verify {
+            min_share: a.min_explained,
+            ..Default::default()
+        },
     };
     let lut = match &a.lut {
         Some(p) => {

@@ -6,6 +6,8 @@
 //! passes run in cache, and the only byte-wide work left is the difference itself and
 //! writing the result out.
 
+use super::verify::{ChangeBlocks, BLOCK};
+
 /// Pixels per word of a bit row.
 const BITS: usize = 64;
 
@@ -26,6 +28,9 @@ impl Fill {
     /// silhouettes have holes where a person's colour matches the floor's luma; one floor-like
     /// pixel inside a silhouette frees its cell by the paper's rule (eq. 5), and filling closes
     /// those holes at the price of widening every silhouette by `fill` pixels.
+    ///
+    /// `blocks` gets the changed pixels before filling counted per block, as
+    /// [`ChangeBlocks::count`] counts them, from the same bit rows.
     #[allow(clippy::too_many_arguments)]
     pub fn changes(
         &mut self,
@@ -36,6 +41,7 @@ impl Fill {
         tau: u8,
         fill: u32,
         out: &mut Vec<u8>,
+        blocks: &mut ChangeBlocks,
     ) {
         out.clear();
         out.resize(width * height, 0);
@@ -53,6 +59,7 @@ impl Fill {
         {
             pack_changes(l, b, tau, row);
         }
+        count_blocks(bits, words, width, height, blocks);
         let r = fill as usize;
         for row in bits.chunks_exact_mut(words) {
             for s in steps(r.min(width - 1), BITS - 1) {
@@ -87,6 +94,45 @@ impl Fill {
         }
         for (dst, row) in out.chunks_exact_mut(width).zip(bits.chunks_exact(words)) {
             unpack(row, dst);
+        }
+    }
+}
+
+/// The set bits of `bits` (`height` rows of `words` words) per block of `BLOCK x BLOCK`
+/// pixels: per nibble a population count (SWAR), even and odd nibbles summed over a block's
+/// rows in separate bytes (at most 16 each).
+fn count_blocks(
+    bits: &[u64],
+    words: usize,
+    width: usize,
+    height: usize,
+    blocks: &mut ChangeBlocks,
+) {
+    const _: () = assert!(BLOCK == 4, "the nibble counts assume blocks of 4 pixels");
+    blocks.cols = width.div_ceil(BLOCK);
+    blocks.rows = height.div_ceil(BLOCK);
+    blocks.counts.clear();
+    blocks.counts.resize(blocks.cols * blocks.rows, 0);
+    let nibbles = |x: u64| {
+        let x = x - ((x >> 1) & 0x5555_5555_5555_5555);
+        (x & 0x3333_3333_3333_3333) + ((x >> 2) & 0x3333_3333_3333_3333)
+    };
+    for (by, group) in bits.chunks(words * BLOCK).enumerate() {
+        let row = &mut blocks.counts[by * blocks.cols..(by + 1) * blocks.cols];
+        for i in 0..words {
+            let (mut even, mut odd) = (0u64, 0u64);
+            for r in group.chunks_exact(words) {
+                let n = nibbles(r[i]);
+                even += n & 0x0f0f_0f0f_0f0f_0f0f;
+                odd += (n >> 4) & 0x0f0f_0f0f_0f0f_0f0f;
+            }
+            for k in 0..8 {
+                for (j, v) in [(2 * k, even), (2 * k + 1, odd)] {
+                    if let Some(c) = row.get_mut(i * (BITS / BLOCK) + j) {
+                        *c = (v >> (8 * k)) as u8;
+                    }
+                }
+            }
         }
     }
 }
@@ -211,11 +257,13 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
         /// The bit-row fill equals the plain window, for rows of one and of several words
-        /// (widths around 64 and 128 included), fills past a word, and sparse changes.
+        /// (widths around 64 and 128 included), fills past a word, and sparse changes; its
+        /// block counts equal the plain count's.
         #[test]
         fn fill_equals_a_plain_window(
             w in prop_oneof![1usize..8, 60usize..70, 120usize..140],
             h in 1usize..12,
+            dense in any::<bool>(),
             fill in prop_oneof![0u32..5, 60u32..70],
             seed in any::<u64>(),
         ) {
@@ -228,10 +276,17 @@ mod tests {
             };
             let live: Vec<u8> = (0..w * h).map(|_| next()).collect();
             let bg: Vec<u8> = (0..w * h).map(|_| next()).collect();
-            let tau = 240;
+            let tau = if dense { 100 } else { 240 };
             let mut got = Vec::new();
-            Fill::default().changes(&live, &bg, w, h, tau, fill, &mut got);
+            let mut blocks = ChangeBlocks::default();
+            Fill::default().changes(&live, &bg, w, h, tau, fill, &mut got, &mut blocks);
             prop_assert_eq!(got, plain(&live, &bg, w, h, tau, fill as usize));
+            let mut plain_blocks = ChangeBlocks::default();
+            plain_blocks.count(&live, &bg, w, h, tau);
+            prop_assert_eq!(
+                (blocks.cols, blocks.rows, blocks.counts),
+                (plain_blocks.cols, plain_blocks.rows, plain_blocks.counts)
+            );
         }
     }
 
@@ -244,7 +299,16 @@ mod tests {
         let mut live = bg.clone();
         live[4 * w + 1024] = 200;
         let mut got = Vec::new();
-        Fill::default().changes(&live, &bg, w, h, 20, 3, &mut got);
+        Fill::default().changes(
+            &live,
+            &bg,
+            w,
+            h,
+            20,
+            3,
+            &mut got,
+            &mut ChangeBlocks::default(),
+        );
         for y in 0..h {
             for x in 0..w {
                 let inside = (1..=7).contains(&y) && (1021..=1027).contains(&x);

@@ -27,6 +27,7 @@
 pub mod annotations;
 pub mod fill;
 pub mod matching;
+pub mod verify;
 
 pub use fill::Fill;
 
@@ -79,6 +80,8 @@ pub struct EvalOptions {
     /// Each camera's changed pixels are dilated by this many pixels before mapping (0: the
     /// paper's per-pixel test alone); see [`Fill::changes`].
     pub fill_px: u32,
+    /// How candidates from the obstacle map are verified in the cameras.
+    pub verify: verify::Verify,
 }
 
 /// One detection.
@@ -90,8 +93,10 @@ pub struct Detection {
     pub x_mm: f64,
     /// Centroid, mm.
     pub y_mm: f64,
-    /// Area, m².
+    /// Obstacle cells within the candidate window around it, as m².
     pub area_m2: f64,
+    /// Share of the changed pixels not yet explained that its silhouettes covered.
+    pub explained: f64,
     /// The annotated person it matched, if any.
     pub person: Option<i64>,
 }
@@ -101,7 +106,7 @@ pub struct Detection {
 pub struct StageTimes {
     /// Image decoding to luma (the camera delivers luma: not part of a device's work).
     pub decode_ms: f64,
-    /// Filling the changed pixels ([`Fill::changes`]).
+    /// Filling the changed pixels and counting them per block ([`Fill::changes`]).
     pub fill_ms: f64,
     /// The floor map.
     pub floor_ms: f64,
@@ -112,8 +117,10 @@ pub struct StageTimes {
     pub planes_ms: f64,
     /// The obstacle rule.
     pub obstacle_ms: f64,
-    /// Connected components to detections.
+    /// Connected components to obstacles.
     pub components_ms: f64,
+    /// Candidates from the obstacle map, verified in the cameras ([`verify`]).
+    pub verify_ms: f64,
 }
 
 impl StageTimes {
@@ -125,6 +132,7 @@ impl StageTimes {
             + self.planes_ms
             + self.obstacle_ms
             + self.components_ms
+            + self.verify_ms
     }
 }
 
@@ -139,6 +147,9 @@ pub struct FrameOutcome {
     pub safety_people: u32,
     /// Of those, people with no obstacle cell within the safety radius.
     pub unsafe_people: u32,
+    /// The matching of the obstacle map's components as detections, without the
+    /// verification: what the obstacle map alone scores.
+    pub components_score: FrameScore,
     /// Obstacle components dropped for their size.
     pub too_small: u32,
     /// Components that did not fit the obstacle slots.
@@ -158,6 +169,8 @@ pub struct EvalReport {
     pub moda: f64,
     /// Mean `1 - d / radius` over matches.
     pub modp: f64,
+    /// All instants together, with the obstacle map's components as detections.
+    pub components_total: FrameScore,
     /// `TP / (TP + FP)`.
     pub precision: f64,
     /// `TP / GT`.
@@ -259,6 +272,7 @@ pub fn run(
     // one instant to the next.
     let mut fill = Fill::default();
     let mut filled: Vec<Vec<u8>> = vec![Vec::new(); site.cameras.len()];
+    let mut change_blocks = vec![verify::ChangeBlocks::default(); site.cameras.len()];
     let zeros: Vec<Vec<u8>> = site
         .cameras
         .iter()
@@ -276,30 +290,28 @@ pub fn run(
         let live = load(paths)?;
         times.decode_ms = ms(t);
         let t = Instant::now();
-        let (l, b): (Vec<&[u8]>, Vec<&[u8]>) = if opts.fill_px > 0 {
-            for ((c, out), (l, b)) in site
-                .cameras
-                .iter()
-                .zip(&mut filled)
-                .zip(live.iter().zip(&bg))
-            {
-                fill.changes(
-                    l,
-                    b,
-                    c.width as usize,
-                    c.height as usize,
-                    c.threshold,
-                    opts.fill_px,
-                    out,
-                );
-            }
-            (
-                filled.iter().map(Vec::as_slice).collect(),
-                zeros.iter().map(Vec::as_slice).collect(),
-            )
-        } else {
-            (live.iter().map(Vec::as_slice).collect(), bg.clone())
-        };
+        // With a fill of 0 the filled image against the zero background is the paper's
+        // per-pixel test: 255 > tau wherever |live - bg| > tau (and nothing differs at 255).
+        for (((c, out), blocks), (l, b)) in site
+            .cameras
+            .iter()
+            .zip(&mut filled)
+            .zip(&mut change_blocks)
+            .zip(live.iter().zip(&bg))
+        {
+            fill.changes(
+                l,
+                b,
+                c.width as usize,
+                c.height as usize,
+                c.threshold,
+                opts.fill_px,
+                out,
+                blocks,
+            );
+        }
+        let l: Vec<&[u8]> = filled.iter().map(Vec::as_slice).collect();
+        let b: Vec<&[u8]> = zeros.iter().map(Vec::as_slice).collect();
         times.fill_ms = ms(t);
         let bg_used = &b;
         let t = Instant::now();
@@ -338,16 +350,25 @@ pub fn run(
             })
             .collect();
         times.components_ms = ms(t);
-        let dets: Vec<[f64; 2]> = found.iter().map(|d| d.0).collect();
+        let t = Instant::now();
+        let candidates = verify::candidates(raw, &grid, &opts.verify);
+        let people_found =
+            verify::explain(&candidates, &site.cameras, &change_blocks, &opts.verify);
+        times.verify_ms = ms(t);
         let positions: Vec<[f64; 2]> = people.iter().map(|p| p.position).collect();
+        let component_dets: Vec<[f64; 2]> = found.iter().map(|d| d.0).collect();
+        let (components_score, _) =
+            matching::match_frame(&component_dets, &positions, opts.match_radius_mm);
+        let dets: Vec<[f64; 2]> = people_found.iter().map(|f| f.position).collect();
         let (score, matched) = matching::match_frame(&dets, &positions, opts.match_radius_mm);
         let (safety_people, unsafe_people) = safety(&grid, mask, people, opts);
-        for ((pos, area), m) in found.iter().zip(&matched) {
+        for (f, m) in people_found.iter().zip(&matched) {
             all_detections.push(Detection {
                 frame: *n,
-                x_mm: pos[0],
-                y_mm: pos[1],
-                area_m2: *area,
+                x_mm: f.position[0],
+                y_mm: f.position[1],
+                area_m2: f64::from(f.cells) * cell_m2,
+                explained: f.share,
                 person: m.map(|i| people[i].id),
             });
         }
@@ -363,6 +384,7 @@ pub fn run(
         per_frame.push(FrameOutcome {
             frame: *n,
             score,
+            components_score,
             safety_people,
             unsafe_people,
             too_small: report.too_small,
@@ -611,12 +633,15 @@ fn summarise(
         planes_ms: med(|t| t.planes_ms),
         obstacle_ms: med(|t| t.obstacle_ms),
         components_ms: med(|t| t.components_ms),
+        verify_ms: med(|t| t.verify_ms),
     };
+    let components: Vec<FrameScore> = per_frame.iter().map(|f| f.components_score).collect();
     EvalReport {
         frames: per_frame.len(),
         total,
         moda: total.moda(),
         modp: total.modp(),
+        components_total: FrameScore::sum(&components),
         precision: total.precision(),
         recall: total.recall(),
         safety_people,
@@ -657,11 +682,23 @@ impl EvalReport {
                 f.dropped
             );
         }
+        let c = &self.components_total;
+        let _ = writeln!(
+            s,
+            "the obstacle map's components as detections, unverified: MODA {:.1}%, precision \
+             {:.1}%, recall {:.1}% (TP {}, FP {}, FN {})",
+            100.0 * c.moda(),
+            100.0 * c.precision(),
+            100.0 * c.recall(),
+            c.tp,
+            c.fp,
+            c.fn_
+        );
         let t = &self.total;
         let _ = writeln!(
             s,
-            "detection over {} frames: MODA {:.1}%, MODP {:.1}%, precision {:.1}%, recall {:.1}% \
-             (GT {}, TP {}, FP {}, FN {})",
+            "detection over {} frames (candidates of the obstacle map verified in the cameras): \
+             MODA {:.1}%, MODP {:.1}%, precision {:.1}%, recall {:.1}% (GT {}, TP {}, FP {}, FN {})",
             self.frames,
             100.0 * self.moda,
             100.0 * self.modp,
@@ -684,8 +721,8 @@ impl EvalReport {
         let _ = writeln!(
             s,
             "per frame (median, one core): fill {:.1} ms, floor {:.1} ms, the obstacle rule's floor {:.1} ms, \
-             planes {:?} mm {:.1} ms, obstacle rule {:.1} ms, components {:.1} ms = {:.1} ms of \
-             mapping ({:.1} frames/s); image decoding {:.1} ms more",
+             planes {:?} mm {:.1} ms, obstacle rule {:.1} ms, components {:.1} ms, verification \
+             {:.1} ms = {:.1} ms of mapping ({:.1} frames/s); image decoding {:.1} ms more",
             m.fill_ms,
             m.floor_ms,
             m.rule_floor_ms,
@@ -693,6 +730,7 @@ impl EvalReport {
             m.planes_ms,
             m.obstacle_ms,
             m.components_ms,
+            m.verify_ms,
             m.mapping_ms(),
             1e3 / m.mapping_ms().max(1e-9),
             m.decode_ms
