@@ -73,6 +73,13 @@ pub struct Args {
     /// The floor must be occupied this close to an obstacle cell, mm.
     #[arg(long, default_value_t = eval::FLOOR_RADIUS_MM)]
     floor_radius_mm: f64,
+    /// The change test: the paper's luminance test, or luma or colour
+    /// (`|U_I - U_B| + |V_I - V_B|` weighted by --chroma-weight) with the same threshold.
+    #[arg(long, value_enum, default_value_t = Change::Luminance)]
+    change: Change,
+    /// The colour test's weight of the chroma difference against the luma difference.
+    #[arg(long, default_value_t = 1.0)]
+    chroma_weight: f64,
     /// A candidate person is kept while their silhouettes cover at least this share of the
     /// changed pixels that the people kept before do not (mean over the cameras that see them
     /// whole); 0 keeps every candidate of the obstacle map.
@@ -91,6 +98,23 @@ pub struct Args {
     /// Print the figures as one JSON document on stdout (the text goes to stderr).
     #[arg(long)]
     json: bool,
+}
+
+/// Which change test `eval` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Change {
+    /// `|Y_I - Y_B| > tau` (the paper's).
+    Luminance,
+    /// Luma or chroma differs by more than tau.
+    Colour,
+}
+
+/// `--chroma-weight` in 16ths, or why it is out of range.
+fn chroma_weight_16ths(w: f64) -> Result<u8> {
+    if !(0.0..=15.0).contains(&w) {
+        anyhow::bail!("--chroma-weight {w}: expected 0 to 15");
+    }
+    Ok((w * 16.0).round() as u8)
 }
 
 /// Runs the evaluation, writes detections and pictures, prints the figures.
@@ -120,6 +144,10 @@ pub fn run(a: Args) -> Result<()> {
         min_cameras: a.min_cameras,
         merge_mm: a.merge_mm,
         plane_radius_mm: a.plane_radius_mm,
+        chroma_weight: match a.change {
+            Change::Luminance => None,
+            Change::Colour => Some(chroma_weight_16ths(a.chroma_weight)?),
+        },
         verify: eval::verify::Verify {
             min_share: a.min_explained,
             ..Default::default()

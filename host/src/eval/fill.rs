@@ -7,9 +7,87 @@
 //! writing the result out.
 
 use super::verify::{ChangeBlocks, BLOCK};
+use freespace_core::difference::{ChangeTest, Yuv};
 
 /// Pixels per word of a bit row.
 const BITS: usize = 64;
+
+/// One camera's pixels of an instant and the test that says which changed.
+#[derive(Debug, Clone, Copy)]
+pub enum Pixels<'a> {
+    /// Luma against the background's luma: changed where `|live - bg| > tau` (the paper's
+    /// test, eq. 4).
+    Luma {
+        /// Live luma.
+        live: &'a [u8],
+        /// Background luma.
+        bg: &'a [u8],
+        /// The camera's threshold.
+        tau: u8,
+    },
+    /// Y, U and V planes against the background's, by `test` ([`ChangeTest::changed`]).
+    Yuv {
+        /// Live Y, U and V planes.
+        live: [&'a [u8]; 3],
+        /// Background Y, U and V planes.
+        bg: [&'a [u8]; 3],
+        /// The change test.
+        test: ChangeTest,
+    },
+}
+
+impl Pixels<'_> {
+    /// Row `y` of `width` pixels from column `x0`, at most 64: 1 where changed, else 0.
+    fn flags(&self, width: usize, y: usize, x0: usize, flags: &mut [u8; BITS]) {
+        let start = y * width + x0;
+        let end = (start + BITS).min((y + 1) * width);
+        let n = end.saturating_sub(start);
+        match *self {
+            Pixels::Luma { live, bg, tau } => {
+                let (Some(l), Some(b)) = (live.get(start..end), bg.get(start..end)) else {
+                    flags.fill(0);
+                    return;
+                };
+                for ((f, &l), &b) in flags.iter_mut().zip(l).zip(b) {
+                    *f = u8::from(l.abs_diff(b) > tau);
+                }
+                flags[n..].fill(0);
+            }
+            Pixels::Yuv { live, bg, test } => {
+                flags.fill(0);
+                let [ly, lu, lv] = live.map(|p| p.get(start..end).unwrap_or(&[]));
+                let [by, bu, bv] = bg.map(|p| p.get(start..end).unwrap_or(&[]));
+                let pairs = ly
+                    .iter()
+                    .zip(by)
+                    .zip(lu.iter().zip(bu))
+                    .zip(lv.iter().zip(bv));
+                if let ChangeTest::Colour { tau, chroma_weight } = test {
+                    // The colour test's measure (ChangeTest::distance) inline, so that it
+                    // vectorises: the larger of the luma and the weighted chroma difference.
+                    let w = u32::from(chroma_weight);
+                    for (f, (((&ly, &by), (&lu, &bu)), (&lv, &bv))) in flags.iter_mut().zip(pairs) {
+                        let dy = u32::from(ly.abs_diff(by));
+                        let dc = (u32::from(lu.abs_diff(bu)) + u32::from(lv.abs_diff(bv))) * w / 16;
+                        *f = u8::from(dy.max(dc) > u32::from(tau));
+                    }
+                } else {
+                    for (f, (((&y, &yb), (&u, &ub)), (&v, &vb))) in flags.iter_mut().zip(pairs) {
+                        let (l, b) = (
+                            Yuv { y, u, v },
+                            Yuv {
+                                y: yb,
+                                u: ub,
+                                v: vb,
+                            },
+                        );
+                        *f = u8::from(test.changed(l, b));
+                    }
+                }
+            }
+        }
+    }
+}
 
 /// Reusable buffers for [`Fill::changes`]: the bit rows of one camera.
 #[derive(Debug, Default)]
@@ -19,10 +97,9 @@ pub struct Fill {
 
 impl Fill {
     /// Writes into `out` a change image: 255 where a pixel within `fill` pixels (a square
-    /// window, clipped at the borders) differs from its background by more than `tau`, 0
-    /// elsewhere. `live` and `bg` hold `width * height` pixels, row-major (missing pixels count
-    /// as unchanged); `out` is resized to `width * height`, its allocation kept from call to
-    /// call.
+    /// window, clipped at the borders) changed by the test of `pixels`, 0 elsewhere. The
+    /// images hold `width * height` pixels, row-major (missing pixels count as unchanged);
+    /// `out` is resized to `width * height`, its allocation kept from call to call.
     ///
     /// Mapped against a zero background it gives the kernel's rule on the filled changes. Real
     /// silhouettes have holes where a person's colour matches the floor's luma; one floor-like
@@ -31,14 +108,11 @@ impl Fill {
     ///
     /// `blocks` gets the changed pixels before filling counted per block, as
     /// [`ChangeBlocks::count`] counts them, from the same bit rows.
-    #[allow(clippy::too_many_arguments)]
     pub fn changes(
         &mut self,
-        live: &[u8],
-        bg: &[u8],
+        pixels: Pixels<'_>,
         width: usize,
         height: usize,
-        tau: u8,
         fill: u32,
         out: &mut Vec<u8>,
         blocks: &mut ChangeBlocks,
@@ -52,12 +126,8 @@ impl Fill {
         let bits = &mut self.bits;
         bits.clear();
         bits.resize(words * height, 0);
-        for ((row, l), b) in bits
-            .chunks_exact_mut(words)
-            .zip(live.chunks(width))
-            .zip(bg.chunks(width))
-        {
-            pack_changes(l, b, tau, row);
+        for (y, row) in bits.chunks_exact_mut(words).enumerate() {
+            pack_changes(&pixels, width, y, row);
         }
         count_blocks(bits, words, width, height, blocks);
         let r = fill as usize;
@@ -137,13 +207,11 @@ fn count_blocks(
     }
 }
 
-/// Bit `x % 64` of `row[x / 64]` set where `|live[x] - bg[x]| > tau` (eq. 4 negated).
-fn pack_changes(live: &[u8], bg: &[u8], tau: u8, row: &mut [u64]) {
-    for ((w, l), b) in row.iter_mut().zip(live.chunks(BITS)).zip(bg.chunks(BITS)) {
-        let mut flags = [0u8; BITS];
-        for ((f, &l), &b) in flags.iter_mut().zip(l).zip(b) {
-            *f = u8::from(l.abs_diff(b) > tau);
-        }
+/// Bit `x % 64` of `row[x / 64]` set where pixel `x` of row `y` changed.
+fn pack_changes(pixels: &Pixels<'_>, width: usize, y: usize, row: &mut [u64]) {
+    let mut flags = [0u8; BITS];
+    for (i, w) in row.iter_mut().enumerate() {
+        pixels.flags(width, y, i * BITS, &mut flags);
         *w = flags
             .chunks_exact(8)
             .enumerate()
@@ -279,7 +347,7 @@ mod tests {
             let tau = if dense { 100 } else { 240 };
             let mut got = Vec::new();
             let mut blocks = ChangeBlocks::default();
-            Fill::default().changes(&live, &bg, w, h, tau, fill, &mut got, &mut blocks);
+            Fill::default().changes(Pixels::Luma { live: &live, bg: &bg, tau }, w, h, fill, &mut got, &mut blocks);
             prop_assert_eq!(got, plain(&live, &bg, w, h, tau, fill as usize));
             let mut plain_blocks = ChangeBlocks::default();
             plain_blocks.count(&live, &bg, w, h, tau);
@@ -287,6 +355,54 @@ mod tests {
                 (blocks.cols, blocks.rows, blocks.counts),
                 (plain_blocks.cols, plain_blocks.rows, plain_blocks.counts)
             );
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// The colour and shadow tests on planes, unfilled, say changed exactly where the
+        /// core's [`ChangeTest::changed`] does, pixel by pixel.
+        #[test]
+        fn yuv_changes_are_the_change_tests(
+            w in 1usize..150,
+            h in 1usize..6,
+            weight in 0u8..64,
+            colour in any::<bool>(),
+            seed in any::<u64>(),
+        ) {
+            let mut s = seed | 1;
+            let mut next = || {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 56) as u8
+            };
+            let n = w * h;
+            let live: Vec<u8> = (0..3 * n).map(|_| next()).collect();
+            let bg: Vec<u8> = (0..3 * n).map(|_| next()).collect();
+            let tau = 60;
+            let test = if colour {
+                ChangeTest::Colour { tau, chroma_weight: weight }
+            } else {
+                ChangeTest::Shadow { tau, band: crate::change::SHADOW_BAND }
+            };
+            fn planes(f: &[u8], n: usize) -> [&[u8]; 3] {
+                [&f[..n], &f[n..2 * n], &f[2 * n..]]
+            }
+            let mut got = Vec::new();
+            Fill::default().changes(
+                Pixels::Yuv { live: planes(&live, n), bg: planes(&bg, n), test },
+                w,
+                h,
+                0,
+                &mut got,
+                &mut ChangeBlocks::default(),
+            );
+            let px = |f: &[u8], i: usize| Yuv { y: f[i], u: f[n + i], v: f[2 * n + i] };
+            let want: Vec<u8> = (0..n)
+                .map(|i| if test.changed(px(&live, i), px(&bg, i)) { 255 } else { 0 })
+                .collect();
+            prop_assert_eq!(got, want);
         }
     }
 
@@ -300,11 +416,13 @@ mod tests {
         live[4 * w + 1024] = 200;
         let mut got = Vec::new();
         Fill::default().changes(
-            &live,
-            &bg,
+            Pixels::Luma {
+                live: &live,
+                bg: &bg,
+                tau: 20,
+            },
             w,
             h,
-            20,
             3,
             &mut got,
             &mut ChangeBlocks::default(),

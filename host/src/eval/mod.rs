@@ -29,12 +29,13 @@ pub mod fill;
 pub mod matching;
 pub mod verify;
 
-pub use fill::Fill;
+pub use fill::{Fill, Pixels};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use freespace_core::difference::ChangeTest;
 use freespace_core::kernel::{compute, FrameSet, Variant};
 use freespace_core::layers::obstacle_map::{self, ObstacleRule};
 use freespace_core::layers::obstacles::ObstacleSet;
@@ -80,6 +81,9 @@ pub struct EvalOptions {
     /// Each camera's changed pixels are dilated by this many pixels before mapping (0: the
     /// paper's per-pixel test alone); see [`Fill::changes`].
     pub fill_px: u32,
+    /// The colour test's weight of the chroma difference in 16ths
+    /// ([`ChangeTest::Colour`]), or `None` for the paper's luminance test.
+    pub chroma_weight: Option<u8>,
     /// How candidates from the obstacle map are verified in the cameras.
     pub verify: verify::Verify,
 }
@@ -147,6 +151,8 @@ pub struct FrameOutcome {
     pub safety_people: u32,
     /// Of those, people with no obstacle cell within the safety radius.
     pub unsafe_people: u32,
+    /// Their ids in the data set.
+    pub unsafe_ids: Vec<i64>,
     /// The matching of the obstacle map's components as detections, without the
     /// verification: what the obstacle map alone scores.
     pub components_score: FrameScore,
@@ -241,11 +247,16 @@ pub fn run(
     let names: Vec<&str> = site.cameras.iter().map(|c| c.name.as_str()).collect();
     let frame_files = frames::find_frames(&opts.frames, &names)?;
     let people = annotations::read_dir(&opts.annotations, &opts.positions)?;
+    // Each camera's image as luma, or with the colour test as planar Y, U, V (the Y plane
+    // first: what the luma of the pictures reads).
     let load = |paths: &[PathBuf]| -> Result<Vec<Vec<u8>>> {
         paths
             .iter()
             .zip(&site.cameras)
-            .map(|(p, c)| frames::load_gray(p, c.width, c.height).map(|g| g.pixels))
+            .map(|(p, c)| match opts.chroma_weight {
+                None => frames::load_gray(p, c.width, c.height).map(|g| g.pixels),
+                Some(_) => frames::load_yuv_planar(p, c.width, c.height),
+            })
             .collect()
     };
     let (backgrounds, background_note) = backgrounds(site, opts, &frame_files, &load, progress)?;
@@ -299,12 +310,33 @@ pub fn run(
             .zip(&mut change_blocks)
             .zip(live.iter().zip(&bg))
         {
+            let n = c.width as usize * c.height as usize;
+            let pixels = match opts.chroma_weight {
+                None => Pixels::Luma {
+                    live: l,
+                    bg: b,
+                    tau: c.threshold,
+                },
+                Some(chroma_weight) => {
+                    fn planes(f: &[u8], n: usize) -> [&[u8]; 3] {
+                        let (y, uv) = f.split_at(n.min(f.len()));
+                        let (u, v) = uv.split_at(n.min(uv.len()));
+                        [y, u, v]
+                    }
+                    Pixels::Yuv {
+                        live: planes(l, n),
+                        bg: planes(b, n),
+                        test: ChangeTest::Colour {
+                            tau: c.threshold,
+                            chroma_weight,
+                        },
+                    }
+                }
+            };
             fill.changes(
-                l,
-                b,
+                pixels,
                 c.width as usize,
                 c.height as usize,
-                c.threshold,
                 opts.fill_px,
                 out,
                 blocks,
@@ -361,7 +393,8 @@ pub fn run(
             matching::match_frame(&component_dets, &positions, opts.match_radius_mm);
         let dets: Vec<[f64; 2]> = people_found.iter().map(|f| f.position).collect();
         let (score, matched) = matching::match_frame(&dets, &positions, opts.match_radius_mm);
-        let (safety_people, unsafe_people) = safety(&grid, mask, people, opts);
+        let (safety_people, unsafe_ids) = safety(&grid, mask, people, opts);
+        let unsafe_people = unsafe_ids.len() as u32;
         for (f, m) in people_found.iter().zip(&matched) {
             all_detections.push(Detection {
                 frame: *n,
@@ -387,6 +420,7 @@ pub fn run(
             components_score,
             safety_people,
             unsafe_people,
+            unsafe_ids,
             too_small: report.too_small,
             dropped: report.obstacles_dropped + report.runs_dropped,
             times,
@@ -576,14 +610,14 @@ fn backgrounds(
 
 /// People seen in enough views, and those of them with no obstacle cell within the safety
 /// radius.
-fn safety(grid: &Grid, mask: &[u8], people: &[Person], opts: &EvalOptions) -> (u32, u32) {
+fn safety(grid: &Grid, mask: &[u8], people: &[Person], opts: &EvalOptions) -> (u32, Vec<i64>) {
     let r = opts.safety_radius_mm;
     let reach = (r / grid.cell_size).ceil() as i64;
-    let (mut counted, mut bad) = (0, 0);
+    let (mut counted, mut bad) = (0, Vec::new());
     for p in people.iter().filter(|p| p.views >= opts.safety_min_views) {
         counted += 1;
         let Some((c0, r0)) = grid.cell_of(p.position[0], p.position[1]) else {
-            bad += 1;
+            bad.push(p.id);
             continue;
         };
         let near = (-reach..=reach).any(|dy| {
@@ -599,7 +633,7 @@ fn safety(grid: &Grid, mask: &[u8], people: &[Person], opts: &EvalOptions) -> (u
             })
         });
         if !near {
-            bad += 1;
+            bad.push(p.id);
         }
     }
     (counted, bad)
@@ -668,7 +702,7 @@ impl EvalReport {
             let _ = writeln!(
                 s,
                 "frame {}: {} people, {} detections, TP {} FP {} FN {}, MODA {:.1}%; {} of {} people \
-                 with no obstacle within reach; {} small components dropped, {} over the slots",
+                 with no obstacle within reach{}; {} small components dropped, {} over the slots",
                 f.frame,
                 f.score.gt,
                 f.score.detections,
@@ -678,6 +712,11 @@ impl EvalReport {
                 100.0 * f.score.moda(),
                 f.unsafe_people,
                 f.safety_people,
+                if f.unsafe_ids.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (person {:?})", f.unsafe_ids)
+                },
                 f.too_small,
                 f.dropped
             );
@@ -807,9 +846,12 @@ pub fn obstacle_picture(
 pub fn change_picture(view: &InstantView<'_>, site: &Site, c: usize) -> Option<image::GrayImage> {
     let cam = site.cameras.get(c)?;
     let (live, bg) = (view.live.get(c)?, view.background.get(c)?);
+    // With the colour test the images are planar Y, U, V: the picture shows the luma's test.
+    let n = cam.width as usize * cam.height as usize;
     let px = live
         .iter()
         .zip(bg.iter())
+        .take(n)
         .map(|(&l, &b)| {
             if l.abs_diff(b) > cam.threshold {
                 255

@@ -38,6 +38,34 @@ fn is_image(path: &Path) -> bool {
         .is_some_and(|e| EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
 }
 
+/// Reads an image file as planar Y, U, V (`width * height` bytes each, in that order) by the
+/// JPEG rule ([`freespace_core::difference::Yuv::from_rgb`]; its Y is the luma of
+/// [`load_gray`]), for the colour test, and checks its size.
+pub fn load_yuv_planar(path: &Path, width: u32, height: u32) -> Result<Vec<u8>> {
+    let img = image::open(path)
+        .with_context(|| format!("{}: cannot read image", path.display()))?
+        .into_rgb8();
+    if (img.width(), img.height()) != (width, height) {
+        bail!(
+            "{}: image is {}x{}, the site says {}x{}",
+            path.display(),
+            img.width(),
+            img.height(),
+            width,
+            height
+        );
+    }
+    let n = width as usize * height as usize;
+    let mut out = vec![0u8; 3 * n];
+    for (i, p) in img.pixels().enumerate() {
+        let yuv = freespace_core::difference::Yuv::from_rgb(p.0[0], p.0[1], p.0[2]);
+        out[i] = yuv.y;
+        out[n + i] = yuv.u;
+        out[2 * n + i] = yuv.v;
+    }
+    Ok(out)
+}
+
 /// Reads an image file as the kernel's 8-bit luma (module documentation) and checks its size.
 pub fn load_gray(path: &Path, width: u32, height: u32) -> Result<GrayFrame> {
     let img = crate::io::luma::image_luma(
