@@ -283,6 +283,7 @@ pub fn run(
     // one instant to the next.
     let mut fill = Fill::default();
     let mut filled: Vec<Vec<u8>> = vec![Vec::new(); site.cameras.len()];
+    let mut peaks = verify::Candidates::default();
     let mut change_blocks = vec![verify::ChangeBlocks::default(); site.cameras.len()];
     let zeros: Vec<Vec<u8>> = site
         .cameras
@@ -383,7 +384,7 @@ pub fn run(
             .collect();
         times.components_ms = ms(t);
         let t = Instant::now();
-        let candidates = verify::candidates(raw, &grid, &opts.verify);
+        let candidates = peaks.find(raw, &grid, &opts.verify);
         let people_found =
             verify::explain(&candidates, &site.cameras, &change_blocks, &opts.verify);
         times.verify_ms = ms(t);

@@ -122,11 +122,25 @@ pub struct Found {
     pub share: f64,
 }
 
-/// Candidates of `raw` (1 per obstacle cell, `grid`'s cells row-major): cells whose window of
-/// half-width `v.window_mm` holds the most obstacle cells around them (a local maximum, at least
-/// `v.min_cells`), the densest first, none within `v.nms_mm` of a denser one; each at the
-/// centroid of its window's obstacle cells, with its count.
-pub fn candidates(raw: &[u8], grid: &Grid, v: &Verify) -> Vec<([f64; 2], u32)> {
+/// Buffers of [`Candidates::find`], kept from one instant to the next.
+#[derive(Debug, Default)]
+pub struct Candidates {
+    across: Vec<u32>,
+    density: Vec<u32>,
+    run: Vec<u32>,
+}
+
+impl Candidates {
+    /// Candidates of `raw` (1 per obstacle cell, `grid`'s cells row-major): cells whose window
+    /// of half-width `v.window_mm` holds the most obstacle cells around them (a local maximum,
+    /// at least `v.min_cells`), the densest first, none within `v.nms_mm` of a denser one; each
+    /// at the centroid of its window's obstacle cells, with its count.
+    pub fn find(&mut self, raw: &[u8], grid: &Grid, v: &Verify) -> Vec<([f64; 2], u32)> {
+        candidates(raw, grid, v, self)
+    }
+}
+
+fn candidates(raw: &[u8], grid: &Grid, v: &Verify, buf: &mut Candidates) -> Vec<([f64; 2], u32)> {
     let (cols, rows) = (grid.cols as usize, grid.rows as usize);
     if raw.len() < cols * rows || cols == 0 || rows == 0 {
         return Vec::new();
@@ -138,7 +152,9 @@ pub fn candidates(raw: &[u8], grid: &Grid, v: &Verify) -> Vec<([f64; 2], u32)> {
         (x0, y0, x1, y1)
     };
     // The window counts, separably: a running sum along each row, then one down the columns.
-    let mut across = vec![0u32; cols * rows];
+    let across = &mut buf.across;
+    across.clear();
+    across.resize(cols * rows, 0);
     for (src, dst) in raw.chunks_exact(cols).zip(across.chunks_exact_mut(cols)) {
         let mut run = 0u32;
         for x in 0..cols + half {
@@ -153,8 +169,12 @@ pub fn candidates(raw: &[u8], grid: &Grid, v: &Verify) -> Vec<([f64; 2], u32)> {
             }
         }
     }
-    let mut density = vec![0u32; cols * rows];
-    let mut run = vec![0u32; cols];
+    let density = &mut buf.density;
+    density.clear();
+    density.resize(cols * rows, 0);
+    let run = &mut buf.run;
+    run.clear();
+    run.resize(cols, 0);
     for y in 0..rows + half {
         if let Some(add) = across.get(y * cols..(y + 1) * cols) {
             for (r, &a) in run.iter_mut().zip(add) {
@@ -169,7 +189,7 @@ pub fn candidates(raw: &[u8], grid: &Grid, v: &Verify) -> Vec<([f64; 2], u32)> {
         }
         if y >= half {
             let row = y - half;
-            density[row * cols..(row + 1) * cols].copy_from_slice(&run);
+            density[row * cols..(row + 1) * cols].copy_from_slice(run);
         }
     }
     let mut peaks: Vec<(u32, usize)> = Vec::new();
@@ -428,7 +448,7 @@ mod tests {
                 raw[c as usize % (cols * rows)] = 1;
             }
             let v = Verify { window_mm: half as f64 * 25.0, min_cells: 3, nms_mm: 100.0, ..Verify::default() };
-            let got: Vec<u32> = candidates(&raw, &grid, &v).iter().map(|c| c.1).collect();
+            let got: Vec<u32> = Candidates::default().find(&raw, &grid, &v).iter().map(|c| c.1).collect();
             let want = plain_peaks(&raw, cols, rows, half, &v, 25.0);
             let count = |i: usize| {
                 let (x, y) = (i % cols, i / cols);
