@@ -55,6 +55,15 @@ pub struct ConfigResult {
     pub fast_centres_maps_per_second: f64,
     /// Maps per second of the fast kernel with only the fallback extra mappings.
     pub fast_fallback_maps_per_second: f64,
+    /// Stores per map of an image-based kernel on the LUT: one per mapping.
+    pub stores: usize,
+    /// Maps per second of those stores alone ([`super::memory::store_each`]): the floor of
+    /// every kernel that stores once per mapping, measured in the same run.
+    pub store_floor_maps_per_second: f64,
+    /// Stores per map on the paper's LUT (without the extras).
+    pub centres_stores: usize,
+    /// Maps per second of those stores alone.
+    pub store_floor_centres_maps_per_second: f64,
     /// The numpy + OpenCV way on the LUT without extras, or why it was not measured.
     pub numpy: Result<NumpyResult, String>,
     /// The fast kernel's time over the read of the live frames alone.
@@ -94,6 +103,11 @@ struct OneCore {
     read_live_s: f64,
     /// Bytes of the live frames of one map.
     bytes_live: usize,
+    /// Seconds of [`super::memory::store_each`] on the mappings of `lut`, then of each LUT of
+    /// `fast_on`.
+    store_s: Vec<f64>,
+    /// Stores of each of those.
+    stores: Vec<usize>,
     /// Seconds of the fast kernel on each LUT of `fast_on` (the compact one, the one without
     /// extras, the one with fallback extras only).
     fast_on_s: Vec<f64>,
@@ -117,6 +131,15 @@ fn one_core(
     let n_sets = frame_sets.len();
     let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL.iter().map(|_| map.clone()).collect();
     let mut other_maps: Vec<OccupancyMap<Vec<u8>>> = fast_on.iter().map(|_| map.clone()).collect();
+    // The store floor of `lut`, then of each LUT of `fast_on`.
+    let store_cells: Vec<Vec<u32>> = std::iter::once(lut)
+        .chain(fast_on.iter().filter_map(|f| f.first().map(FrameSet::lut)))
+        .map(super::memory::mapped_cells)
+        .collect();
+    let mut store_maps: Vec<Vec<u8>> = store_cells
+        .iter()
+        .map(|_| map.as_bytes().to_vec())
+        .collect();
     let mut jobs: Vec<Box<dyn FnMut() + '_>> = Vec::new();
     for (v, m) in Variant::ALL.into_iter().zip(maps.iter_mut()) {
         let mut i = 0usize;
@@ -141,15 +164,24 @@ fn one_core(
             black_box(&*m);
         }));
     }
+    for (cells, m) in store_cells.iter().zip(store_maps.iter_mut()) {
+        jobs.push(Box::new(move || {
+            super::memory::store_each(cells, m);
+            black_box(&*m);
+        }));
+    }
     let t = time_interleaved(budget * 3, &mut jobs);
     drop(jobs);
     let n = Variant::ALL.len();
+    let n_fast_on = fast_on.len();
     OneCore {
         secs: t[..n].to_vec(),
         read_full_s: t[n],
         read_fast_s: t[n + 1],
         read_live_s: t[n + 2],
-        fast_on_s: t[n + 3..].to_vec(),
+        fast_on_s: t[n + 3..n + 3 + n_fast_on].to_vec(),
+        store_s: t[n + 3 + n_fast_on..].to_vec(),
+        stores: store_cells.iter().map(Vec::len).collect(),
         bytes_full: bytes(&full[0]),
         bytes_fast: bytes(&fast[0]),
         bytes_live: bytes(&live[0]),
@@ -240,6 +272,11 @@ pub fn run_config(
         fallback_extra_mappings: extra_mappings(&fallback_lut),
         fast_centres_maps_per_second: 1.0 / one.fast_on_s[1],
         fast_fallback_maps_per_second: 1.0 / one.fast_on_s[2],
+        stores: one.stores[0],
+        store_floor_maps_per_second: 1.0 / one.store_s[0],
+        // The floors of `lut`, then of `fast_on`'s: the one without extras is its second.
+        centres_stores: one.stores[2],
+        store_floor_centres_maps_per_second: 1.0 / one.store_s[2],
         numpy: numpy.map_err(|e| format!("{e:#}")),
         fast_vs_live_read: fast_s_of(&one) / one.read_live_s,
         fast_vs_literal: literal_s / fast_s,
@@ -291,6 +328,15 @@ impl ConfigResult {
             fast,
             self.fast_compact_maps_per_second,
             self.fast_compact_maps_per_second / fast
+        );
+        s += &format!(
+            "    floor of a kernel that stores once per mapping (the stores alone, nothing read): {} stores {:.0} maps/s, fast takes {:.2}x it; on the paper's LUT {} stores {:.0} maps/s, fast without the extras takes {:.2}x it\n",
+            self.stores,
+            self.store_floor_maps_per_second,
+            self.store_floor_maps_per_second / fast.max(1e-9),
+            self.centres_stores,
+            self.store_floor_centres_maps_per_second,
+            self.store_floor_centres_maps_per_second / self.fast_centres_maps_per_second.max(1e-9)
         );
         s += &format!(
             "    fast's work: {} pixels map by their centre, and {} extra mappings; fast without the extras (the paper's LUT) {:.0} maps/s, with the {} extras of cells no pixel centre falls in {:.0} maps/s\n",

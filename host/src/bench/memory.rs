@@ -21,6 +21,34 @@ pub fn read_bytes(slices: &[&[u8]]) -> u64 {
     acc
 }
 
+/// The store floor's cells: the cell of every mapping of `lut` in the order an image-based
+/// kernel stores them (per camera, each mapped pixel's `L_I` cell in pixel order, then the
+/// camera's extra mappings).
+pub fn mapped_cells(lut: &Lut<'_>) -> Vec<u32> {
+    let sentinel = lut.cell_sentinel();
+    let mut out = Vec::new();
+    for c in 0..lut.camera_count() {
+        if let Some(cells) = lut.image_cells(c) {
+            out.extend(cells.filter(|&v| v != sentinel));
+        }
+        if let Some(x) = lut.extras(c) {
+            out.extend(x.iter().map(|(_, cell)| cell));
+        }
+    }
+    out
+}
+
+/// The store floor: marks each of `cells` free in `map` once, reading nothing else. No
+/// kernel that stores once per mapping (every image-based one) can be faster; cells past the
+/// map are skipped.
+pub fn store_each(cells: &[u32], map: &mut [u8]) {
+    for &c in cells {
+        if let Some(m) = map.get_mut(c as usize) {
+            *m = 0;
+        }
+    }
+}
+
 /// The slices the kernel reads: live, background and `L_I` of every pixel (`spans = false`,
 /// the paper's loop) or only of the pixels inside the row spans (`spans = true`, the fast
 /// kernel), and the extra mappings of every camera (the pixels they name are read again, a
@@ -93,6 +121,13 @@ pub(super) fn live_only<'a>(live: &[&'a [u8]]) -> Vec<&'a [u8]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn store_each_marks_every_cell_and_only_those() {
+        let mut map = vec![1u8; 6];
+        store_each(&[4, 1, 4, 9], &mut map);
+        assert_eq!(map, [1, 0, 1, 1, 0, 1]);
+    }
 
     #[test]
     fn read_bytes_reads_everything() {
