@@ -279,6 +279,22 @@ pub fn compute<S: AsRef<[u8]> + AsMut<[u8]>>(
     Ok(())
 }
 
+/// Marks free, on a map computed before, the cells of the extra mappings of `frames`' LUT whose
+/// pixel shows no difference (eq. 4 and 5 for those mappings alone).
+///
+/// For two records of one site whose mappings differ only in extras: the map of the record
+/// with more of them equals the other's map with this applied, when both cover the same cells
+/// (free is only ever added, and a second store of it changes nothing). Fails when the map's
+/// size differs from the LUT's.
+pub fn add_extras<S: AsRef<[u8]> + AsMut<[u8]>>(
+    frames: &FrameSet<'_>,
+    map: &mut OccupancyMap<S>,
+) -> Result<(), FrameError> {
+    check_map(frames.lut, map)?;
+    fast::extras_fast(frames, map.storage_mut());
+    Ok(())
+}
+
 /// Checks that `map` has the LUT's columns and rows.
 fn check_map<S: AsRef<[u8]> + AsMut<[u8]>>(
     lut: &Lut<'_>,

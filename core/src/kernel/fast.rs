@@ -345,6 +345,15 @@ pub(super) fn image_fast(frames: &FrameSet<'_>, cells: &mut [u8]) {
     }
 }
 
+/// The extra mappings of every camera alone, by the fast kernel's loop: what
+/// [`super::add_extras`] runs on a map `begin` or `compute` has checked.
+pub(super) fn extras_fast(frames: &FrameSet<'_>, cells: &mut [u8]) {
+    let mut store = Plain { cells };
+    for c in 0..frames.lut.camera_count() {
+        free_extras(frames, c, 0, u32::MAX, &mut store);
+    }
+}
+
 fn worker_cells<'m, S: AsRef<[u8]> + AsMut<[u8]>>(
     frames: &FrameSet<'_>,
     map: &'m mut OccupancyMap<S>,

@@ -406,3 +406,39 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+    /// A record whose extras are only those of cells no pixel centre names covers the same
+    /// cells as the full record; its map with the full record's extras added equals the full
+    /// record's map, for every variant and table set of the smaller record.
+    #[test]
+    fn added_extras_give_the_full_map(c in wide_case()) {
+        let cells = (c.cols * c.rows) as usize;
+        let mut centred = vec![false; cells];
+        for t in &c.tables {
+            for &cell in t.cells.iter().filter(|&&x| x != NO_CELL) {
+                centred[cell as usize] = true;
+            }
+        }
+        let mut fewer = c.tables.clone();
+        for t in &mut fewer {
+            t.extra.retain(|&(_, cell)| !centred[cell as usize]);
+        }
+        let full_bytes = encode(c.cols, c.rows, &c.tables, c.k).unwrap().bytes;
+        let full = Lut::parse(&full_bytes).unwrap();
+        let want = run(&full, &c.live, &c.bg, Variant::ImageSentinel);
+        let l: Vec<&[u8]> = c.live.iter().map(|x| x.as_slice()).collect();
+        let b: Vec<&[u8]> = c.bg.iter().map(|x| x.as_slice()).collect();
+        for tables in TABLE_SETS {
+            let enc = encode_tables(c.cols, c.rows, &fewer, c.k, tables).unwrap();
+            let lut = Lut::parse(&enc.bytes).unwrap();
+            for v in variants(tables) {
+                let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; cells + 1]).unwrap();
+                compute(&FrameSet::new(&lut, &l, &b).unwrap(), v, &mut map).unwrap();
+                add_extras(&FrameSet::new(&full, &l, &b).unwrap(), &mut map).unwrap();
+                prop_assert_eq!(map.cells().collect::<Vec<_>>(), want.clone(), "variant {}", v.name());
+            }
+        }
+    }
+}

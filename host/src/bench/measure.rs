@@ -57,7 +57,7 @@ pub struct ConfigResult {
     pub fast_fallback_maps_per_second: f64,
     /// Stores per map of an image-based kernel on the LUT: one per mapping.
     pub stores: usize,
-    /// Maps per second of those stores alone ([`super::memory::store_each`]): the floor of
+    /// Maps per second of those stores alone (one byte each, nothing read): the floor of
     /// every kernel that stores once per mapping, measured in the same run.
     pub store_floor_maps_per_second: f64,
     /// Stores per map on the paper's LUT (without the extras).

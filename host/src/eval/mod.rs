@@ -36,7 +36,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use freespace_core::difference::ChangeTest;
-use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::kernel::{add_extras, compute, FrameSet, Variant};
 use freespace_core::layers::obstacle_map::{self, ObstacleRule};
 use freespace_core::layers::obstacles::ObstacleSet;
 use freespace_core::map::{Cell, Grid, OccupancyMap};
@@ -284,6 +284,13 @@ pub fn run(
     let mut fill = Fill::default();
     let mut filled: Vec<Vec<u8>> = vec![Vec::new(); site.cameras.len()];
     let mut peaks = verify::Candidates::default();
+    // Whether the floor record and the rule's floor record cover the same cells (they do
+    // when the latter is the former's fallback record): then the floor map is derived.
+    let same_cover = floor_lut
+        .coverage()
+        .iter()
+        .zip(rule_floor_lut.coverage())
+        .all(|(&a, &b)| (a > 0) == (b > 0));
     let mut change_blocks = vec![verify::ChangeBlocks::default(); site.cameras.len()];
     let zeros: Vec<Vec<u8>> = site
         .cameras
@@ -347,14 +354,18 @@ pub fn run(
         let b: Vec<&[u8]> = zeros.iter().map(Vec::as_slice).collect();
         times.fill_ms = ms(t);
         let bg_used = &b;
-        let t = Instant::now();
-        compute(
-            &FrameSet::new(&floor_lut, &l, bg_used)?,
-            Variant::Fast,
-            &mut floor,
-        )?;
-        times.floor_ms = ms(t);
         obstacle_maps.compute(&rule_floor_lut, &planes, &l, bg_used, &mut times)?;
+        let t = Instant::now();
+        let floor_frames = FrameSet::new(&floor_lut, &l, bg_used)?;
+        if same_cover {
+            // The floor record's mappings are the rule's floor's and more extras, over the
+            // same cells: its map is the rule's floor map with those extras added.
+            floor.clone_from(obstacle_maps.rule_floor());
+            add_extras(&floor_frames, &mut floor)?;
+        } else {
+            compute(&floor_frames, Variant::Fast, &mut floor)?;
+        }
+        times.floor_ms = ms(t);
         let (raw, mask) = (obstacle_maps.raw(), obstacle_maps.joined());
         let t = Instant::now();
         for (dst, &o) in mask_map.cells_mut().iter_mut().zip(mask) {
@@ -539,6 +550,11 @@ impl ObstacleMaps {
         )?;
         times.obstacle_ms += ms(t);
         Ok(())
+    }
+
+    /// The floor map the rule read at the last instant.
+    pub fn rule_floor(&self) -> &OccupancyMap<Vec<u8>> {
+        &self.floor
     }
 
     /// Per cell, 1 where the last instant met the rule, else 0.
