@@ -60,6 +60,9 @@ pub struct ConfigResult {
     /// Maps per second of those stores alone (one byte each, nothing read): the floor of
     /// every kernel that stores once per mapping, measured in the same run.
     pub store_floor_maps_per_second: f64,
+    /// Runs of one cell along the image rows of the LUT's `L_I`
+    /// ([`super::memory::cell_runs`]).
+    pub cell_runs: usize,
     /// Stores per map on the paper's LUT (without the extras).
     pub centres_stores: usize,
     /// Maps per second of those stores alone.
@@ -273,6 +276,7 @@ pub fn run_config(
         fast_centres_maps_per_second: 1.0 / one.fast_on_s[1],
         fast_fallback_maps_per_second: 1.0 / one.fast_on_s[2],
         stores: one.stores[0],
+        cell_runs: super::memory::cell_runs(&lut),
         store_floor_maps_per_second: 1.0 / one.store_s[0],
         // The floors of `lut`, then of `fast_on`'s: the one without extras is its second.
         centres_stores: one.stores[2],
@@ -330,13 +334,14 @@ impl ConfigResult {
             self.fast_compact_maps_per_second / fast
         );
         s += &format!(
-            "    floor of a kernel that stores once per mapping (the stores alone, nothing read): {} stores {:.0} maps/s, fast takes {:.2}x it; on the paper's LUT {} stores {:.0} maps/s, fast without the extras takes {:.2}x it\n",
+            "    floor of a kernel that stores once per mapping (the stores alone, nothing read): {} stores {:.0} maps/s, fast takes {:.2}x it; on the paper's LUT {} stores {:.0} maps/s, fast without the extras takes {:.2}x it; {:.2} mapped pixels per run of one cell along a row\n",
             self.stores,
             self.store_floor_maps_per_second,
             self.store_floor_maps_per_second / fast.max(1e-9),
             self.centres_stores,
             self.store_floor_centres_maps_per_second,
-            self.store_floor_centres_maps_per_second / self.fast_centres_maps_per_second.max(1e-9)
+            self.store_floor_centres_maps_per_second / self.fast_centres_maps_per_second.max(1e-9),
+            self.mapped_pixels as f64 / self.cell_runs.max(1) as f64
         );
         s += &format!(
             "    fast's work: {} pixels map by their centre, and {} extra mappings; fast without the extras (the paper's LUT) {:.0} maps/s, with the {} extras of cells no pixel centre falls in {:.0} maps/s\n",

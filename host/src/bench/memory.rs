@@ -38,6 +38,30 @@ pub fn mapped_cells(lut: &Lut<'_>) -> Vec<u32> {
     out
 }
 
+/// Runs of one cell in `lut`'s `L_I`: maximal sequences of neighbouring pixels of one image
+/// row that view the same cell. A kernel that stores once per run instead of once per pixel
+/// would save the difference to the mapped pixels.
+pub fn cell_runs(lut: &Lut<'_>) -> usize {
+    let sentinel = lut.cell_sentinel();
+    let mut runs = 0;
+    for c in 0..lut.camera_count() {
+        let (Some(cam), Some(cells)) = (lut.camera(c), lut.image_cells(c)) else {
+            continue;
+        };
+        let mut prev = sentinel;
+        for (i, cell) in cells.enumerate() {
+            if i % cam.width as usize == 0 {
+                prev = sentinel;
+            }
+            if cell != sentinel && cell != prev {
+                runs += 1;
+            }
+            prev = cell;
+        }
+    }
+    runs
+}
+
 /// The store floor: marks each of `cells` free in `map` once, reading nothing else. No
 /// kernel that stores once per mapping (every image-based one) can be faster; cells past the
 /// map are skipped.
@@ -127,6 +151,21 @@ mod tests {
         let mut map = vec![1u8; 6];
         store_each(&[4, 1, 4, 9], &mut map);
         assert_eq!(map, [1, 0, 1, 1, 0, 1]);
+    }
+
+    #[test]
+    fn cell_runs_count_changes_of_cell_along_rows() {
+        use freespace_luts::{encode, CameraTable, NO_CELL};
+        // Two rows of 4: [0 0 1 -] and [1 1 1 2]: runs 0, 1 | 1, 2.
+        let t = CameraTable {
+            width: 4,
+            height: 2,
+            threshold: 10,
+            cells: vec![0, 0, 1, NO_CELL, 1, 1, 1, 2],
+            extra: Vec::new(),
+        };
+        let bytes = encode(3, 1, &[t], None).unwrap().bytes;
+        assert_eq!(cell_runs(&Lut::parse(&bytes).unwrap()), 4);
     }
 
     #[test]
