@@ -60,8 +60,8 @@ pub struct ConfigResult {
     /// Maps per second of those stores alone (one byte each, nothing read): the floor of
     /// every kernel that stores once per mapping, measured in the same run.
     pub store_floor_maps_per_second: f64,
-    /// Runs of one cell along the image rows of the LUT's `L_I`
-    /// ([`super::memory::cell_runs`]).
+    /// Runs of one cell along the image rows of the LUT's `L_I`: maximal sequences of
+    /// neighbouring pixels of a row that view the same cell.
     pub cell_runs: usize,
     /// Stores per map on the paper's LUT (without the extras).
     pub centres_stores: usize,
