@@ -307,6 +307,19 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// `n` bytes of a xorshift generator seeded by `seed`.
+    fn noise(seed: u64, n: usize) -> Vec<u8> {
+        let mut s = seed | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 56) as u8
+            })
+            .collect()
+    }
+
     /// The plain rule: 255 where any pixel of the clipped window differs by more than `tau`.
     fn plain(live: &[u8], bg: &[u8], w: usize, h: usize, tau: u8, r: usize) -> Vec<u8> {
         let mut out = vec![0u8; w * h];
@@ -335,15 +348,7 @@ mod tests {
             fill in prop_oneof![0u32..5, 60u32..70],
             seed in any::<u64>(),
         ) {
-            let mut s = seed | 1;
-            let mut next = || {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                (s >> 56) as u8
-            };
-            let live: Vec<u8> = (0..w * h).map(|_| next()).collect();
-            let bg: Vec<u8> = (0..w * h).map(|_| next()).collect();
+            let (live, bg) = (noise(seed, w * h), noise(!seed, w * h));
             let tau = if dense { 100 } else { 240 };
             let mut got = Vec::new();
             let mut blocks = ChangeBlocks::default();
@@ -370,16 +375,8 @@ mod tests {
             colour in any::<bool>(),
             seed in any::<u64>(),
         ) {
-            let mut s = seed | 1;
-            let mut next = || {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                (s >> 56) as u8
-            };
             let n = w * h;
-            let live: Vec<u8> = (0..3 * n).map(|_| next()).collect();
-            let bg: Vec<u8> = (0..3 * n).map(|_| next()).collect();
+            let (live, bg) = (noise(seed, 3 * n), noise(!seed, 3 * n));
             let tau = 60;
             let test = if colour {
                 ChangeTest::Colour { tau, chroma_weight: weight }

@@ -38,6 +38,21 @@ fn is_image(path: &Path) -> bool {
         .is_some_and(|e| EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
 }
 
+/// Fails, naming the file, when an image of `got` pixels is not of the site's size `want`.
+fn check_size(path: &Path, got: (u32, u32), want: (u32, u32)) -> Result<()> {
+    if got != want {
+        bail!(
+            "{}: image is {}x{}, the site says {}x{}",
+            path.display(),
+            got.0,
+            got.1,
+            want.0,
+            want.1
+        );
+    }
+    Ok(())
+}
+
 /// Reads an image file as planar Y, U, V (`width * height` bytes each, in that order) by the
 /// JPEG rule ([`freespace_core::difference::Yuv::from_rgb`]; its Y is the luma of
 /// [`load_gray`]), for the colour test, and checks its size.
@@ -45,16 +60,7 @@ pub fn load_yuv_planar(path: &Path, width: u32, height: u32) -> Result<Vec<u8>> 
     let img = image::open(path)
         .with_context(|| format!("{}: cannot read image", path.display()))?
         .into_rgb8();
-    if (img.width(), img.height()) != (width, height) {
-        bail!(
-            "{}: image is {}x{}, the site says {}x{}",
-            path.display(),
-            img.width(),
-            img.height(),
-            width,
-            height
-        );
-    }
+    check_size(path, img.dimensions(), (width, height))?;
     let n = width as usize * height as usize;
     let mut out = vec![0u8; 3 * n];
     for (i, p) in img.pixels().enumerate() {
@@ -71,16 +77,7 @@ pub fn load_gray(path: &Path, width: u32, height: u32) -> Result<GrayFrame> {
     let img = crate::io::luma::image_luma(
         image::open(path).with_context(|| format!("{}: cannot read image", path.display()))?,
     );
-    if (img.width(), img.height()) != (width, height) {
-        bail!(
-            "{}: image is {}x{}, the site says {}x{}",
-            path.display(),
-            img.width(),
-            img.height(),
-            width,
-            height
-        );
-    }
+    check_size(path, img.dimensions(), (width, height))?;
     Ok(GrayFrame {
         width,
         height,
