@@ -325,21 +325,14 @@ pub fn run(
                     bg: b,
                     tau: c.threshold,
                 },
-                Some(chroma_weight) => {
-                    fn planes(f: &[u8], n: usize) -> [&[u8]; 3] {
-                        let (y, uv) = f.split_at(n.min(f.len()));
-                        let (u, v) = uv.split_at(n.min(uv.len()));
-                        [y, u, v]
-                    }
-                    Pixels::Yuv {
-                        live: planes(l, n),
-                        bg: planes(b, n),
-                        test: ChangeTest::Colour {
-                            tau: c.threshold,
-                            chroma_weight,
-                        },
-                    }
-                }
+                Some(chroma_weight) => Pixels::Yuv {
+                    live: frames::yuv_planes(l, n),
+                    bg: frames::yuv_planes(b, n),
+                    test: ChangeTest::Colour {
+                        tau: c.threshold,
+                        chroma_weight,
+                    },
+                },
             };
             fill.changes(
                 pixels,
@@ -865,10 +858,11 @@ pub fn change_picture(view: &InstantView<'_>, site: &Site, c: usize) -> Option<i
     let (live, bg) = (view.live.get(c)?, view.background.get(c)?);
     // With the colour test the images are planar Y, U, V: the picture shows the luma's test.
     let n = cam.width as usize * cam.height as usize;
+    let [live, ..] = frames::yuv_planes(live, n);
+    let [bg, ..] = frames::yuv_planes(bg, n);
     let px = live
         .iter()
         .zip(bg.iter())
-        .take(n)
         .map(|(&l, &b)| {
             if l.abs_diff(b) > cam.threshold {
                 255

@@ -136,110 +136,106 @@ impl Candidates {
     /// at least `v.min_cells`), the densest first, none within `v.nms_mm` of a denser one; each
     /// at the centroid of its window's obstacle cells, with its count.
     pub fn find(&mut self, raw: &[u8], grid: &Grid, v: &Verify) -> Vec<([f64; 2], u32)> {
-        candidates(raw, grid, v, self)
-    }
-}
-
-fn candidates(raw: &[u8], grid: &Grid, v: &Verify, buf: &mut Candidates) -> Vec<([f64; 2], u32)> {
-    let (cols, rows) = (grid.cols as usize, grid.rows as usize);
-    if raw.len() < cols * rows || cols == 0 || rows == 0 {
-        return Vec::new();
-    }
-    let half = (v.window_mm / grid.cell_size).round().max(0.0) as usize;
-    let window = |x: usize, y: usize| {
-        let (x0, y0) = (x.saturating_sub(half), y.saturating_sub(half));
-        let (x1, y1) = ((x + half + 1).min(cols), (y + half + 1).min(rows));
-        (x0, y0, x1, y1)
-    };
-    // The window counts, separably: a running sum along each row, then one down the columns.
-    let across = &mut buf.across;
-    across.clear();
-    across.resize(cols * rows, 0);
-    for (src, dst) in raw.chunks_exact(cols).zip(across.chunks_exact_mut(cols)) {
-        let mut run = 0u32;
-        for x in 0..cols + half {
-            if let Some(&v) = src.get(x) {
-                run += u32::from(v != 0);
-            }
-            if x > 2 * half {
-                run -= u32::from(src[x - 2 * half - 1] != 0);
-            }
-            if x >= half {
-                dst[x - half] = run;
-            }
+        let (cols, rows) = (grid.cols as usize, grid.rows as usize);
+        if raw.len() < cols * rows || cols == 0 || rows == 0 {
+            return Vec::new();
         }
-    }
-    let density = &mut buf.density;
-    density.clear();
-    density.resize(cols * rows, 0);
-    let run = &mut buf.run;
-    run.clear();
-    run.resize(cols, 0);
-    for y in 0..rows + half {
-        if let Some(add) = across.get(y * cols..(y + 1) * cols) {
-            for (r, &a) in run.iter_mut().zip(add) {
-                *r += a;
-            }
-        }
-        if y > 2 * half {
-            let out = y - 2 * half - 1;
-            for (r, &a) in run.iter_mut().zip(&across[out * cols..(out + 1) * cols]) {
-                *r -= a;
-            }
-        }
-        if y >= half {
-            let row = y - half;
-            density[row * cols..(row + 1) * cols].copy_from_slice(run);
-        }
-    }
-    let mut peaks: Vec<(u32, usize)> = Vec::new();
-    for (i, &d) in density.iter().enumerate() {
-        if d < v.min_cells.max(1) {
-            continue;
-        }
-        let (x, y) = (i % cols, i / cols);
-        let is_max = (y.saturating_sub(1)..(y + 2).min(rows)).all(|yy| {
-            (x.saturating_sub(1)..(x + 2).min(cols)).all(|xx| density[yy * cols + xx] <= d)
-        });
-        if is_max {
-            peaks.push((d, i));
-        }
-    }
-    // Densest first; equal counts in cell order, so the result does not depend on sorting.
-    peaks.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
-    let r2 = (v.nms_mm / grid.cell_size).powi(2);
-    let mut kept: Vec<(usize, usize, u32)> = Vec::new();
-    for (d, i) in peaks {
-        let (x, y) = (i % cols, i / cols);
-        let far = kept.iter().all(|&(kx, ky, _)| {
-            let (dx, dy) = (kx as f64 - x as f64, ky as f64 - y as f64);
-            dx * dx + dy * dy > r2
-        });
-        if far {
-            kept.push((x, y, d));
-        }
-    }
-    kept.into_iter()
-        .map(|(x, y, d)| {
-            let (x0, y0, x1, y1) = window(x, y);
-            let (mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0.0f64);
-            for yy in y0..y1 {
-                for xx in x0..x1 {
-                    if raw[yy * cols + xx] != 0 {
-                        sx += xx as f64;
-                        sy += yy as f64;
-                        n += 1.0;
-                    }
+        let half = (v.window_mm / grid.cell_size).round().max(0.0) as usize;
+        let window = |x: usize, y: usize| {
+            let (x0, y0) = (x.saturating_sub(half), y.saturating_sub(half));
+            let (x1, y1) = ((x + half + 1).min(cols), (y + half + 1).min(rows));
+            (x0, y0, x1, y1)
+        };
+        // The window counts, separably: a running sum along each row, then one down the columns.
+        let across = &mut self.across;
+        across.clear();
+        across.resize(cols * rows, 0);
+        for (src, dst) in raw.chunks_exact(cols).zip(across.chunks_exact_mut(cols)) {
+            let mut run = 0u32;
+            for x in 0..cols + half {
+                if let Some(&v) = src.get(x) {
+                    run += u32::from(v != 0);
+                }
+                if x > 2 * half {
+                    run -= u32::from(src[x - 2 * half - 1] != 0);
+                }
+                if x >= half {
+                    dst[x - half] = run;
                 }
             }
-            let (cx, cy) = (sx / n.max(1.0), sy / n.max(1.0));
-            let pos = [
-                grid.origin_x + (cx + 0.5) * grid.cell_size,
-                grid.origin_y + (cy + 0.5) * grid.cell_size,
-            ];
-            (pos, d)
-        })
-        .collect()
+        }
+        let density = &mut self.density;
+        density.clear();
+        density.resize(cols * rows, 0);
+        let run = &mut self.run;
+        run.clear();
+        run.resize(cols, 0);
+        for y in 0..rows + half {
+            if let Some(add) = across.get(y * cols..(y + 1) * cols) {
+                for (r, &a) in run.iter_mut().zip(add) {
+                    *r += a;
+                }
+            }
+            if y > 2 * half {
+                let out = y - 2 * half - 1;
+                for (r, &a) in run.iter_mut().zip(&across[out * cols..(out + 1) * cols]) {
+                    *r -= a;
+                }
+            }
+            if y >= half {
+                let row = y - half;
+                density[row * cols..(row + 1) * cols].copy_from_slice(run);
+            }
+        }
+        let mut peaks: Vec<(u32, usize)> = Vec::new();
+        for (i, &d) in density.iter().enumerate() {
+            if d < v.min_cells.max(1) {
+                continue;
+            }
+            let (x, y) = (i % cols, i / cols);
+            let is_max = (y.saturating_sub(1)..(y + 2).min(rows)).all(|yy| {
+                (x.saturating_sub(1)..(x + 2).min(cols)).all(|xx| density[yy * cols + xx] <= d)
+            });
+            if is_max {
+                peaks.push((d, i));
+            }
+        }
+        // Densest first; equal counts in cell order, so the result does not depend on sorting.
+        peaks.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        let r2 = (v.nms_mm / grid.cell_size).powi(2);
+        let mut kept: Vec<(usize, usize, u32)> = Vec::new();
+        for (d, i) in peaks {
+            let (x, y) = (i % cols, i / cols);
+            let far = kept.iter().all(|&(kx, ky, _)| {
+                let (dx, dy) = (kx as f64 - x as f64, ky as f64 - y as f64);
+                dx * dx + dy * dy > r2
+            });
+            if far {
+                kept.push((x, y, d));
+            }
+        }
+        kept.into_iter()
+            .map(|(x, y, d)| {
+                let (x0, y0, x1, y1) = window(x, y);
+                let (mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0.0f64);
+                for yy in y0..y1 {
+                    for xx in x0..x1 {
+                        if raw[yy * cols + xx] != 0 {
+                            sx += xx as f64;
+                            sy += yy as f64;
+                            n += 1.0;
+                        }
+                    }
+                }
+                let (cx, cy) = (sx / n.max(1.0), sy / n.max(1.0));
+                let pos = [
+                    grid.origin_x + (cx + 0.5) * grid.cell_size,
+                    grid.origin_y + (cy + 0.5) * grid.cell_size,
+                ];
+                (pos, d)
+            })
+            .collect()
+    }
 }
 
 /// Blocks `x0..x1` by `y0..y1` of a camera's [`ChangeBlocks`], as `(x0, y0, x1, y1)`.
@@ -382,8 +378,9 @@ mod tests {
     use crate::setup::site::Site;
     use proptest::prelude::*;
 
-    /// The plain rule of [`candidates`]: every cell's window count by brute force, local maxima
-    /// of at least `min_cells`, densest first (cell order on ties), suppression by distance.
+    /// The plain rule of [`Candidates::find`]: every cell's window count by brute force, local
+    /// maxima of at least `min_cells`, densest first (cell order on ties), suppression by
+    /// distance; each peak's count and cell.
     fn plain_peaks(
         raw: &[u8],
         cols: usize,
@@ -391,7 +388,7 @@ mod tests {
         half: usize,
         v: &Verify,
         cell: f64,
-    ) -> Vec<usize> {
+    ) -> Vec<(u32, usize)> {
         let count = |x: usize, y: usize| {
             let mut n = 0u32;
             for yy in y.saturating_sub(half)..(y + half + 1).min(rows) {
@@ -416,9 +413,9 @@ mod tests {
             .collect();
         peaks.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
         let r2 = (v.nms_mm / cell).powi(2);
-        let mut kept: Vec<usize> = Vec::new();
-        for (_, i) in peaks {
-            let far = kept.iter().all(|&k| {
+        let mut kept: Vec<(u32, usize)> = Vec::new();
+        for (n, i) in peaks {
+            let far = kept.iter().all(|&(_, k)| {
                 let (dx, dy) = (
                     (k % cols) as f64 - (i % cols) as f64,
                     (k / cols) as f64 - (i / cols) as f64,
@@ -426,7 +423,7 @@ mod tests {
                 dx * dx + dy * dy > r2
             });
             if far {
-                kept.push(i);
+                kept.push((n, i));
             }
         }
         kept
@@ -449,18 +446,8 @@ mod tests {
             }
             let v = Verify { window_mm: half as f64 * 25.0, min_cells: 3, nms_mm: 100.0, ..Verify::default() };
             let got: Vec<u32> = Candidates::default().find(&raw, &grid, &v).iter().map(|c| c.1).collect();
-            let want = plain_peaks(&raw, cols, rows, half, &v, 25.0);
-            let count = |i: usize| {
-                let (x, y) = (i % cols, i / cols);
-                let mut n = 0u32;
-                for yy in y.saturating_sub(half)..(y + half + 1).min(rows) {
-                    for xx in x.saturating_sub(half)..(x + half + 1).min(cols) {
-                        n += u32::from(raw[yy * cols + xx] != 0);
-                    }
-                }
-                n
-            };
-            prop_assert_eq!(got, want.iter().map(|&i| count(i)).collect::<Vec<_>>());
+            let want: Vec<u32> = plain_peaks(&raw, cols, rows, half, &v, 25.0).iter().map(|p| p.0).collect();
+            prop_assert_eq!(got, want);
         }
     }
 

@@ -72,6 +72,14 @@ pub fn load_yuv_planar(path: &Path, width: u32, height: u32) -> Result<Vec<u8>> 
     Ok(out)
 }
 
+/// The Y, U and V planes of `n` pixels each of an image [`load_yuv_planar`] read (shorter
+/// planes when the image holds fewer bytes).
+pub fn yuv_planes(planar: &[u8], n: usize) -> [&[u8]; 3] {
+    let (y, uv) = planar.split_at(n.min(planar.len()));
+    let (u, v) = uv.split_at(n.min(uv.len()));
+    [y, u, v]
+}
+
 /// Reads an image file as the kernel's 8-bit luma (module documentation) and checks its size.
 pub fn load_gray(path: &Path, width: u32, height: u32) -> Result<GrayFrame> {
     let img = crate::io::luma::image_luma(
