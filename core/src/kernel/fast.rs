@@ -56,6 +56,9 @@ impl FreeStore for Plain<'_> {
     }
 }
 
+/// Extra mappings per group of [`extras_loop`]: as many cell indices as stay in registers.
+const GROUP: usize = 8;
+
 /// The hot loop (paper, eq. 5 over one row span, section 4.1 with sentinel addressing): for
 /// every pixel with `|live - background| <= tau`, store `Free` to its cell.
 #[inline(always)]
@@ -211,15 +214,37 @@ fn extras_loop<P: Entry, C: Entry, S: FreeStore>(
     (bytes, first_pixel, live, bg, tau, sentinel): (&[u8], u32, &[u8], &[u8], u8, u32),
     store: &mut S,
 ) {
-    for rec in bytes.chunks_exact(P::BYTES + C::BYTES) {
+    let target = |rec: &[u8]| {
         let p = P::read(rec, 0, 0).wrapping_sub(first_pixel) as usize;
         let cell = C::read(rec.get(P::BYTES..).unwrap_or(&[]), 0, sentinel);
         let floor = match (live.get(p), bg.get(p)) {
             (Some(&l), Some(&b)) => l.abs_diff(b) <= tau,
             _ => false,
         };
-        // An extra's cell is below the sentinel (`Lut::parse`), as `Plain` requires.
-        store.set_free(if floor { cell } else { sentinel });
+        // An extra's cell is below the sentinel (`Lut::parse`), as `Plain` requires. Selected
+        // by mask, not by branch: the image's content decides it.
+        let m = (floor as u32).wrapping_neg();
+        (cell & m) | (sentinel & !m)
+    };
+    let len = P::BYTES + C::BYTES;
+    let mut groups = bytes.chunks_exact(len * GROUP);
+    for g in &mut groups {
+        let mut t = [0u32; GROUP];
+        for (t, rec) in t.iter_mut().zip(g.chunks_exact(len)) {
+            *t = target(rec);
+        }
+        // All of the group's reads before its stores: a core that holds a load back until
+        // the addresses of older stores are known would otherwise wait, for every record, on
+        // the store before it, whose address came from the record before (three dependent
+        // loads per extra). On the benchmark's AMD EPYC a loop that reads an index and stores
+        // through it takes about 5 cycles a store, and 1 when eight indices are read first.
+        core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
+        for &t in &t {
+            store.set_free(t);
+        }
+    }
+    for rec in groups.remainder().chunks_exact(len) {
+        store.set_free(target(rec));
     }
 }
 

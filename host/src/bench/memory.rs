@@ -65,8 +65,23 @@ pub fn cell_runs(lut: &Lut<'_>) -> usize {
 /// The store floor: marks each of `cells` free in `map` once, reading nothing else. No
 /// kernel that stores once per mapping (every image-based one) can be faster; cells past the
 /// map are skipped.
+///
+/// The cells are read eight at a time before any of them is stored to, as the fast kernel
+/// reads its lanes: on a core that holds a load back until older stores' addresses are known,
+/// one read per store would measure that wait instead of the stores.
 pub fn store_each(cells: &[u32], map: &mut [u8]) {
-    for &c in cells {
+    let mut groups = cells.chunks_exact(8);
+    for g in &mut groups {
+        let mut v = [0u32; 8];
+        v.copy_from_slice(g);
+        std::sync::atomic::compiler_fence(std::sync::atomic::Ordering::SeqCst);
+        for c in v {
+            if let Some(m) = map.get_mut(c as usize) {
+                *m = 0;
+            }
+        }
+    }
+    for &c in groups.remainder() {
         if let Some(m) = map.get_mut(c as usize) {
             *m = 0;
         }
