@@ -358,13 +358,15 @@ impl TsaiCamera {
         if k < 0.0 && ru > self.ru_max {
             return None;
         }
-        // Newton on h(Rd) = Rd + k Rd³ - Ru from Rd = Ru. h is monotone on the branch we want
-        // and convex (k > 0) or concave (k < 0) there, so the iteration approaches the root
-        // from one side without overshooting it. It converges quadratically to within a few
-        // ulps of Rd (3 or 4 steps for the lenses of the data sets), then rounding makes the
-        // steps jitter instead of vanishing: it stops at a step of a few ulps or one that no
-        // longer shrinks.
-        let mut rd = ru;
+        // Newton on h(Rd) = Rd + k Rd³ - Ru from Rd = Ru / (1 + k Ru²), the root to first
+        // order in k Ru². h is monotone on the branch we want and convex (k > 0) or concave
+        // (k < 0) there, so after at most one step past it the iteration approaches the root
+        // from one side. It converges quadratically: the error after a step of size s is
+        // about c s², c = |h'' / 2h'|, so it stops once that is below an ulp of Ru (2 or 3
+        // steps for the lenses of the data sets). Rounding can make the steps jitter instead
+        // of vanishing: it also stops at a step of a few ulps or one that no longer shrinks.
+        // (1 + k Ru² >= 23/27 where `ru_max` allows Ru.)
+        let mut rd = ru / (1.0 + k * ru * ru);
         let mut last = f64::INFINITY;
         for _ in 0..100 {
             let h = rd + k * rd * rd * rd - ru;
@@ -375,7 +377,11 @@ impl TsaiCamera {
             let step = h / dh;
             rd -= step;
             let size = libm::fabs(step);
-            if size <= 4.0 * f64::EPSILON * ru || size >= last {
+            let c = libm::fabs(3.0 * k * rd / dh);
+            if c * size * size <= f64::EPSILON * ru
+                || size <= 4.0 * f64::EPSILON * ru
+                || size >= last
+            {
                 break;
             }
             last = size;
