@@ -57,7 +57,7 @@ pub struct ConfigResult {
     pub fast_fallback_maps_per_second: f64,
     /// Stores per map of an image-based kernel on the LUT: one per mapping.
     pub stores: usize,
-    /// Maps per second of those stores alone (one byte each, nothing read): the floor of
+    /// Maps per second of those stores alone (one byte each, from a list of the cells): the floor of
     /// every kernel that stores once per mapping, measured in the same run.
     pub store_floor_maps_per_second: f64,
     /// Runs of one cell along the image rows of the LUT's `L_I`: maximal sequences of
@@ -334,7 +334,7 @@ impl ConfigResult {
             self.fast_compact_maps_per_second / fast
         );
         s += &format!(
-            "    floor of a kernel that stores once per mapping (the stores alone, nothing read): {} stores {:.0} maps/s, fast takes {:.2}x it; on the paper's LUT {} stores {:.0} maps/s, fast without the extras takes {:.2}x it; {:.2} mapped pixels per run of one cell along a row\n",
+            "    floor of a kernel that stores once per mapping (the stores alone, their cells read from a list): {} stores {:.0} maps/s, fast takes {:.2}x it; on the paper's LUT {} stores {:.0} maps/s, fast without the extras takes {:.2}x it; {:.2} mapped pixels per run of one cell along a row\n",
             self.stores,
             self.store_floor_maps_per_second,
             self.store_floor_maps_per_second / fast.max(1e-9),
