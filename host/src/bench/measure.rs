@@ -57,8 +57,8 @@ pub struct ConfigResult {
     pub fast_fallback_maps_per_second: f64,
     /// Stores per map of an image-based kernel on the LUT: one per mapping.
     pub stores: usize,
-    /// Maps per second of those stores alone (one byte each, from a list of the cells): the floor of
-    /// every kernel that stores once per mapping, measured in the same run.
+    /// Maps per second of those stores alone (one byte each, from a list of the cells): the
+    /// floor of every kernel that stores once per mapping, measured in the same run.
     pub store_floor_maps_per_second: f64,
     /// Runs of one cell along the image rows of the LUT's `L_I`: maximal sequences of
     /// neighbouring pixels of a row that view the same cell.
