@@ -377,8 +377,8 @@ impl TsaiCamera {
             let step = h / dh;
             rd -= step;
             let size = libm::fabs(step);
-            let c = libm::fabs(3.0 * k * rd / dh);
-            if c * size * size <= f64::EPSILON * ru
+            // c s² <= eps Ru, multiplied out by h' > 0.
+            if libm::fabs(3.0 * k * rd) * size * size <= f64::EPSILON * ru * dh
                 || size <= 4.0 * f64::EPSILON * ru
                 || size >= last
             {
