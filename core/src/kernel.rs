@@ -13,6 +13,10 @@
 //! - [`Variant::Fast`]: the image-based algorithm made fast ([`fast`]): row spans skip pixels
 //!   that view no cell, lanes of pixels are compared at once, stores are branch-free.
 //!
+//! The change-driven kernel ([`changes`], [`Tally`]) computes the same map the other way round
+//! (eq. 5: occupied exactly when every mapping differs), so that only pixels that differ cost
+//! more than a read; it keeps counts per cell in storage the caller gives.
+//!
 //! The image-based variants walk a camera's extra mappings after its `L_I` (see "Extra
 //! mappings" in [`freespace_luts`]: cells no pixel centre falls in, each given the pixel its
 //! centre projects to): an extra whose pixel shows no difference frees its cell. The
@@ -32,7 +36,9 @@
 use crate::luts::{IndexWidth, Lut};
 use crate::map::{Cell, OccupancyMap};
 
+pub mod changes;
 pub mod fast;
+pub use changes::{Tally, TallyError};
 pub use fast::{image_level, map_level, merge, pixel_level};
 
 const FREE: u8 = Cell::Free as u8;
@@ -86,6 +92,8 @@ pub enum FrameError {
         /// `(cols, rows)` of the map.
         got: (u32, u32),
     },
+    /// A [`Tally`] was given frames of a LUT other than the one it was counted for.
+    OtherLut,
 }
 
 impl core::fmt::Display for FrameError {
@@ -121,6 +129,10 @@ impl core::fmt::Display for FrameError {
                 f,
                 "map is {}x{} cells, the LUT is for {}x{}",
                 got.0, got.1, expected.0, expected.1
+            ),
+            FrameError::OtherLut => write!(
+                f,
+                "the tally was counted for another LUT: make it again for this one"
             ),
         }
     }

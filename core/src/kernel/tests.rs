@@ -63,6 +63,18 @@ fn run(lut: &Lut<'_>, live: &[Vec<u8>], bg: &[Vec<u8>], v: Variant) -> Vec<Cell>
     map.cells().collect()
 }
 
+/// The change-driven kernel ([`Tally`]) on `lut`, counted afresh.
+fn run_tally(lut: &Lut<'_>, live: &[Vec<u8>], bg: &[Vec<u8>]) -> Vec<Cell> {
+    let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    let frames = FrameSet::new(lut, &l, &b).unwrap();
+    let mut map =
+        OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+    let mut tally = Tally::new(lut, vec![0u16; Tally::<Vec<u16>>::storage_len(lut)]).unwrap();
+    tally.compute(&frames, &mut map).unwrap();
+    map.cells().collect()
+}
+
 /// Runs a decomposition with workers given the split points `cuts` of `0..n` (sorted, in
 /// range), one after another: the hazards are the same as on threads, only their timing is not.
 fn parts(n: u32, cuts: &[u32]) -> Vec<core::ops::Range<u32>> {
@@ -181,6 +193,12 @@ fn agree_with_reference(c: &Case) -> Result<(), TestCaseError> {
                 tables
             );
         }
+        prop_assert_eq!(
+            &run_tally(&lut, &c.live, &c.bg),
+            &want,
+            "change-driven on {:?}",
+            tables
+        );
     }
     Ok(())
 }
@@ -404,6 +422,14 @@ proptest! {
         for v in variants(lut.tables()) {
             prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &first, "variant {}", v.name());
         }
+        // The damage may leave a cell with more mappings than a u16 counts: refused, not wrong.
+        if let Ok(mut tally) = Tally::new(&lut, vec![0u16; 2 * lut.cell_count()]) {
+            let l: Vec<&[u8]> = c.live.iter().map(|x| x.as_slice()).collect();
+            let b: Vec<&[u8]> = c.bg.iter().map(|x| x.as_slice()).collect();
+            let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+            tally.compute(&FrameSet::new(&lut, &l, &b).unwrap(), &mut map).unwrap();
+            prop_assert_eq!(map.cells().collect::<Vec<_>>(), first, "change-driven");
+        }
     }
 }
 
@@ -441,4 +467,48 @@ proptest! {
             }
         }
     }
+}
+
+/// The change-driven kernel refuses storage too small and frames of another LUT, and reuses
+/// its counts frame after frame.
+#[test]
+fn tally_contract() {
+    let (bytes, live, bg) = small();
+    let lut = Lut::parse(&bytes).unwrap();
+    let need = Tally::<Vec<u16>>::storage_len(&lut);
+    assert_eq!(need, 2 * lut.cell_count());
+    assert_eq!(
+        Tally::new(&lut, vec![0u16; need - 1]).unwrap_err(),
+        TallyError::Storage {
+            needed: need,
+            got: need - 1
+        }
+    );
+    let mut tally = Tally::new(&lut, vec![0u16; need]).unwrap();
+    let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    let frames = FrameSet::new(&lut, &l, &b).unwrap();
+    let mut map =
+        OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+    let want = run(&lut, &live, &bg, Variant::ImageSentinel);
+    for _ in 0..3 {
+        tally.compute(&frames, &mut map).unwrap();
+        assert_eq!(map.cells().collect::<Vec<_>>(), want);
+    }
+    // Another LUT of the same size and cameras: refused.
+    let cam = |width, height, cells: Vec<u32>| CameraTable {
+        width,
+        height,
+        threshold: 10,
+        cells,
+        extra: vec![],
+    };
+    let tables = [cam(2, 2, vec![3, 3, 3, 3]), cam(2, 1, vec![0, 0])];
+    let other = encode(2, 2, &tables, Some(1)).unwrap().bytes;
+    let other = Lut::parse(&other).unwrap();
+    let frames = FrameSet::new(&other, &l, &b).unwrap();
+    assert_eq!(tally.compute(&frames, &mut map), Err(FrameError::OtherLut));
+    assert!(TallyError::TooManyMappings { cell: 3 }
+        .to_string()
+        .contains("65535"));
 }

@@ -11,7 +11,7 @@ use super::team::{speedup_of, Decomposition};
 use super::timing::time_interleaved;
 use crate::progress::Progress;
 use anyhow::{Context, Result};
-use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::kernel::{compute, FrameSet, Tally, Variant};
 use freespace_core::map::{Cell, OccupancyMap};
 use freespace_luts::Lut;
 use std::hint::black_box;
@@ -67,6 +67,24 @@ pub struct ConfigResult {
     pub centres_stores: usize,
     /// Maps per second of those stores alone.
     pub store_floor_centres_maps_per_second: f64,
+    /// Maps per second of the change-driven kernel ([`Tally`]) on the LUT, one core, measured
+    /// in the same run.
+    pub changes_maps_per_second: f64,
+    /// The same on the LUT without extra mappings (the paper's LUT).
+    pub changes_centres_maps_per_second: f64,
+    /// The same on frames equal to their backgrounds (an empty floor: no pixel differs).
+    pub changes_empty_maps_per_second: f64,
+    /// Bytes the change-driven kernel reads of every pixel on the paper's LUT (live and
+    /// background inside the spans).
+    pub changes_bytes: usize,
+    /// Its time on the paper's LUT over a plain read of those bytes.
+    pub changes_vs_read: f64,
+    /// Share of the paper's LUT's mappings whose pixel differs, over the frame sets: the
+    /// change-driven kernel's work.
+    pub differing_share: f64,
+    /// Frame sets (of both LUTs) on which the change-driven kernel's map equals fast's, and
+    /// how many were compared.
+    pub changes_agree: (usize, usize),
     /// The numpy + OpenCV way on the LUT without extras, or why it was not measured.
     pub numpy: Result<NumpyResult, String>,
     /// The fast kernel's time over the read of the live frames alone.
@@ -114,6 +132,14 @@ struct OneCore {
     /// Seconds of the fast kernel on each LUT of `fast_on` (the compact one, the one without
     /// extras, the one with fallback extras only).
     fast_on_s: Vec<f64>,
+    /// Seconds of the change-driven kernel on `lut`, on the LUT without extras, and on that
+    /// LUT with frames equal to their backgrounds.
+    tally_s: [f64; 3],
+    /// Seconds for a plain read of what the change-driven kernel reads of every pixel on the
+    /// LUT without extras.
+    read_images_s: f64,
+    /// The bytes of that read.
+    bytes_images: usize,
 }
 
 /// Every variant and both plain reads, timed interleaved round after round, so that a change
@@ -143,6 +169,32 @@ fn one_core(
         .iter()
         .map(|_| map.as_bytes().to_vec())
         .collect();
+    // The change-driven kernel on `lut`, on the LUT without extras, and on the latter with
+    // frames equal to their backgrounds (an empty floor); and a plain read of what it reads of
+    // every pixel of the LUT without extras.
+    let centres: &[FrameSet<'_>] = fast_on.get(1).copied().unwrap_or(&[]);
+    let empty: Vec<FrameSet<'_>> = centres
+        .first()
+        .and_then(|f| FrameSet::new(f.lut(), bg, bg).ok())
+        .into_iter()
+        .collect();
+    let tally_on: [&[FrameSet<'_>]; 3] = [frame_sets, centres, &empty];
+    let mut tallies: Vec<_> = tally_on
+        .iter()
+        .filter_map(|on| {
+            let l = on.first()?.lut();
+            let t = Tally::new(l, vec![0u16; Tally::<Vec<u16>>::storage_len(l)]).ok()?;
+            Some((t, map.clone()))
+        })
+        .collect::<Vec<(Tally<Vec<u16>>, _)>>();
+    let images: Vec<Vec<&[u8]>> = match tally_on[1].first() {
+        Some(f) => sets
+            .iter()
+            .map(|l| super::memory::images_in_spans(f.lut(), l, bg))
+            .collect(),
+        None => Vec::new(),
+    };
+    let n_tallies = tallies.len();
     let mut jobs: Vec<Box<dyn FnMut() + '_>> = Vec::new();
     for (v, m) in Variant::ALL.into_iter().zip(maps.iter_mut()) {
         let mut i = 0usize;
@@ -173,8 +225,29 @@ fn one_core(
             black_box(&*m);
         }));
     }
-    let t = time_interleaved(budget * 3, &mut jobs);
+    for (&on, (tally, m)) in tally_on.iter().zip(tallies.iter_mut()) {
+        let mut i = 0usize;
+        jobs.push(Box::new(move || {
+            tally.compute(&on[i % on.len()], m).ok();
+            i += 1;
+            black_box(&*m);
+        }));
+    }
+    {
+        let mut i = 0usize;
+        let images = &images;
+        jobs.push(Box::new(move || {
+            if let Some(s) = images.get(i % images.len().max(1)) {
+                black_box(read_bytes(s));
+            }
+            i += 1;
+        }));
+    }
+    let mut t = time_interleaved(budget * 3, &mut jobs);
     drop(jobs);
+    let read_images_s = t.pop().unwrap_or(f64::NAN);
+    let tally_t: Vec<f64> = t.split_off(t.len() - n_tallies);
+    let tally_s = [0, 1, 2].map(|k| tally_t.get(k).copied().unwrap_or(f64::NAN));
     let n = Variant::ALL.len();
     let n_fast_on = fast_on.len();
     OneCore {
@@ -188,6 +261,9 @@ fn one_core(
         bytes_full: bytes(&full[0]),
         bytes_fast: bytes(&fast[0]),
         bytes_live: bytes(&live[0]),
+        tally_s,
+        read_images_s,
+        bytes_images: images.first().map_or(0, bytes),
     }
 }
 
@@ -281,6 +357,13 @@ pub fn run_config(
         // The floors of `lut`, then of `fast_on`'s: the one without extras is its second.
         centres_stores: one.stores[2],
         store_floor_centres_maps_per_second: 1.0 / one.store_s[2],
+        changes_maps_per_second: 1.0 / one.tally_s[0],
+        changes_centres_maps_per_second: 1.0 / one.tally_s[1],
+        changes_empty_maps_per_second: 1.0 / one.tally_s[2],
+        changes_bytes: one.bytes_images,
+        changes_vs_read: one.tally_s[1] / one.read_images_s,
+        differing_share: differing_share(&centres_lut, &sets, &bg),
+        changes_agree: changes_agree(&[&frame_sets, &centres_sets], &map),
         numpy: numpy.map_err(|e| format!("{e:#}")),
         fast_vs_live_read: fast_s_of(&one) / one.read_live_s,
         fast_vs_literal: literal_s / fast_s,
@@ -351,14 +434,28 @@ impl ConfigResult {
             self.fallback_extra_mappings,
             self.fast_fallback_maps_per_second
         );
+        s += &format!(
+            "    change-driven (counts the mappings whose pixel differs: {:.1}% of the paper's LUT's here): {:.0} maps/s ({:.2}x fast); on the paper's LUT {:.0} maps/s ({:.2}x fast without the extras), on an empty floor {:.0} maps/s; {:.2}x the plain read of the {:.2} MB it reads of every pixel; the same map as fast in {} of {} frame sets\n",
+            100.0 * self.differing_share,
+            self.changes_maps_per_second,
+            self.changes_maps_per_second / fast.max(1e-9),
+            self.changes_centres_maps_per_second,
+            self.changes_centres_maps_per_second / self.fast_centres_maps_per_second.max(1e-9),
+            self.changes_empty_maps_per_second,
+            self.changes_vs_read,
+            self.changes_bytes as f64 / 1e6,
+            self.changes_agree.0,
+            self.changes_agree.1
+        );
         match &self.numpy {
             Ok(n) => {
                 s += &format!(
-                    "    numpy + OpenCV ({}) on the LUT without extras: {:.3} ms a map, {:.0} maps/s; fast on that LUT is {:.1}x it (target >= 25); {}\n",
+                    "    numpy + OpenCV ({}) on the LUT without extras: {:.3} ms a map, {:.0} maps/s; fast on that LUT is {:.1}x it, change-driven {:.1}x (target >= 25); {}\n",
                     n.figure.versions,
                     n.figure.seconds_per_map * 1e3,
                     1.0 / n.figure.seconds_per_map,
                     self.fast_centres_maps_per_second * n.figure.seconds_per_map,
+                    self.changes_centres_maps_per_second * n.figure.seconds_per_map,
                     if n.same_free_cells == n.frame_sets {
                         format!("the same free cells in all {} frame sets", n.frame_sets)
                     } else {
@@ -412,6 +509,56 @@ pub fn lutgen_seconds(cfg: &Config) -> Result<f64> {
         best = best.min(t.elapsed().as_secs_f64());
     }
     Ok(best)
+}
+
+/// The share of `lut`'s mappings (pixels that view a cell, and extra mappings) whose pixel
+/// differs from its background (eq. 4), over all frame sets `sets`.
+fn differing_share(lut: &Lut<'_>, sets: &[Vec<&[u8]>], bg: &[&[u8]]) -> f64 {
+    let sentinel = lut.cell_sentinel();
+    let (mut mappings, mut differ) = (0usize, 0usize);
+    for live in sets {
+        for (c, cam) in lut.cameras().enumerate() {
+            let (Some(l), Some(b)) = (live.get(c), bg.get(c)) else {
+                continue;
+            };
+            let differs = |p: usize| match (l.get(p), b.get(p)) {
+                (Some(&l), Some(&b)) => l.abs_diff(b) > cam.threshold,
+                _ => false,
+            };
+            let centres = lut.image_cells(c).into_iter().flatten().enumerate();
+            let extras = lut.extras(c).into_iter().flat_map(|x| x.iter());
+            for p in centres
+                .filter(|&(_, cell)| cell != sentinel)
+                .map(|(p, _)| p)
+                .chain(extras.map(|(p, _)| p as usize))
+            {
+                mappings += 1;
+                differ += usize::from(differs(p));
+            }
+        }
+    }
+    differ as f64 / mappings.max(1) as f64
+}
+
+/// On how many frame sets of the LUTs `on` the change-driven kernel's map equals fast's, and of
+/// how many.
+fn changes_agree(on: &[&[FrameSet<'_>]], map: &OccupancyMap<Vec<u8>>) -> (usize, usize) {
+    let (mut same, mut all) = (0, 0);
+    for sets in on {
+        let Some(lut) = sets.first().map(FrameSet::lut) else {
+            continue;
+        };
+        let Ok(mut tally) = Tally::new(lut, vec![0u16; Tally::<Vec<u16>>::storage_len(lut)]) else {
+            continue;
+        };
+        for f in sets.iter() {
+            let (mut a, mut b) = (map.clone(), map.clone());
+            let ok = compute(f, Variant::Fast, &mut a).is_ok() && tally.compute(f, &mut b).is_ok();
+            all += 1;
+            same += usize::from(ok && a.as_bytes() == b.as_bytes());
+        }
+    }
+    (same, all)
 }
 
 /// The numpy + OpenCV figure, and whether its free cells are the fast kernel's.

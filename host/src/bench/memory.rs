@@ -153,6 +153,31 @@ fn compact_touched<'a>(
 }
 
 /// The live frames alone: what every kernel must read at the least.
+/// The slices the change-driven kernel reads of every pixel: the live and background pixels
+/// inside the row spans, and the extra mappings (the `L_I` entries of the pixels that differ,
+/// and the tallies, are not counted).
+pub(super) fn images_in_spans<'a>(
+    lut: &Lut<'a>,
+    live: &[&'a [u8]],
+    bg: &[&'a [u8]],
+) -> Vec<&'a [u8]> {
+    let mut out = Vec::new();
+    for c in 0..lut.camera_count() {
+        let Some(cam) = lut.camera(c) else {
+            continue;
+        };
+        if let Some(x) = lut.extras(c) {
+            out.push(x.as_bytes());
+        }
+        let w = cam.width as usize;
+        for (row, (s, e)) in lut.row_spans(c).enumerate() {
+            let (a, b) = (row * w + s as usize, row * w + e as usize);
+            out.extend([&live[c][a..b], &bg[c][a..b]]);
+        }
+    }
+    out
+}
+
 pub(super) fn live_only<'a>(live: &[&'a [u8]]) -> Vec<&'a [u8]> {
     live.to_vec()
 }

@@ -1,0 +1,370 @@
+//! The change-driven kernel: equation 5 by counting, so that a pixel showing no difference
+//! costs a read and nothing more.
+//!
+//! The image-based kernels store `Free` for every pixel that sees the floor, one store per
+//! mapping, and on a scene that is mostly empty floor that is nearly every mapped pixel. Eq. 5
+//! says the same thing the other way round: a cell is occupied exactly when *every* mapping
+//! that views it differs. So [`Tally`] knows, for each cell, how many mappings view it (counted
+//! once per LUT), starts every viewed cell free, and per frame counts only the mappings whose
+//! pixel differs; the cell whose count reaches its number of mappings is occupied. A block of
+//! [`LANES`] pixels without a difference is read and skipped, so the work per frame follows the
+//! share of pixels that differ: less than the image-based kernels on a floor that is mostly
+//! free, more on a frame that differs nearly everywhere (`freespace bench` prints both).
+//!
+//! The map equals every other variant's (tested against the plain reference on random LUTs,
+//! the host's and the device's tables). The tallies live in storage the caller gives, two
+//! `u16` per cell, so the kernel stays allocation-free.
+
+use super::{check_map, Entry, FrameError, FrameSet, FREE, OCCUPIED, U16, U32, UNKNOWN};
+use crate::luts::compact::{self, Block, PAD};
+use crate::luts::{IndexWidth, Lut};
+use crate::map::OccupancyMap;
+
+/// Pixels tested together before any of them is looked at one by one.
+pub const LANES: usize = compact::BLOCK;
+
+/// Why a [`Tally`] cannot be made for a LUT.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum TallyError {
+    /// The storage holds fewer than the two `u16` per cell the tallies need.
+    Storage {
+        /// `u16` needed: twice the LUT's cell count.
+        needed: usize,
+        /// `u16` given.
+        got: usize,
+    },
+    /// A cell is viewed by more mappings than a `u16` counts (65,535): a map far coarser than
+    /// its images. The image-based kernels have no such limit.
+    TooManyMappings {
+        /// The cell's index.
+        cell: u32,
+    },
+}
+
+impl core::fmt::Display for TallyError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            TallyError::Storage { needed, got } => write!(
+                f,
+                "the tallies need {needed} u16 (two per cell), the storage holds {got}"
+            ),
+            TallyError::TooManyMappings { cell } => write!(
+                f,
+                "cell {cell} is viewed by more than 65535 mappings: too many to count in a u16 \
+                 (use an image-based variant, or a finer map)"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for TallyError {}
+
+/// What identifies the LUT a [`Tally`] was counted for: its length and its CRC (the file's
+/// last four bytes), which differ for any two LUTs a site is likely to hold.
+fn fingerprint(lut: &Lut<'_>) -> (usize, [u8; 4]) {
+    let b = lut.as_bytes();
+    let crc = b
+        .len()
+        .checked_sub(4)
+        .and_then(|at| b.get(at..))
+        .and_then(|s| <[u8; 4]>::try_from(s).ok())
+        .unwrap_or([0; 4]);
+    (b.len(), crc)
+}
+
+/// The change-driven kernel's state for one LUT: per cell, the number of mappings that view it
+/// (fixed) and the number of them that differ in the frame being computed.
+///
+/// Storage layout: `views` in the first `cell_count` `u16`, the frame's tallies in the next
+/// `cell_count`.
+#[derive(Debug)]
+pub struct Tally<S> {
+    storage: S,
+    cells: usize,
+    sentinel: u32,
+    lut: (usize, [u8; 4]),
+}
+
+impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
+    /// The `u16` of storage a LUT's tallies take: two per cell.
+    pub fn storage_len(lut: &Lut<'_>) -> usize {
+        2 * lut.cell_count()
+    }
+
+    /// Counts, for every cell of `lut`, the mappings that view it (its `L_I` entries and its
+    /// extra mappings, walked as [`Tally::compute`] walks them), into `storage`.
+    pub fn new(lut: &Lut<'_>, mut storage: S) -> Result<Self, TallyError> {
+        let cells = lut.cell_count();
+        let got = storage.as_ref().len();
+        let needed = Self::storage_len(lut);
+        let Some(views) = storage.as_mut().get_mut(..cells) else {
+            return Err(TallyError::Storage { needed, got });
+        };
+        if got < needed {
+            return Err(TallyError::Storage { needed, got });
+        }
+        views.fill(0);
+        let mut overflow = None;
+        let mut count = |cells: &[u32]| {
+            for &cell in cells {
+                if let Some(v) = views.get_mut(cell as usize) {
+                    match v.checked_add(1) {
+                        Some(n) => *v = n,
+                        None => overflow = overflow.or(Some(cell)),
+                    }
+                }
+            }
+        };
+        for c in 0..lut.camera_count() {
+            walk(lut, c, &mut |_, _| u32::MAX, &mut count);
+        }
+        if let Some(cell) = overflow {
+            return Err(TallyError::TooManyMappings { cell });
+        }
+        Ok(Tally {
+            storage,
+            cells,
+            sentinel: lut.cell_sentinel(),
+            lut: fingerprint(lut),
+        })
+    }
+
+    /// The number of mappings that view cell `cell`, or `None` past the map.
+    pub fn views(&self, cell: usize) -> Option<u16> {
+        self.storage.as_ref().get(..self.cells)?.get(cell).copied()
+    }
+
+    /// Computes the occupancy map of `frames` into `map` (eq. 4 and 5): every viewed cell free,
+    /// then, per mapping whose pixel differs, one more in its cell's tally; the cell whose
+    /// tally reaches its number of mappings is occupied. Cells no pixel views are unknown.
+    ///
+    /// Fails when the map's size differs from the LUT's, or when `frames` are for a LUT other
+    /// than the one this tally was counted for.
+    pub fn compute<M: AsRef<[u8]> + AsMut<[u8]>>(
+        &mut self,
+        frames: &FrameSet<'_>,
+        map: &mut OccupancyMap<M>,
+    ) -> Result<(), FrameError> {
+        let lut = frames.lut;
+        check_map(lut, map)?;
+        if fingerprint(lut) != self.lut {
+            return Err(FrameError::OtherLut);
+        }
+        let (views, left) = self.storage.as_mut().split_at_mut(self.cells);
+        let left = left.get_mut(..self.cells).unwrap_or(&mut []);
+        left.copy_from_slice(views);
+        let sentinel = self.sentinel;
+        let mut hit = |cells: &[u32]| {
+            // The block's cells were all read before this: the core need not hold a load of
+            // a tally back until it knows the address of the store before it.
+            core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
+            for &cell in cells {
+                if cell < sentinel {
+                    if let Some(n) = left.get_mut(cell as usize) {
+                        *n = n.wrapping_sub(1);
+                    }
+                }
+            }
+        };
+        for c in 0..lut.camera_count() {
+            let (Some(live), Some(bg)) = (frames.live.get(c), frames.background.get(c)) else {
+                continue;
+            };
+            let tau = frames.threshold(c);
+            // Bit k of the mask: pixel `at + k` differs (eq. 4), over the `n` pixels from `at`.
+            let mut differs = |at: usize, n: usize| -> u32 {
+                match (live.get(at..at + n), bg.get(at..at + n)) {
+                    (Some(l), Some(b)) => mask(l, b, tau),
+                    _ => 0,
+                }
+            };
+            walk(lut, c, &mut differs, &mut hit);
+        }
+        // Eq. 5: a viewed cell whose every mapping differs is occupied, the others free.
+        let out = map.cells_mut();
+        for ((m, &cov), &n) in out.iter_mut().zip(lut.coverage()).zip(left.iter()) {
+            // Without a branch, so that the compiler vectorises the pass.
+            let seen = u8::from(cov != 0).wrapping_neg();
+            let occupied = u8::from(n == 0).wrapping_neg();
+            *m = (seen & ((occupied & OCCUPIED) | (!occupied & FREE))) | (!seen & UNKNOWN);
+        }
+        Ok(())
+    }
+}
+
+/// Bit `k` set where `|live[k] - bg[k]| > tau` (eq. 4 negated) for the first [`LANES`]
+/// pixels, and nonzero exactly when some pixel of the slices differs, however long they are:
+/// a stretch without a difference is found by one vectorised pass before any bit is made.
+#[inline(always)]
+fn mask(live: &[u8], bg: &[u8], tau: u8) -> u32 {
+    if let (Ok(l), Ok(b)) = (<&[u8; LANES]>::try_from(live), <&[u8; LANES]>::try_from(bg)) {
+        let mut d = [0u8; LANES];
+        for ((d, &l), &b) in d.iter_mut().zip(l).zip(b) {
+            *d = l.abs_diff(b).saturating_sub(tau);
+        }
+        if d.iter().fold(0u8, |a, &x| a | x) == 0 {
+            return 0;
+        }
+        return d
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (k, &x)| m | (u32::from(x != 0) << k));
+    }
+    let mut any = 0u8;
+    for (l, b) in live.chunks_exact(LANES).zip(bg.chunks_exact(LANES)) {
+        for (&l, &b) in l.iter().zip(b) {
+            any |= l.abs_diff(b).saturating_sub(tau);
+        }
+    }
+    let done = live.len() / LANES * LANES;
+    let (l, b) = (
+        live.get(done..).unwrap_or(&[]),
+        bg.get(done..).unwrap_or(&[]),
+    );
+    let mut bits = 0u32;
+    for (k, (&l, &b)) in l.iter().zip(b).enumerate() {
+        let x = l.abs_diff(b).saturating_sub(tau);
+        any |= x;
+        bits |= u32::from(x != 0) << (k % LANES);
+    }
+    if any == 0 {
+        0
+    } else if live.len() <= LANES {
+        bits
+    } else {
+        1
+    }
+}
+
+/// Walks camera `c`'s mappings in blocks of [`LANES`] pixels: `differs(at, n)` gives the bits
+/// of the block's pixels (offsets `at..at + n` of the image) that count, and `hit` receives
+/// the cells of the mappings whose bit is set (possibly the sentinel, for a pixel inside a
+/// span that views no cell), a block at a time. Then the camera's extra mappings, one pixel
+/// each. Every mapping of the camera is visited exactly once when every bit is set.
+fn walk(
+    lut: &Lut<'_>,
+    c: usize,
+    differs: &mut impl FnMut(usize, usize) -> u32,
+    hit: &mut impl FnMut(&[u32]),
+) {
+    let Some(cam) = lut.camera(c) else {
+        return;
+    };
+    let w = cam.width as usize;
+    let mut cells = [0u32; LANES];
+    // The compact `L_I` where the file holds it: only the blocks with a difference are read,
+    // and a quarter of the bytes keeps more of them in the caches.
+    if let Some(table) = lut.image_table(c) {
+        match table.width() {
+            IndexWidth::U16 => walk_plain::<U16>(lut, c, w, table.as_bytes(), differs, hit),
+            IndexWidth::U32 => walk_plain::<U32>(lut, c, w, table.as_bytes(), differs, hit),
+        }
+    } else {
+        let steps = compact::steps(lut.cols());
+        for y in 0..cam.height {
+            let Some(row) = lut.compact_row(c, y) else {
+                continue;
+            };
+            let mut at = y as usize * w + row.start as usize;
+            let end = y as usize * w + row.end as usize;
+            if at < end && differs(at, end - at) == 0 {
+                continue;
+            }
+            for block in row.blocks() {
+                let n = end.saturating_sub(at).min(LANES);
+                let bits = differs(at, n) & ones(n);
+                if bits != 0 {
+                    let mut m = 0;
+                    match block {
+                        Block::Coded { start, codes } => {
+                            let mut cell = start;
+                            for (k, &code) in codes.iter().enumerate().take(n) {
+                                cell = cell.wrapping_add(steps[code as usize]);
+                                if code != PAD && bits & (1 << k) != 0 {
+                                    if let Some(slot) = cells.get_mut(m) {
+                                        *slot = cell;
+                                        m += 1;
+                                    }
+                                }
+                            }
+                        }
+                        Block::Raw(t) => {
+                            for (k, cell) in t.iter().enumerate().take(n) {
+                                if bits & (1 << k) != 0 {
+                                    if let Some(slot) = cells.get_mut(m) {
+                                        *slot = cell;
+                                        m += 1;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    hit(cells.get(..m).unwrap_or(&[]));
+                }
+                at += LANES;
+            }
+        }
+    }
+    if let Some(extras) = lut.extras(c) {
+        for (p, cell) in extras.iter() {
+            if differs(p as usize, 1) & 1 != 0 {
+                hit(&[cell]);
+            }
+        }
+    }
+}
+
+/// [`walk`] over a plain `L_I` of entries `E`, `entries` its bytes: the row spans of camera
+/// `c`, `w` pixels wide.
+#[inline(always)]
+fn walk_plain<E: Entry>(
+    lut: &Lut<'_>,
+    c: usize,
+    w: usize,
+    entries: &[u8],
+    differs: &mut impl FnMut(usize, usize) -> u32,
+    hit: &mut impl FnMut(&[u32]),
+) {
+    // Cells of several blocks gathered before they are counted: their entries are read with
+    // no store between them, so the reads of different blocks overlap.
+    let mut cells = [0u32; BATCH];
+    let mut m = 0;
+    for (row, (start, end)) in lut.row_spans(c).enumerate() {
+        let (mut at, end) = (row * w + start as usize, row * w + end as usize);
+        // A span without a difference, as most are on a mostly empty floor, costs one pass.
+        if at < end && differs(at, end - at) == 0 {
+            continue;
+        }
+        while at < end {
+            let n = (end - at).min(LANES);
+            let mut bits = differs(at, n) & ones(n);
+            if bits != 0 {
+                if m + LANES > BATCH {
+                    hit(cells.get(..m).unwrap_or(&[]));
+                    m = 0;
+                }
+                let block = entries.get(at * E::BYTES..).unwrap_or(&[]);
+                while bits != 0 {
+                    let k = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    if let Some(slot) = cells.get_mut(m) {
+                        *slot = E::read(block, k, u32::MAX);
+                        m += 1;
+                    }
+                }
+            }
+            at += n;
+        }
+    }
+    hit(cells.get(..m).unwrap_or(&[]));
+}
+
+/// Cells gathered by [`walk_plain`] before they are counted.
+const BATCH: usize = 8 * LANES;
+
+/// The mask of the lowest `n` bits, `n <= 32`.
+#[inline(always)]
+fn ones(n: usize) -> u32 {
+    u32::MAX.checked_shr(32 - n as u32).unwrap_or(0)
+}
