@@ -211,6 +211,9 @@ fn mask(live: &[u8], bg: &[u8], tau: u8) -> u32 {
             .enumerate()
             .fold(0u32, |m, (k, &x)| m | (u32::from(x != 0) << k));
     }
+    if let (&[l], &[b]) = (live, bg) {
+        return u32::from(l.abs_diff(b) > tau);
+    }
     let mut any = 0u8;
     for (l, b) in live.chunks_exact(LANES).zip(bg.chunks_exact(LANES)) {
         for (&l, &b) in l.iter().zip(b) {
@@ -306,12 +309,58 @@ fn walk(
             }
         }
     }
-    if let Some(extras) = lut.extras(c) {
-        for (p, cell) in extras.iter() {
-            if differs(p as usize, 1) & 1 != 0 {
-                hit(&[cell]);
+    if let Some(x) = lut.extras(c) {
+        let args = (x.as_bytes(), x.first_pixel());
+        match (x.pixel_width(), x.cell_width()) {
+            (IndexWidth::U16, IndexWidth::U16) => walk_extras::<U16, U16>(args, differs, hit),
+            (IndexWidth::U16, IndexWidth::U32) => walk_extras::<U16, U32>(args, differs, hit),
+            (IndexWidth::U32, IndexWidth::U16) => walk_extras::<U32, U16>(args, differs, hit),
+            (IndexWidth::U32, IndexWidth::U32) => walk_extras::<U32, U32>(args, differs, hit),
+        }
+    }
+}
+
+/// Extra mappings tested together by [`walk_extras`] before any is looked at alone.
+const EXTRAS_CHUNK: usize = 64;
+
+/// [`walk`] over one camera's extra mappings, records of a pixel `P` and a cell `C` read in
+/// place (`bytes`, pixels counted from `first_pixel`): the records come sorted by pixel
+/// (`Lut::parse` proved it), so a chunk of them whose pixels, first to last, show no
+/// difference is skipped after one test of that stretch of the image.
+#[inline(always)]
+fn walk_extras<P: Entry, C: Entry>(
+    (bytes, first_pixel): (&[u8], u32),
+    differs: &mut impl FnMut(usize, usize) -> u32,
+    hit: &mut impl FnMut(&[u32]),
+) {
+    let len = P::BYTES + C::BYTES;
+    let pixel = |rec: &[u8]| P::read(rec, 0, 0).wrapping_sub(first_pixel) as usize;
+    let cell = |rec: &[u8]| C::read(rec.get(P::BYTES..).unwrap_or(&[]), 0, u32::MAX);
+    let mut cells = [0u32; EXTRAS_CHUNK];
+    for chunk in bytes.chunks(len * EXTRAS_CHUNK) {
+        let (Some(first), Some(last)) = (
+            chunk.get(..len).map(pixel),
+            chunk
+                .len()
+                .checked_sub(len)
+                .and_then(|at| chunk.get(at..))
+                .map(pixel),
+        ) else {
+            continue;
+        };
+        if first <= last && differs(first, last - first + 1) == 0 {
+            continue;
+        }
+        let mut m = 0;
+        for rec in chunk.chunks_exact(len) {
+            if differs(pixel(rec), 1) & 1 != 0 {
+                if let Some(slot) = cells.get_mut(m) {
+                    *slot = cell(rec);
+                    m += 1;
+                }
             }
         }
+        hit(cells.get(..m).unwrap_or(&[]));
     }
 }
 
@@ -326,10 +375,27 @@ fn walk_plain<E: Entry>(
     differs: &mut impl FnMut(usize, usize) -> u32,
     hit: &mut impl FnMut(&[u32]),
 ) {
-    // Cells of several blocks gathered before they are counted: their entries are read with
-    // no store between them, so the reads of different blocks overlap.
-    let mut cells = [0u32; BATCH];
-    let mut m = 0;
+    // The blocks with a difference are found first, up to `PENDING` of them; then their
+    // entries are read, one run of loads with nothing else between them, so that the misses
+    // of different blocks overlap; then their cells are counted.
+    let mut pending = [(0usize, 0u32); PENDING];
+    let mut np = 0;
+    let mut cells = [0u32; PENDING * LANES];
+    let mut flush = |pending: &[(usize, u32)]| {
+        let mut m = 0;
+        for &(at, mut bits) in pending {
+            let block = entries.get(at * E::BYTES..).unwrap_or(&[]);
+            while bits != 0 {
+                let k = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if let Some(slot) = cells.get_mut(m) {
+                    *slot = E::read(block, k, u32::MAX);
+                    m += 1;
+                }
+            }
+        }
+        hit(cells.get(..m).unwrap_or(&[]));
+    };
     for (row, (start, end)) in lut.row_spans(c).enumerate() {
         let (mut at, end) = (row * w + start as usize, row * w + end as usize);
         // A span without a difference, as most are on a mostly empty floor, costs one pass.
@@ -338,30 +404,25 @@ fn walk_plain<E: Entry>(
         }
         while at < end {
             let n = (end - at).min(LANES);
-            let mut bits = differs(at, n) & ones(n);
+            let bits = differs(at, n) & ones(n);
             if bits != 0 {
-                if m + LANES > BATCH {
-                    hit(cells.get(..m).unwrap_or(&[]));
-                    m = 0;
+                if let Some(slot) = pending.get_mut(np) {
+                    *slot = (at, bits);
+                    np += 1;
                 }
-                let block = entries.get(at * E::BYTES..).unwrap_or(&[]);
-                while bits != 0 {
-                    let k = bits.trailing_zeros() as usize;
-                    bits &= bits - 1;
-                    if let Some(slot) = cells.get_mut(m) {
-                        *slot = E::read(block, k, u32::MAX);
-                        m += 1;
-                    }
+                if np == PENDING {
+                    flush(&pending);
+                    np = 0;
                 }
             }
             at += n;
         }
     }
-    hit(cells.get(..m).unwrap_or(&[]));
+    flush(pending.get(..np).unwrap_or(&[]));
 }
 
-/// Cells gathered by [`walk_plain`] before they are counted.
-const BATCH: usize = 8 * LANES;
+/// Blocks with a difference that [`walk_plain`] finds before it reads their entries.
+const PENDING: usize = 16;
 
 /// The mask of the lowest `n` bits, `n <= 32`.
 #[inline(always)]

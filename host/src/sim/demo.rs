@@ -14,7 +14,7 @@ use crate::sim::scene::Scene;
 use crate::sim::score::{self, FrameScore, Truth};
 use crate::sim::truth::{ground_truth, Coverage};
 use anyhow::{Context, Result};
-use freespace_core::kernel::{compute, FrameSet, Variant};
+use freespace_core::kernel::{compute, FrameSet, Tally, Variant};
 use freespace_core::map::OccupancyMap;
 use freespace_luts::{Encoded, Lut};
 use rayon::prelude::*;
@@ -66,7 +66,7 @@ pub struct DemoSummary {
     pub mean_precision: f64,
     /// Mean plain precision (obstacle or touched).
     pub mean_precision_plain: f64,
-    /// Whether every variant gave the same map on every frame.
+    /// Whether every variant, and the change-driven kernel, gave the same map on every frame.
     pub variants_agree: bool,
     /// Kernel speed per variant.
     pub speed: Vec<VariantSpeed>,
@@ -157,9 +157,11 @@ pub fn run(
         variants_agree: mapped.agree,
         speed: Variant::ALL
             .iter()
+            .map(|v| v.name())
+            .chain([CHANGE_DRIVEN])
             .zip(mapped.kernel_time)
-            .map(|(v, t)| VariantSpeed {
-                variant: v.name(),
+            .map(|(variant, t)| VariantSpeed {
+                variant,
                 maps_per_second: if t > 0.0 { opts.frames as f64 / t } else { 0.0 },
             })
             .collect(),
@@ -179,11 +181,14 @@ struct Mapped {
     scores: Vec<FrameScore>,
     /// Per frame, the camera views beside the map with the truth (empty without pictures).
     montages: Vec<image::RgbImage>,
-    /// Every variant gave the same map on every frame.
+    /// Every variant, and the change-driven kernel, gave the same map on every frame.
     agree: bool,
-    /// Seconds in the kernel, per variant of [`Variant::ALL`].
-    kernel_time: [f64; Variant::ALL.len()],
+    /// Seconds in the kernel, per variant of [`Variant::ALL`], then the change-driven kernel's.
+    kernel_time: [f64; Variant::ALL.len() + 1],
 }
+
+/// The change-driven kernel ([`Tally`]) as the demo's speed table names it.
+const CHANGE_DRIVEN: &str = "change-driven";
 
 /// Renders every frame for every camera, maps it with every variant, scores it and (if asked)
 /// writes its map picture.
@@ -202,13 +207,13 @@ fn map_frames(
         scores: Vec::new(),
         montages: Vec::new(),
         agree: true,
-        kernel_time: [0f64; Variant::ALL.len()],
+        kernel_time: [0f64; Variant::ALL.len() + 1],
     };
     let cells = lut.cell_count();
-    let mut maps: Vec<OccupancyMap<Vec<u8>>> = Variant::ALL
-        .iter()
+    let mut maps: Vec<OccupancyMap<Vec<u8>>> = (0..=Variant::ALL.len())
         .map(|_| OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; cells + 1]))
         .collect::<Result<_, _>>()?;
+    let mut tally = Tally::new(lut, vec![0u16; Tally::<Vec<u16>>::storage_len(lut)])?;
     for frame in 0..opts.frames {
         let rendered: Vec<Rendered> = views.par_iter().map(|v| v.render(scene, frame)).collect();
         let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
@@ -218,6 +223,9 @@ fn map_frames(
             compute(&frames, v, &mut maps[i])?;
             out.kernel_time[i] += t.elapsed().as_secs_f64();
         }
+        let t = Instant::now();
+        tally.compute(&frames, &mut maps[Variant::ALL.len()])?;
+        out.kernel_time[Variant::ALL.len()] += t.elapsed().as_secs_f64();
         out.agree &= maps.iter().all(|m| *m == maps[0]);
         let truth = truth_of(&ground_truth(&site.grid, scene, frame).coverage);
         let floor: Vec<&[bool]> = rendered.iter().map(|r| r.sees_floor.as_slice()).collect();
