@@ -76,8 +76,9 @@ fn fingerprint(lut: &Lut<'_>) -> (usize, [u8; 4]) {
 /// The change-driven kernel's state for one LUT: per cell, the number of mappings that view it
 /// (fixed) and the number of them that differ in the frame being computed.
 ///
-/// Storage layout: `views` in the first `cell_count` `u16`, the frame's tallies in the next
-/// `cell_count`.
+/// Storage layout: the number of mappings of each cell in the first `cell_count` `u16`; in the
+/// next `cell_count`, the number of them not yet seen to differ, counted down during a frame
+/// and restored at its end.
 #[derive(Debug)]
 pub struct Tally<S> {
     storage: S,
@@ -122,6 +123,11 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         if let Some(cell) = overflow {
             return Err(TallyError::TooManyMappings { cell });
         }
+        // The counts of the first frame: [`Tally::compute`] restores them after every frame.
+        let (views, left) = storage.as_mut().split_at_mut(cells);
+        if let Some(left) = left.get_mut(..cells) {
+            left.copy_from_slice(views);
+        }
         Ok(Tally {
             storage,
             cells,
@@ -152,8 +158,8 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
             return Err(FrameError::OtherLut);
         }
         let (views, left) = self.storage.as_mut().split_at_mut(self.cells);
+        // `left` holds `views` here: `new` copied them, and every frame's last pass restores them.
         let left = left.get_mut(..self.cells).unwrap_or(&mut []);
-        left.copy_from_slice(views);
         let sentinel = self.sentinel;
         let mut hit = |cells: &[u32]| {
             // The block's cells were all read before this: the core need not hold a load of
@@ -181,13 +187,16 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
             };
             walk(lut, c, &mut differs, &mut hit);
         }
-        // Eq. 5: a viewed cell whose every mapping differs is occupied, the others free.
+        // Eq. 5: a viewed cell whose every mapping differs is occupied, the others free; and
+        // the counts restored for the next frame, in the same pass.
         let out = map.cells_mut();
-        for ((m, &cov), &n) in out.iter_mut().zip(lut.coverage()).zip(left.iter()) {
+        let cells = out.iter_mut().zip(lut.coverage()).zip(left.iter_mut());
+        for (((m, &cov), n), &v) in cells.zip(views.iter()) {
             // Without a branch, so that the compiler vectorises the pass.
             let seen = u8::from(cov != 0).wrapping_neg();
-            let occupied = u8::from(n == 0).wrapping_neg();
+            let occupied = u8::from(*n == 0).wrapping_neg();
             *m = (seen & ((occupied & OCCUPIED) | (!occupied & FREE))) | (!seen & UNKNOWN);
+            *n = v;
         }
         Ok(())
     }

@@ -491,9 +491,15 @@ fn tally_contract() {
     let mut map =
         OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
     let want = run(&lut, &live, &bg, Variant::ImageSentinel);
+    // Frames that differ nowhere, in turn with those: nothing carries over from one to the next.
+    let empty = FrameSet::new(&lut, &b, &b).unwrap();
+    let all_free = run(&lut, &bg, &bg, Variant::ImageSentinel);
+    assert_ne!(want, all_free);
     for _ in 0..3 {
         tally.compute(&frames, &mut map).unwrap();
         assert_eq!(map.cells().collect::<Vec<_>>(), want);
+        tally.compute(&empty, &mut map).unwrap();
+        assert_eq!(map.cells().collect::<Vec<_>>(), all_free);
     }
     // Another LUT of the same size and cameras: refused.
     let cam = |width, height, cells: Vec<u32>| CameraTable {

@@ -85,6 +85,10 @@ pub struct Args {
     /// whole); 0 keeps every candidate of the obstacle map.
     #[arg(long, default_value_t = 0.10)]
     min_explained: f64,
+    /// Map the obstacle rule's floor and planes with the change-driven kernel instead of the
+    /// fast one: the same maps (the scores do not change), in another time per stage.
+    #[arg(long)]
+    change_driven: bool,
     /// Output folder for detections.jsonl and one picture per frame [default: eval, inside
     /// the frames folder's parent].
     #[arg(short, long)]
@@ -152,6 +156,7 @@ pub fn run(a: Args) -> Result<()> {
             min_share: a.min_explained,
             ..Default::default()
         },
+        change_driven: a.change_driven,
     };
     let lut = match &a.lut {
         Some(p) => {

@@ -36,7 +36,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use freespace_core::difference::ChangeTest;
-use freespace_core::kernel::{add_extras, compute, FrameSet, Variant};
+use freespace_core::kernel::{add_extras, compute, FrameSet, Tally, Variant};
 use freespace_core::layers::obstacle_map::{self, ObstacleRule};
 use freespace_core::layers::obstacles::ObstacleSet;
 use freespace_core::map::{Cell, Grid, OccupancyMap};
@@ -86,6 +86,9 @@ pub struct EvalOptions {
     pub chroma_weight: Option<u8>,
     /// How candidates from the obstacle map are verified in the cameras.
     pub verify: verify::Verify,
+    /// Map the obstacle rule's floor and planes with the change-driven kernel
+    /// ([`freespace_core::kernel::Tally`]) instead of the fast one: the same maps.
+    pub change_driven: bool,
 }
 
 /// One detection.
@@ -274,6 +277,9 @@ pub fn run(
         opts.merge_mm,
     );
     let mut obstacle_maps = ObstacleMaps::new(&grid, planes.len(), rule)?;
+    if opts.change_driven {
+        obstacle_maps.use_change_driven(&rule_floor_lut, &planes)?;
+    }
     let min_cells = (opts.min_area_m2 * 1e6 / (grid.cell_size * grid.cell_size)).ceil() as u32;
     let mut set: Box<ObstacleSet<RUNS, SLOTS>> = Box::default();
     let mut mask_map = new_map()?;
@@ -484,6 +490,9 @@ pub struct ObstacleMaps {
     planes: Vec<OccupancyMap<Vec<u8>>>,
     raw: Vec<u8>,
     joined: Vec<u8>,
+    /// The change-driven kernel's counts for the rule's floor, then each plane; empty when the
+    /// fast kernel maps them.
+    tallies: Vec<Tally<Vec<u16>>>,
 }
 
 impl ObstacleMaps {
@@ -497,7 +506,19 @@ impl ObstacleMaps {
             planes: (0..planes).map(|_| new_map()).collect::<Result<_, _>>()?,
             raw: vec![0u8; cells],
             joined: vec![0u8; cells],
+            tallies: Vec::new(),
         })
+    }
+
+    /// Maps the rule's floor `rule_floor` and the planes `planes` (the records [`Self::compute`]
+    /// will be given) with the change-driven kernel from now on: the same maps as the fast
+    /// kernel's, their time following the share of pixels that changed.
+    pub fn use_change_driven(&mut self, rule_floor: &Lut<'_>, planes: &[Lut<'_>]) -> Result<()> {
+        self.tallies = std::iter::once(rule_floor)
+            .chain(planes)
+            .map(|l| Tally::new(l, vec![0u16; Tally::<Vec<u16>>::storage_len(l)]))
+            .collect::<Result<_, _>>()?;
+        Ok(())
     }
 
     /// Maps `rule_floor` (the floor record through
@@ -520,15 +541,20 @@ impl ObstacleMaps {
             );
         }
         let t = Instant::now();
-        compute(
-            &FrameSet::new(rule_floor, live, background)?,
-            Variant::Fast,
-            &mut self.floor,
-        )?;
+        let mut tallies = self.tallies.iter_mut();
+        let frames = FrameSet::new(rule_floor, live, background)?;
+        match tallies.next() {
+            Some(tally) => tally.compute(&frames, &mut self.floor)?,
+            None => compute(&frames, Variant::Fast, &mut self.floor)?,
+        }
         times.rule_floor_ms += ms(t);
         let t = Instant::now();
         for (p, m) in planes.iter().zip(self.planes.iter_mut()) {
-            compute(&FrameSet::new(p, live, background)?, Variant::Fast, m)?;
+            let frames = FrameSet::new(p, live, background)?;
+            match tallies.next() {
+                Some(tally) => tally.compute(&frames, m)?,
+                None => compute(&frames, Variant::Fast, m)?,
+            }
         }
         times.planes_ms += ms(t);
         let t = Instant::now();
