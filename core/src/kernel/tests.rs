@@ -568,3 +568,26 @@ fn tally_many_extras() {
         assert!(occupied > 1000, "only {occupied} occupied cells in all");
     }
 }
+
+/// A cell viewed by more mappings than a `u16` counts is refused with its index; one mapping
+/// fewer is counted.
+#[test]
+fn tally_refuses_too_many_mappings() {
+    for (width, height, ok) in [(256u32, 256u32, false), (255, 257, true)] {
+        let table = CameraTable {
+            width,
+            height,
+            threshold: 10,
+            cells: vec![1; (width * height) as usize],
+            extra: vec![],
+        };
+        let lut_bytes = encode(2, 1, &[table], Some(1)).unwrap().bytes;
+        let lut = Lut::parse(&lut_bytes).unwrap();
+        let got = Tally::new(&lut, vec![0u16; 4]).map(|t| t.views(1));
+        if ok {
+            assert_eq!(got.unwrap(), Some(65535));
+        } else {
+            assert_eq!(got.unwrap_err(), TallyError::TooManyMappings { cell: 1 });
+        }
+    }
+}
