@@ -207,36 +207,39 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
 /// a stretch without a difference is found by one vectorised pass before any bit is made.
 #[inline(always)]
 fn mask(live: &[u8], bg: &[u8], tau: u8) -> u32 {
+    // How far a pixel differs beyond tau: zero for a pixel that sees the floor.
+    let beyond = |(&l, &b): (&u8, &u8)| l.abs_diff(b).saturating_sub(tau);
     if let (Ok(l), Ok(b)) = (<&[u8; LANES]>::try_from(live), <&[u8; LANES]>::try_from(bg)) {
-        let mut d = [0u8; LANES];
-        for ((d, &l), &b) in d.iter_mut().zip(l).zip(b) {
-            *d = l.abs_diff(b).saturating_sub(tau);
-        }
-        if d.iter().fold(0u8, |a, &x| a | x) == 0 {
+        // The test first, on registers, and the bits only for a block that has a difference
+        // (made again from the images: an array of the differences would go through memory).
+        if l.iter().zip(b).map(beyond).fold(0u8, |a, x| a | x) == 0 {
             return 0;
         }
-        return d
+        return l
             .iter()
+            .zip(b)
             .enumerate()
-            .fold(0u32, |m, (k, &x)| m | (u32::from(x != 0) << k));
+            .fold(0u32, |m, (k, p)| m | (u32::from(beyond(p) != 0) << k));
     }
     if let (&[l], &[b]) = (live, bg) {
         return u32::from(l.abs_diff(b) > tau);
     }
-    let mut any = 0u8;
+    // A long stretch: one accumulator per lane, reduced once at the end.
+    let mut acc = [0u8; LANES];
     for (l, b) in live.chunks_exact(LANES).zip(bg.chunks_exact(LANES)) {
-        for (&l, &b) in l.iter().zip(b) {
-            any |= l.abs_diff(b).saturating_sub(tau);
+        for (a, p) in acc.iter_mut().zip(l.iter().zip(b)) {
+            *a |= beyond(p);
         }
     }
+    let mut any = acc.iter().fold(0u8, |a, &x| a | x);
     let done = live.len() / LANES * LANES;
     let (l, b) = (
         live.get(done..).unwrap_or(&[]),
         bg.get(done..).unwrap_or(&[]),
     );
     let mut bits = 0u32;
-    for (k, (&l, &b)) in l.iter().zip(b).enumerate() {
-        let x = l.abs_diff(b).saturating_sub(tau);
+    for (k, p) in l.iter().zip(b).enumerate() {
+        let x = beyond(p);
         any |= x;
         bits |= u32::from(x != 0) << (k % LANES);
     }
