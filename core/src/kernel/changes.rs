@@ -83,7 +83,6 @@ fn fingerprint(lut: &Lut<'_>) -> (usize, [u8; 4]) {
 pub struct Tally<S> {
     storage: S,
     cells: usize,
-    sentinel: u32,
     lut: (usize, [u8; 4]),
 }
 
@@ -131,7 +130,6 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         Ok(Tally {
             storage,
             cells,
-            sentinel: lut.cell_sentinel(),
             lut: fingerprint(lut),
         })
     }
@@ -160,16 +158,15 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         let (views, left) = self.storage.as_mut().split_at_mut(self.cells);
         // `left` holds `views` here: `new` copied them, and every frame's last pass restores them.
         let left = left.get_mut(..self.cells).unwrap_or(&mut []);
-        let sentinel = self.sentinel;
         let mut hit = |cells: &[u32]| {
             // The block's cells were all read before this: the core need not hold a load of
             // a tally back until it knows the address of the store before it.
             core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
             for &cell in cells {
-                if cell < sentinel {
-                    if let Some(n) = left.get_mut(cell as usize) {
-                        *n = n.wrapping_sub(1);
-                    }
+                // The sentinel, and the `u32::MAX` of an entry past the table, are past the
+                // counts: skipped by the same test.
+                if let Some(n) = left.get_mut(cell as usize) {
+                    *n = n.wrapping_sub(1);
                 }
             }
         };

@@ -74,6 +74,8 @@ pub struct ConfigResult {
     pub changes_centres_maps_per_second: f64,
     /// The same on frames equal to their backgrounds (an empty floor: no pixel differs).
     pub changes_empty_maps_per_second: f64,
+    /// The fast kernel on those frames and that LUT.
+    pub fast_empty_maps_per_second: f64,
     /// Bytes the change-driven kernel reads of every pixel on the paper's LUT (live and
     /// background inside the spans).
     pub changes_bytes: usize,
@@ -135,6 +137,8 @@ struct OneCore {
     /// Seconds of the change-driven kernel on `lut`, on the LUT without extras, and on that
     /// LUT with frames equal to their backgrounds.
     tally_s: [f64; 3],
+    /// Seconds of the fast kernel on the LUT without extras on those frames.
+    empty_fast_s: f64,
     /// Seconds for a plain read of what the change-driven kernel reads of every pixel on the
     /// LUT without extras.
     read_images_s: f64,
@@ -179,6 +183,7 @@ fn one_core(
         .into_iter()
         .collect();
     let tally_on: [&[FrameSet<'_>]; 3] = [frame_sets, centres, &empty];
+    let mut empty_fast_map = map.clone();
     let mut tallies: Vec<_> = tally_on
         .iter()
         .filter_map(|on| {
@@ -243,8 +248,18 @@ fn one_core(
             i += 1;
         }));
     }
+    {
+        let (empty, m) = (&empty, &mut empty_fast_map);
+        jobs.push(Box::new(move || {
+            if let Some(f) = empty.first() {
+                compute(f, Variant::Fast, m).ok();
+            }
+            black_box(&*m);
+        }));
+    }
     let mut t = time_interleaved(budget * 3, &mut jobs);
     drop(jobs);
+    let empty_fast_s = t.pop().unwrap_or(f64::NAN);
     let read_images_s = t.pop().unwrap_or(f64::NAN);
     let tally_t: Vec<f64> = t.split_off(t.len() - n_tallies);
     let tally_s = [0, 1, 2].map(|k| tally_t.get(k).copied().unwrap_or(f64::NAN));
@@ -262,6 +277,7 @@ fn one_core(
         bytes_fast: bytes(&fast[0]),
         bytes_live: bytes(&live[0]),
         tally_s,
+        empty_fast_s,
         read_images_s,
         bytes_images: images.first().map_or(0, bytes),
     }
@@ -360,6 +376,7 @@ pub fn run_config(
         changes_maps_per_second: 1.0 / one.tally_s[0],
         changes_centres_maps_per_second: 1.0 / one.tally_s[1],
         changes_empty_maps_per_second: 1.0 / one.tally_s[2],
+        fast_empty_maps_per_second: 1.0 / one.empty_fast_s,
         changes_bytes: one.bytes_images,
         changes_vs_read: one.tally_s[1] / one.read_images_s,
         differing_share: differing_share(&centres_lut, &sets, &bg),
@@ -435,13 +452,15 @@ impl ConfigResult {
             self.fast_fallback_maps_per_second
         );
         s += &format!(
-            "    change-driven (counts the mappings whose pixel differs: {:.1}% of the paper's LUT's here): {:.0} maps/s ({:.2}x fast); on the paper's LUT {:.0} maps/s ({:.2}x fast without the extras), on an empty floor {:.0} maps/s; {:.2}x the plain read of the {:.2} MB it reads of every pixel; the same map as fast in {} of {} frame sets\n",
+            "    change-driven (counts the mappings whose pixel differs: {:.1}% of the paper's LUT's here): {:.0} maps/s ({:.2}x fast); on the paper's LUT {:.0} maps/s ({:.2}x fast without the extras), on an empty floor {:.0} maps/s ({:.2}x fast's {:.0}); {:.2}x the plain read of the {:.2} MB it reads of every pixel; the same map as fast in {} of {} frame sets\n",
             100.0 * self.differing_share,
             self.changes_maps_per_second,
             self.changes_maps_per_second / fast.max(1e-9),
             self.changes_centres_maps_per_second,
             self.changes_centres_maps_per_second / self.fast_centres_maps_per_second.max(1e-9),
             self.changes_empty_maps_per_second,
+            self.changes_empty_maps_per_second / self.fast_empty_maps_per_second.max(1e-9),
+            self.fast_empty_maps_per_second,
             self.changes_vs_read,
             self.changes_bytes as f64 / 1e6,
             self.changes_agree.0,
