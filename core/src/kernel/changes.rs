@@ -74,7 +74,7 @@ fn fingerprint(lut: &Lut<'_>) -> (usize, [u8; 4]) {
 }
 
 /// The change-driven kernel's state for one LUT: per cell, the number of mappings that view it
-/// (fixed) and the number of them that differ in the frame being computed.
+/// (fixed) and the number of them not yet seen to differ in the frame being computed.
 ///
 /// Storage layout: the number of mappings of each cell in the first `cell_count` `u16`; in the
 /// next `cell_count`, the number of them not yet seen to differ, counted down during a frame
@@ -139,9 +139,9 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         self.storage.as_ref().get(..self.cells)?.get(cell).copied()
     }
 
-    /// Computes the occupancy map of `frames` into `map` (eq. 4 and 5): every viewed cell free,
-    /// then, per mapping whose pixel differs, one more in its cell's tally; the cell whose
-    /// tally reaches its number of mappings is occupied. Cells no pixel views are unknown.
+    /// Computes the occupancy map of `frames` into `map` (eq. 4 and 5): per mapping whose pixel
+    /// differs, its cell's count of mappings one down; a viewed cell counted down to zero is
+    /// occupied, the other viewed cells free. Cells no pixel views are unknown.
     ///
     /// Fails when the map's size differs from the LUT's, or when `frames` are for a LUT other
     /// than the one this tally was counted for.
@@ -250,10 +250,11 @@ fn mask(live: &[u8], bg: &[u8], tau: u8) -> u32 {
 }
 
 /// Walks camera `c`'s mappings in blocks of [`LANES`] pixels: `differs(at, n)` gives the bits
-/// of the block's pixels (offsets `at..at + n` of the image) that count, and `hit` receives
-/// the cells of the mappings whose bit is set (possibly the sentinel, for a pixel inside a
-/// span that views no cell), a block at a time. Then the camera's extra mappings, one pixel
-/// each. Every mapping of the camera is visited exactly once when every bit is set.
+/// of the block's pixels (offsets `at..at + n` of the image) that count (nonzero for a longer
+/// stretch with a difference, see [`mask`]), and `hit` receives the cells of the mappings
+/// whose bit is set (possibly the sentinel, for a pixel inside a span that views no cell), a
+/// batch at a time. Then the camera's extra mappings, in chunks. Every mapping of the camera is
+/// visited exactly once when every bit is set.
 fn walk(
     lut: &Lut<'_>,
     c: usize,
@@ -264,59 +265,14 @@ fn walk(
         return;
     };
     let w = cam.width as usize;
-    let mut cells = [0u32; LANES];
-    // The compact `L_I` where the file holds it: only the blocks with a difference are read,
-    // and a quarter of the bytes keeps more of them in the caches.
-    if let Some(table) = lut.image_table(c) {
-        match table.width() {
-            IndexWidth::U16 => walk_plain::<U16>(lut, c, w, table.as_bytes(), differs, hit),
-            IndexWidth::U32 => walk_plain::<U32>(lut, c, w, table.as_bytes(), differs, hit),
-        }
-    } else {
-        let steps = compact::steps(lut.cols());
-        for y in 0..cam.height {
-            let Some(row) = lut.compact_row(c, y) else {
-                continue;
-            };
-            let mut at = y as usize * w + row.start as usize;
-            let end = y as usize * w + row.end as usize;
-            if at < end && differs(at, end - at) == 0 {
-                continue;
-            }
-            for block in row.blocks() {
-                let n = end.saturating_sub(at).min(LANES);
-                let bits = differs(at, n) & ones(n);
-                if bits != 0 {
-                    let mut m = 0;
-                    match block {
-                        Block::Coded { start, codes } => {
-                            let mut cell = start;
-                            for (k, &code) in codes.iter().enumerate().take(n) {
-                                cell = cell.wrapping_add(steps[code as usize]);
-                                if code != PAD && bits & (1 << k) != 0 {
-                                    if let Some(slot) = cells.get_mut(m) {
-                                        *slot = cell;
-                                        m += 1;
-                                    }
-                                }
-                            }
-                        }
-                        Block::Raw(t) => {
-                            for (k, cell) in t.iter().enumerate().take(n) {
-                                if bits & (1 << k) != 0 {
-                                    if let Some(slot) = cells.get_mut(m) {
-                                        *slot = cell;
-                                        m += 1;
-                                    }
-                                }
-                            }
-                        }
-                    }
-                    hit(cells.get(..m).unwrap_or(&[]));
-                }
-                at += LANES;
-            }
-        }
+    // The plain `L_I` where the file holds it: it needs no decoding, and a block of it is
+    // found without reading the blocks before it.
+    match lut.image_table(c) {
+        Some(t) => match t.width() {
+            IndexWidth::U16 => walk_plain::<U16>(lut, c, w, t.as_bytes(), differs, hit),
+            IndexWidth::U32 => walk_plain::<U32>(lut, c, w, t.as_bytes(), differs, hit),
+        },
+        None => walk_compact(lut, c, cam.height, w, differs, hit),
     }
     if let Some(x) = lut.extras(c) {
         let args = (x.as_bytes(), x.first_pixel());
@@ -325,6 +281,69 @@ fn walk(
             (IndexWidth::U16, IndexWidth::U32) => walk_extras::<U16, U32>(args, differs, hit),
             (IndexWidth::U32, IndexWidth::U16) => walk_extras::<U32, U16>(args, differs, hit),
             (IndexWidth::U32, IndexWidth::U32) => walk_extras::<U32, U32>(args, differs, hit),
+        }
+    }
+}
+
+/// Appends `cell` to the first `*m` of `cells`; dropped when they are full, which the callers'
+/// batch sizes rule out.
+#[inline(always)]
+fn push(cells: &mut [u32], m: &mut usize, cell: u32) {
+    if let Some(slot) = cells.get_mut(*m) {
+        *slot = cell;
+        *m += 1;
+    }
+}
+
+/// [`walk`] over the compact `L_I` of camera `c` (`height` rows of `w` pixels): per row with a
+/// difference, its blocks; a block with a difference decoded (the running cell of its codes,
+/// or its raw entries) and its cells of the pixels whose bit is set given to `hit`.
+fn walk_compact(
+    lut: &Lut<'_>,
+    c: usize,
+    height: u32,
+    w: usize,
+    differs: &mut impl FnMut(usize, usize) -> u32,
+    hit: &mut impl FnMut(&[u32]),
+) {
+    let steps = compact::steps(lut.cols());
+    let mut cells = [0u32; LANES];
+    for y in 0..height {
+        let Some(row) = lut.compact_row(c, y) else {
+            continue;
+        };
+        let mut at = y as usize * w + row.start as usize;
+        let end = y as usize * w + row.end as usize;
+        if at < end && differs(at, end - at) == 0 {
+            continue;
+        }
+        for block in row.blocks() {
+            let n = end.saturating_sub(at).min(LANES);
+            let bits = differs(at, n) & ones(n);
+            at += LANES;
+            if bits == 0 {
+                continue;
+            }
+            let mut m = 0;
+            match block {
+                Block::Coded { start, codes } => {
+                    let mut cell = start;
+                    for (k, &code) in codes.iter().enumerate().take(n) {
+                        cell = cell.wrapping_add(steps[code as usize]);
+                        if code != PAD && bits & (1 << k) != 0 {
+                            push(&mut cells, &mut m, cell);
+                        }
+                    }
+                }
+                Block::Raw(t) => {
+                    for (k, cell) in t.iter().enumerate().take(n) {
+                        if bits & (1 << k) != 0 {
+                            push(&mut cells, &mut m, cell);
+                        }
+                    }
+                }
+            }
+            hit(cells.get(..m).unwrap_or(&[]));
         }
     }
 }
@@ -363,10 +382,7 @@ fn walk_extras<P: Entry, C: Entry>(
         let mut m = 0;
         for rec in chunk.chunks_exact(len) {
             if differs(pixel(rec), 1) & 1 != 0 {
-                if let Some(slot) = cells.get_mut(m) {
-                    *slot = cell(rec);
-                    m += 1;
-                }
+                push(&mut cells, &mut m, cell(rec));
             }
         }
         hit(cells.get(..m).unwrap_or(&[]));
@@ -397,10 +413,7 @@ fn walk_plain<E: Entry>(
             while bits != 0 {
                 let k = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                if let Some(slot) = cells.get_mut(m) {
-                    *slot = E::read(block, k, u32::MAX);
-                    m += 1;
-                }
+                push(&mut cells, &mut m, E::read(block, k, u32::MAX));
             }
         }
         hit(cells.get(..m).unwrap_or(&[]));

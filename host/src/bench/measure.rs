@@ -5,7 +5,7 @@
 
 use super::config::{generate_lut, make_site, Config};
 use super::frames::{frame_sets, make_frames, views};
-use super::memory::{read_bytes, touched};
+use super::memory::{read_bytes, touched, Reads};
 use super::numpy::NumpyFigure;
 use super::team::{speedup_of, Decomposition};
 use super::timing::time_interleaved;
@@ -157,8 +157,14 @@ fn one_core(
     map: &OccupancyMap<Vec<u8>>,
     budget: Duration,
 ) -> OneCore {
-    let full: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(lut, l, bg, false)).collect();
-    let fast: Vec<Vec<&[u8]>> = sets.iter().map(|l| touched(lut, l, bg, true)).collect();
+    let full: Vec<Vec<&[u8]>> = sets
+        .iter()
+        .map(|l| touched(lut, l, bg, Reads::Every))
+        .collect();
+    let fast: Vec<Vec<&[u8]>> = sets
+        .iter()
+        .map(|l| touched(lut, l, bg, Reads::InSpans))
+        .collect();
     let live: Vec<Vec<&[u8]>> = sets.iter().map(|l| super::memory::live_only(l)).collect();
     let bytes = |t: &Vec<&[u8]>| t.iter().map(|s| s.len()).sum::<usize>();
     let n_sets = frame_sets.len();
@@ -195,7 +201,7 @@ fn one_core(
     let images: Vec<Vec<&[u8]>> = match tally_on[1].first() {
         Some(f) => sets
             .iter()
-            .map(|l| super::memory::images_in_spans(f.lut(), l, bg))
+            .map(|l| touched(f.lut(), l, bg, Reads::ImagesInSpans))
             .collect(),
         None => Vec::new(),
     };

@@ -88,37 +88,54 @@ pub fn store_each(cells: &[u32], map: &mut [u8]) {
     }
 }
 
-/// The slices the kernel reads: live, background and `L_I` of every pixel (`spans = false`,
-/// the paper's loop) or only of the pixels inside the row spans (`spans = true`, the fast
-/// kernel), and the extra mappings of every camera (the pixels they name are read again, a
-/// few bytes not counted here).
+/// Which bytes of every pixel a kernel reads, for [`touched`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Reads {
+    /// Live, background and `L_I` of every pixel: the paper's loop.
+    Every,
+    /// The same inside the row spans only: the fast kernel.
+    InSpans,
+    /// Live and background inside the row spans, no `L_I`: the change-driven kernel, which
+    /// reads the `L_I` entries of the pixels that differ only (not counted, nor its counts).
+    ImagesInSpans,
+}
+
+/// The slices a kernel reads (see [`Reads`]), and the extra mappings of every camera (the
+/// pixels they name are read again, a few bytes not counted here).
 pub(super) fn touched<'a>(
     lut: &Lut<'a>,
     live: &[&'a [u8]],
     bg: &[&'a [u8]],
-    spans: bool,
+    reads: Reads,
 ) -> Vec<&'a [u8]> {
     let mut out = Vec::new();
     for c in 0..lut.camera_count() {
-        if spans && !lut.tables().image {
+        if reads == Reads::InSpans && !lut.tables().image {
             compact_touched(lut, c, live, bg, &mut out);
             continue;
         }
-        let (Some(cam), Some(t)) = (lut.camera(c), lut.image_table(c)) else {
+        let Some(cam) = lut.camera(c) else {
             continue;
         };
-        let eb = t.width().bytes();
+        let table = lut.image_table(c);
+        if table.is_none() && reads != Reads::ImagesInSpans {
+            continue;
+        }
         if let Some(x) = lut.extras(c) {
             out.push(x.as_bytes());
         }
-        if !spans {
+        if let (Reads::Every, Some(t)) = (reads, table) {
             out.extend([live[c], bg[c], t.as_bytes()]);
             continue;
         }
         let w = cam.width as usize;
         for (row, (s, e)) in lut.row_spans(c).enumerate() {
             let (a, b) = (row * w + s as usize, row * w + e as usize);
-            out.extend([&live[c][a..b], &bg[c][a..b], &t.as_bytes()[a * eb..b * eb]]);
+            out.extend([&live[c][a..b], &bg[c][a..b]]);
+            if let (Reads::InSpans, Some(t)) = (reads, table) {
+                let eb = t.width().bytes();
+                out.push(&t.as_bytes()[a * eb..b * eb]);
+            }
         }
     }
     out
@@ -153,31 +170,6 @@ fn compact_touched<'a>(
 }
 
 /// The live frames alone: what every kernel must read at the least.
-/// The slices the change-driven kernel reads of every pixel: the live and background pixels
-/// inside the row spans, and the extra mappings (the `L_I` entries of the pixels that differ,
-/// and the tallies, are not counted).
-pub(super) fn images_in_spans<'a>(
-    lut: &Lut<'a>,
-    live: &[&'a [u8]],
-    bg: &[&'a [u8]],
-) -> Vec<&'a [u8]> {
-    let mut out = Vec::new();
-    for c in 0..lut.camera_count() {
-        let Some(cam) = lut.camera(c) else {
-            continue;
-        };
-        if let Some(x) = lut.extras(c) {
-            out.push(x.as_bytes());
-        }
-        let w = cam.width as usize;
-        for (row, (s, e)) in lut.row_spans(c).enumerate() {
-            let (a, b) = (row * w + s as usize, row * w + e as usize);
-            out.extend([&live[c][a..b], &bg[c][a..b]]);
-        }
-    }
-    out
-}
-
 pub(super) fn live_only<'a>(live: &[&'a [u8]]) -> Vec<&'a [u8]> {
     live.to_vec()
 }
