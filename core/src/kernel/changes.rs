@@ -12,8 +12,11 @@
 //! free, more on a frame that differs nearly everywhere (`freespace bench` prints both).
 //!
 //! The map equals every other variant's (tested against the plain reference on random LUTs,
-//! the host's and the device's tables). The tallies live in storage the caller gives, two
-//! `u16` per cell, so the kernel stays allocation-free.
+//! the host's and the device's tables). The tallies live in storage the caller gives, four
+//! bytes per cell, so the kernel stays allocation-free. Where no cell has more than 255
+//! mappings, as on maps about as fine as their images, a count takes a byte and the kernel
+//! uses half of that storage: half the bytes its counting and its last pass move through the
+//! caches per frame.
 
 use super::{check_map, Entry, FrameError, FrameSet, FREE, OCCUPIED, U16, U32, UNKNOWN};
 use crate::luts::compact::{self, Block, PAD};
@@ -27,11 +30,11 @@ pub const LANES: usize = compact::BLOCK;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum TallyError {
-    /// The storage holds fewer than the two `u16` per cell the tallies need.
+    /// The storage holds fewer than the four bytes per cell the tallies need.
     Storage {
-        /// `u16` needed: twice the LUT's cell count.
+        /// Bytes needed: four times the LUT's cell count.
         needed: usize,
-        /// `u16` given.
+        /// Bytes given.
         got: usize,
     },
     /// A cell is viewed by more mappings than a `u16` counts (65,535): a map far coarser than
@@ -47,7 +50,7 @@ impl core::fmt::Display for TallyError {
         match *self {
             TallyError::Storage { needed, got } => write!(
                 f,
-                "the tallies need {needed} u16 (two per cell), the storage holds {got}"
+                "the tallies need {needed} bytes (four per cell), the storage holds {got}"
             ),
             TallyError::TooManyMappings { cell } => write!(
                 f,
@@ -76,20 +79,24 @@ fn fingerprint(lut: &Lut<'_>) -> (usize, [u8; 4]) {
 /// The change-driven kernel's state for one LUT: per cell, the number of mappings that view it
 /// (fixed) and the number of them not yet seen to differ in the frame being computed.
 ///
-/// Storage layout: the number of mappings of each cell in the first `cell_count` `u16`; in the
-/// next `cell_count`, the number of them not yet seen to differ, counted down during a frame
-/// and restored at its end.
+/// Storage layout, for `n` cells: the number of mappings of each cell, then the number of
+/// them not yet seen to differ in the frame (counted down during a frame, restored at its
+/// end). Where every cell has at most 255 mappings, as bytes: the first in `0..n`, the second
+/// in `n..2n`; else as little-endian `u16`: the first in `0..2n`, the second in `2n..4n`.
 #[derive(Debug)]
 pub struct Tally<S> {
     storage: S,
     cells: usize,
     lut: (usize, [u8; 4]),
+    /// Whether the counts are bytes.
+    narrow: bool,
 }
 
-impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
-    /// The `u16` of storage a LUT's tallies take: two per cell.
+impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
+    /// The bytes of storage a LUT's tallies take: four per cell (of which the kernel uses
+    /// half where no cell has more than 255 mappings).
     pub fn storage_len(lut: &Lut<'_>) -> usize {
-        2 * lut.cell_count()
+        4 * lut.cell_count()
     }
 
     /// Counts, for every cell of `lut`, the mappings that view it (its `L_I` entries and its
@@ -98,7 +105,7 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         let cells = lut.cell_count();
         let got = storage.as_ref().len();
         let needed = Self::storage_len(lut);
-        let Some(views) = storage.as_mut().get_mut(..cells) else {
+        let Some(views) = storage.as_mut().get_mut(..2 * cells) else {
             return Err(TallyError::Storage { needed, got });
         };
         if got < needed {
@@ -108,9 +115,9 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         let mut overflow = None;
         let mut count = |cells: &[u32]| {
             for &cell in cells {
-                if let Some(v) = views.get_mut(cell as usize) {
-                    match v.checked_add(1) {
-                        Some(n) => *v = n,
+                if let Some(v) = wide(views, cell) {
+                    match u16::from_le_bytes(*v).checked_add(1) {
+                        Some(n) => *v = n.to_le_bytes(),
                         None => overflow = overflow.or(Some(cell)),
                     }
                 }
@@ -122,21 +129,55 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         if let Some(cell) = overflow {
             return Err(TallyError::TooManyMappings { cell });
         }
+        let all = storage.as_mut();
+        let narrow = all
+            .get(..2 * cells)
+            .unwrap_or(&[])
+            .chunks_exact(2)
+            .all(|v| v.get(1) == Some(&0));
         // The counts of the first frame: [`Tally::compute`] restores them after every frame.
-        let (views, left) = storage.as_mut().split_at_mut(cells);
-        if let Some(left) = left.get_mut(..cells) {
+        let half = if narrow {
+            // In place, front to back: byte `i` is written after byte `2i`, the count's low
+            // byte, was read.
+            for i in 0..cells {
+                if let Some(&v) = all.get(2 * i) {
+                    if let Some(b) = all.get_mut(i) {
+                        *b = v;
+                    }
+                }
+            }
+            cells
+        } else {
+            2 * cells
+        };
+        let (views, left) = all.split_at_mut(half);
+        if let (Some(views), Some(left)) = (views.get(..half), left.get_mut(..half)) {
             left.copy_from_slice(views);
         }
         Ok(Tally {
             storage,
             cells,
             lut: fingerprint(lut),
+            narrow,
         })
     }
 
     /// The number of mappings that view cell `cell`, or `None` past the map.
     pub fn views(&self, cell: usize) -> Option<u16> {
-        self.storage.as_ref().get(..self.cells)?.get(cell).copied()
+        let all = self.storage.as_ref();
+        if cell >= self.cells {
+            return None;
+        }
+        if self.narrow {
+            return all.get(cell).map(|&v| u16::from(v));
+        }
+        let v = all.get(2 * cell..2 * cell + 2)?;
+        Some(u16::from_le_bytes([*v.first()?, *v.get(1)?]))
+    }
+
+    /// Whether the counts are bytes (no cell has more than 255 mappings) rather than `u16`.
+    pub fn narrow(&self) -> bool {
+        self.narrow
     }
 
     /// Computes the occupancy map of `frames` into `map` (eq. 4 and 5): per mapping whose pixel
@@ -155,47 +196,107 @@ impl<S: AsRef<[u16]> + AsMut<[u16]>> Tally<S> {
         if fingerprint(lut) != self.lut {
             return Err(FrameError::OtherLut);
         }
-        let (views, left) = self.storage.as_mut().split_at_mut(self.cells);
-        // `left` holds `views` here: `new` copied them, and every frame's last pass restores them.
-        let left = left.get_mut(..self.cells).unwrap_or(&mut []);
-        let mut hit = |cells: &[u32]| {
-            // The block's cells were all read before this: the core need not hold a load of
-            // a tally back until it knows the address of the store before it.
-            core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
-            for &cell in cells {
-                // The sentinel, and the `u32::MAX` of an entry past the table, are past the
-                // counts: skipped by the same test.
-                if let Some(n) = left.get_mut(cell as usize) {
-                    *n = n.wrapping_sub(1);
-                }
-            }
-        };
-        for c in 0..lut.camera_count() {
-            let (Some(live), Some(bg)) = (frames.live.get(c), frames.background.get(c)) else {
-                continue;
-            };
-            let tau = frames.threshold(c);
-            // Bit k of the mask: pixel `at + k` differs (eq. 4), over the `n` pixels from `at`.
-            let mut differs = |at: usize, n: usize| -> u32 {
-                match (live.get(at..at + n), bg.get(at..at + n)) {
-                    (Some(l), Some(b)) => mask(l, b, tau),
-                    _ => 0,
-                }
-            };
-            walk(lut, c, &mut differs, &mut hit);
-        }
-        // Eq. 5: a viewed cell whose every mapping differs is occupied, the others free; and
-        // the counts restored for the next frame, in the same pass.
         let out = map.cells_mut();
-        let cells = out.iter_mut().zip(lut.coverage()).zip(left.iter_mut());
-        for (((m, &cov), n), &v) in cells.zip(views.iter()) {
-            // Without a branch, so that the compiler vectorises the pass.
-            let seen = u8::from(cov != 0).wrapping_neg();
-            let occupied = u8::from(*n == 0).wrapping_neg();
-            *m = (seen & ((occupied & OCCUPIED) | (!occupied & FREE))) | (!seen & UNKNOWN);
-            *n = v;
+        let storage = self.storage.as_mut();
+        if self.narrow {
+            frame_narrow(frames, storage, self.cells, out);
+        } else {
+            frame_wide(frames, storage, self.cells, out);
         }
         Ok(())
+    }
+}
+
+/// [`Tally::compute`] on counts of a byte, in `storage` as [`Tally`] lays them out for
+/// `cells` cells, into the map's cells `out`.
+#[inline(never)]
+fn frame_narrow(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut [u8]) {
+    let (views, left) = storage.split_at_mut(cells.min(storage.len()));
+    // `left` holds `views` here: `new` copied them, and every frame's last pass restores them.
+    let left = left.get_mut(..cells).unwrap_or(&mut []);
+    count_down(frames, &mut |cells: &[u32]| {
+        // The block's cells were all read before this: the core need not hold a load of a
+        // tally back until it knows the address of the store before it.
+        core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
+        for &cell in cells {
+            // The sentinel, and the `u32::MAX` of an entry past the table, are past the
+            // counts: skipped by the same test.
+            if let Some(n) = left.get_mut(cell as usize) {
+                *n = n.wrapping_sub(1);
+            }
+        }
+    });
+    // Eq. 5: a viewed cell whose every mapping differs is occupied, the others free; and the
+    // counts restored for the next frame, in the same pass.
+    let cells = out
+        .iter_mut()
+        .zip(frames.lut.coverage())
+        .zip(left.iter_mut());
+    for (((m, &cov), n), &v) in cells.zip(views.iter()) {
+        *m = cell_state(cov != 0, *n == 0);
+        *n = v;
+    }
+}
+
+/// [`frame_narrow`] on counts of a little-endian `u16`.
+#[inline(never)]
+fn frame_wide(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut [u8]) {
+    let (views, left) = storage.split_at_mut((2 * cells).min(storage.len()));
+    let left = left.get_mut(..2 * cells).unwrap_or(&mut []);
+    count_down(frames, &mut |cells: &[u32]| {
+        core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
+        for &cell in cells {
+            if let Some(n) = wide(left, cell) {
+                *n = u16::from_le_bytes(*n).wrapping_sub(1).to_le_bytes();
+            }
+        }
+    });
+    let cells = out
+        .iter_mut()
+        .zip(frames.lut.coverage())
+        .zip(left.chunks_exact_mut(2));
+    for (((m, &cov), n), v) in cells.zip(views.chunks_exact(2)) {
+        *m = cell_state(cov != 0, n == [0, 0]);
+        n.copy_from_slice(v);
+    }
+}
+
+/// The two bytes of `u16` count `cell` of `counts`, or `None` past them (the sentinel, the
+/// `u32::MAX` of an entry past the table).
+#[inline(always)]
+fn wide(counts: &mut [u8], cell: u32) -> Option<&mut [u8; 2]> {
+    let at = (cell as usize).checked_mul(2)?;
+    counts.get_mut(at..at.checked_add(2)?)?.try_into().ok()
+}
+
+/// A cell's state (eq. 5) without a branch, so that the compiler vectorises the last pass:
+/// unknown when no pixel views it, else occupied when every mapping differs, else free.
+#[inline(always)]
+fn cell_state(seen: bool, occupied: bool) -> u8 {
+    let seen = u8::from(seen).wrapping_neg();
+    let occupied = u8::from(occupied).wrapping_neg();
+    (seen & ((occupied & OCCUPIED) | (!occupied & FREE))) | (!seen & UNKNOWN)
+}
+
+/// Every camera of `frames` walked ([`walk`]) with its difference test (eq. 4), `hit` given
+/// the cells (possibly the sentinel, or `u32::MAX` for an entry past the table) of the
+/// mappings whose pixel differs, a batch at a time.
+#[inline(always)]
+fn count_down(frames: &FrameSet<'_>, hit: &mut impl FnMut(&[u32])) {
+    let lut = frames.lut;
+    for c in 0..lut.camera_count() {
+        let (Some(live), Some(bg)) = (frames.live.get(c), frames.background.get(c)) else {
+            continue;
+        };
+        let tau = frames.threshold(c);
+        // Bit k of the mask: pixel `at + k` differs (eq. 4), over the `n` pixels from `at`.
+        let mut differs = |at: usize, n: usize| -> u32 {
+            match (live.get(at..at + n), bg.get(at..at + n)) {
+                (Some(l), Some(b)) => mask(l, b, tau),
+                _ => 0,
+            }
+        };
+        walk(lut, c, &mut differs, hit);
     }
 }
 

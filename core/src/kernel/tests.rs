@@ -70,7 +70,7 @@ fn run_tally(lut: &Lut<'_>, live: &[Vec<u8>], bg: &[Vec<u8>]) -> Vec<Cell> {
     let frames = FrameSet::new(lut, &l, &b).unwrap();
     let mut map =
         OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
-    let mut tally = Tally::new(lut, vec![0u16; Tally::<Vec<u16>>::storage_len(lut)]).unwrap();
+    let mut tally = Tally::new(lut, vec![0u8; Tally::<Vec<u8>>::storage_len(lut)]).unwrap();
     tally.compute(&frames, &mut map).unwrap();
     map.cells().collect()
 }
@@ -423,7 +423,7 @@ proptest! {
             prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &first, "variant {}", v.name());
         }
         // The damage may leave a cell with more mappings than a u16 counts: refused, not wrong.
-        if let Ok(mut tally) = Tally::new(&lut, vec![0u16; 2 * lut.cell_count()]) {
+        if let Ok(mut tally) = Tally::new(&lut, vec![0u8; 4 * lut.cell_count()]) {
             let l: Vec<&[u8]> = c.live.iter().map(|x| x.as_slice()).collect();
             let b: Vec<&[u8]> = c.bg.iter().map(|x| x.as_slice()).collect();
             let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
@@ -475,16 +475,20 @@ proptest! {
 fn tally_contract() {
     let (bytes, live, bg) = small();
     let lut = Lut::parse(&bytes).unwrap();
-    let need = Tally::<Vec<u16>>::storage_len(&lut);
-    assert_eq!(need, 2 * lut.cell_count());
+    let need = Tally::<Vec<u8>>::storage_len(&lut);
+    assert_eq!(need, 4 * lut.cell_count());
     assert_eq!(
-        Tally::new(&lut, vec![0u16; need - 1]).unwrap_err(),
+        Tally::new(&lut, vec![0u8; need - 1]).unwrap_err(),
         TallyError::Storage {
             needed: need,
             got: need - 1
         }
     );
-    let mut tally = Tally::new(&lut, vec![0u16; need]).unwrap();
+    let mut tally = Tally::new(&lut, vec![0u8; need]).unwrap();
+    assert!(
+        tally.narrow(),
+        "no cell of the small LUT has more than 255 mappings"
+    );
     let l: Vec<&[u8]> = live.iter().map(|x| x.as_slice()).collect();
     let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
     let frames = FrameSet::new(&lut, &l, &b).unwrap();
@@ -572,6 +576,73 @@ fn tally_many_extras() {
 /// A cell viewed by more mappings than a `u16` counts is refused with its index; one mapping
 /// fewer is counted.
 #[test]
+fn tally_counts_in_u16_past_255_mappings() {
+    // Cell 1 has 300 mappings, more than a byte counts; the others fewer.
+    let cells: Vec<u32> = (0..400u32)
+        .map(|p| {
+            if p < 300 {
+                1
+            } else {
+                [0, 2, 3][p as usize % 3]
+            }
+        })
+        .collect();
+    let table = CameraTable {
+        width: 20,
+        height: 20,
+        threshold: 10,
+        cells,
+        extra: vec![],
+    };
+    let lut_bytes = encode(2, 2, &[table], Some(1)).unwrap().bytes;
+    let lut = Lut::parse(&lut_bytes).unwrap();
+    let mut tally = Tally::new(&lut, vec![0u8; Tally::<Vec<u8>>::storage_len(&lut)]).unwrap();
+    assert!(!tally.narrow());
+    assert_eq!(tally.views(1), Some(300));
+    assert_eq!(tally.views(0), Some(34));
+    let bg = vec![vec![100u8; 400]];
+    // Every pixel differs; all but the last of cell 1's; and pseudo-random ones, each frame
+    // after the others on the same tally, so that a count left unrestored would show.
+    let mut frames = vec![vec![200u8; 400], vec![200u8; 400]];
+    frames[1][299] = 100;
+    let mut x = 12345u32;
+    for _ in 0..6 {
+        frames.push(
+            (0..400)
+                .map(|_| {
+                    x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                    if (x >> 16).is_multiple_of(50) {
+                        100
+                    } else {
+                        200
+                    }
+                })
+                .collect(),
+        );
+    }
+    let b: Vec<&[u8]> = bg.iter().map(|x| x.as_slice()).collect();
+    let mut map =
+        OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
+    for (i, live) in frames.iter().enumerate() {
+        let l = vec![live.as_slice()];
+        tally
+            .compute(&FrameSet::new(&lut, &l, &b).unwrap(), &mut map)
+            .unwrap();
+        let want = run(
+            &lut,
+            std::slice::from_ref(live),
+            &bg,
+            Variant::ImageSentinel,
+        );
+        assert_eq!(map.cells().collect::<Vec<_>>(), want, "frame {i}");
+        if i < 2 {
+            let cell1 = [Cell::Occupied, Cell::Free][i];
+            assert_eq!(map.get(1, 0), Some(cell1), "frame {i}");
+        }
+    }
+}
+
+#[test]
 fn tally_refuses_too_many_mappings() {
     for (width, height, ok) in [(256u32, 256u32, false), (255, 257, true)] {
         let table = CameraTable {
@@ -583,7 +654,7 @@ fn tally_refuses_too_many_mappings() {
         };
         let lut_bytes = encode(2, 1, &[table], Some(1)).unwrap().bytes;
         let lut = Lut::parse(&lut_bytes).unwrap();
-        let got = Tally::new(&lut, vec![0u16; 4]).map(|t| t.views(1));
+        let got = Tally::new(&lut, vec![0u8; 8]).map(|t| t.views(1));
         if ok {
             assert_eq!(got.unwrap(), Some(65535));
         } else {

@@ -194,10 +194,10 @@ fn one_core(
         .iter()
         .filter_map(|on| {
             let l = on.first()?.lut();
-            let t = Tally::new(l, vec![0u16; Tally::<Vec<u16>>::storage_len(l)]).ok()?;
+            let t = Tally::new(l, vec![0u8; Tally::<Vec<u8>>::storage_len(l)]).ok()?;
             Some((t, map.clone()))
         })
-        .collect::<Vec<(Tally<Vec<u16>>, _)>>();
+        .collect::<Vec<(Tally<Vec<u8>>, _)>>();
     let images: Vec<Vec<&[u8]>> = match tally_on[1].first() {
         Some(f) => sets
             .iter()
@@ -573,7 +573,7 @@ fn changes_agree(on: &[&[FrameSet<'_>]], map: &OccupancyMap<Vec<u8>>) -> (usize,
         let Some(lut) = sets.first().map(FrameSet::lut) else {
             continue;
         };
-        let Ok(mut tally) = Tally::new(lut, vec![0u16; Tally::<Vec<u16>>::storage_len(lut)]) else {
+        let Ok(mut tally) = Tally::new(lut, vec![0u8; Tally::<Vec<u8>>::storage_len(lut)]) else {
             continue;
         };
         for f in sets.iter() {

@@ -492,7 +492,7 @@ pub struct ObstacleMaps {
     joined: Vec<u8>,
     /// The change-driven kernel's counts for the rule's floor, then each plane; empty when the
     /// fast kernel maps them.
-    tallies: Vec<Tally<Vec<u16>>>,
+    tallies: Vec<Tally<Vec<u8>>>,
 }
 
 impl ObstacleMaps {
@@ -516,7 +516,7 @@ impl ObstacleMaps {
     pub fn use_change_driven(&mut self, rule_floor: &Lut<'_>, planes: &[Lut<'_>]) -> Result<()> {
         self.tallies = std::iter::once(rule_floor)
             .chain(planes)
-            .map(|l| Tally::new(l, vec![0u16; Tally::<Vec<u16>>::storage_len(l)]))
+            .map(|l| Tally::new(l, vec![0u8; Tally::<Vec<u8>>::storage_len(l)]))
             .collect::<Result<_, _>>()?;
         Ok(())
     }

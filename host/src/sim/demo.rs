@@ -213,7 +213,7 @@ fn map_frames(
     let mut maps: Vec<OccupancyMap<Vec<u8>>> = (0..=Variant::ALL.len())
         .map(|_| OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; cells + 1]))
         .collect::<Result<_, _>>()?;
-    let mut tally = Tally::new(lut, vec![0u16; Tally::<Vec<u16>>::storage_len(lut)])?;
+    let mut tally = Tally::new(lut, vec![0u8; Tally::<Vec<u8>>::storage_len(lut)])?;
     for frame in 0..opts.frames {
         let rendered: Vec<Rendered> = views.par_iter().map(|v| v.render(scene, frame)).collect();
         let live: Vec<&[u8]> = rendered.iter().map(|r| r.pixels.as_slice()).collect();
