@@ -292,6 +292,8 @@ fn count_down(frames: &FrameSet<'_>, hit: &mut impl FnMut(&[u32])) {
         // Bit k of the mask: pixel `at + k` differs (eq. 4), over the `n` pixels from `at`.
         let mut differs = |at: usize, n: usize| -> u32 {
             match (live.get(at..at + n), bg.get(at..at + n)) {
+                // One pixel, as an extra mapping's: tested here, without a call.
+                (Some(&[l]), Some(&[b])) => u32::from(l.abs_diff(b) > tau),
                 (Some(l), Some(b)) => mask(l, b, tau),
                 _ => 0,
             }
@@ -303,7 +305,12 @@ fn count_down(frames: &FrameSet<'_>, hit: &mut impl FnMut(&[u32])) {
 /// Bit `k` set where `|live[k] - bg[k]| > tau` (eq. 4 negated) for the first [`LANES`]
 /// pixels, and nonzero exactly when some pixel of the slices differs, however long they are:
 /// a stretch without a difference is found by one vectorised pass before any bit is made.
-#[inline(always)]
+///
+/// Out of line and not generic, so compiled once, here: the same code in every program that
+/// uses the kernel. Inlined into the walk, its code was left to the crate using the kernel,
+/// and on configuration (a) of `freespace bench` the kernel took up to a fifth more time
+/// where that code came out longer.
+#[inline(never)]
 fn mask(live: &[u8], bg: &[u8], tau: u8) -> u32 {
     // How far a pixel differs beyond tau: zero for a pixel that sees the floor.
     let beyond = |(&l, &b): (&u8, &u8)| l.abs_diff(b).saturating_sub(tau);
