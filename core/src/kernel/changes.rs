@@ -326,10 +326,8 @@ fn mask(live: &[u8], bg: &[u8], tau: u8) -> u32 {
             .enumerate()
             .fold(0u32, |m, (k, p)| m | (u32::from(beyond(p) != 0) << k));
     }
-    if let (&[l], &[b]) = (live, bg) {
-        return u32::from(l.abs_diff(b) > tau);
-    }
-    // A long stretch: one accumulator per lane, reduced once at the end.
+    // Any other stretch (one pixel's is tested by the caller, inline): one accumulator per
+    // lane, reduced once at the end.
     let mut acc = [0u8; LANES];
     for (l, b) in live.chunks_exact(LANES).zip(bg.chunks_exact(LANES)) {
         for (a, p) in acc.iter_mut().zip(l.iter().zip(b)) {
