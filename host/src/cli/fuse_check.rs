@@ -136,10 +136,16 @@ fn print_report(r: &CheckReport) {
     }
     let rs = &r.restart;
     println!(
-        "broker restarted: down {:.0} ms, every client back {:.0} ms after the stop, nodes' frames of one group within {:.0} ms; groups lost across the restart: {} {:?} (bound ceil((back + spread) x fps) + 1 = {}); frames dropped while disconnected: {:?}; retained statuses after it: {}",
+        "broker restarted: down {:.0} ms, every client back {:.0} ms after the stop, nodes' frames of one group within {:.0} ms; at the stop, fused maps seen up to group {} and every node's frames up to group {}; groups lost across the restart: {} {:?} (the fuser's lag, plus at most ceil((back + spread) x fps) + 1 = {}); frames dropped while disconnected: {:?}; retained statuses after it: {}",
         rs.down_ms,
         rs.back_ms,
         rs.spread_ms,
+        rs.fused_before
+            .map_or_else(|| "none".to_string(), |g| g.to_string()),
+        rs.last_before
+            .values()
+            .min()
+            .map_or_else(|| "none".to_string(), |g| g.to_string()),
         rs.lost.len(),
         rs.lost,
         rs.bound,

@@ -174,12 +174,20 @@ pub struct CheckReport {
 /// `back + spread` (plus the frame on its way at the stop); at `fps` groups a second that is at
 /// most `ceil((back + spread) x fps) + 1` groups, all after the last group every node had
 /// delivered before the stop.
+///
+/// The check sees the nodes' frames as one subscriber and the fuser is another: the broker's
+/// copies of a frame to the two are not sent at one instant, and the fuser's map of a group
+/// goes back through the broker. So the groups after the last fused map the check had received
+/// at the stop, up to the last group every node had delivered, may be lost too (the fuser's
+/// lag at the stop); the window of groups that may be lost starts after that map.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct RestartReport {
     /// Whether the broker was restarted.
     pub done: bool,
     /// The highest sequence number each node had delivered when the broker stopped.
     pub last_before: BTreeMap<String, u32>,
+    /// The highest group whose fused map the check had received when the broker stopped.
+    pub fused_before: Option<u32>,
     /// The first sequence number each node delivered after the restart.
     pub first_after: BTreeMap<String, u32>,
     /// Milliseconds from the stop until the broker accepted connections again.
@@ -955,6 +963,11 @@ fn restart_broker(
             report.restart.last_before.insert(n.to_string(), last);
         }
     }
+    report.restart.fused_before = seen
+        .fused
+        .range(..report.frames)
+        .next_back()
+        .map(|(s, _)| *s);
     report.late_before_restart = seen
         .fuser_status
         .as_ref()

@@ -202,8 +202,9 @@ fn site_of(seen: &Seen) -> String {
 }
 
 /// The groups the broker's restart may have lost, `(lo, hi]`, and the figures behind them
-/// (the spread of the nodes' frames and the bound, see [`super::RestartReport`]); `None`
-/// without a restart every client came back from.
+/// (the spread of the nodes' frames and the bound, see [`super::RestartReport`]): `lo` is the
+/// last group fused before the stop or the last every node had delivered, whichever is lower,
+/// and `hi` the bound past the latter. `None` without a restart every client came back from.
 fn restart_window(
     seen: &Seen,
     parts: &[(String, Vec<usize>)],
@@ -240,7 +241,8 @@ fn restart_window(
     r.restart.spread_ms = spread * 1e3;
     let span = r.restart.back_ms / 1e3 + spread;
     r.restart.bound = (span * fps).ceil() as u32 + 1;
-    Some((lo, lo + r.restart.bound))
+    let from = r.restart.fused_before.map_or(0, |f| f.min(lo));
+    Some((from, lo + r.restart.bound))
 }
 
 /// Compares the fuser's record of `group` with the layers of one process after the same
