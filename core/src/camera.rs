@@ -27,6 +27,7 @@ impl Ray {
     /// Intersects the ray with the horizontal plane `z = h` (paper, eq. 20; `h = 0` is the floor).
     ///
     /// Returns `None` when the ray is parallel to the plane or meets it behind the camera.
+    #[inline]
     pub fn intersect_plane_z(&self, h: f64) -> Option<Point3<f64>> {
         let dz = self.direction.z;
         if dz == 0.0 || !dz.is_finite() {
@@ -62,6 +63,7 @@ pub trait CameraModel {
 
     /// The world point on the horizontal plane `z = h` seen by `pixel` (paper, eq. 2 and the
     /// five steps of section 3.2), or `None` when the pixel's ray does not reach that plane.
+    #[inline]
     fn pixel_to_plane(&self, pixel: Point2<f64>, h: f64) -> Option<Point3<f64>> {
         self.back_project(pixel)?.intersect_plane_z(h)
     }
@@ -334,6 +336,7 @@ impl TsaiCamera {
     }
 
     /// World to camera coordinates: `R * p + T` (paper, eq. 6).
+    #[inline]
     pub fn world_to_camera(&self, world: Point3<f64>) -> Vector3<f64> {
         self.rotation * world.coords + self.translation
     }
@@ -341,6 +344,7 @@ impl TsaiCamera {
     /// The largest distorted radius (mm) on which the lens model is invertible: for
     /// `kappa1 < 0`, `Ru = Rd (1 + kappa1 Rd²)` peaks at `Rd = sqrt(-1 / (3 kappa1))`; for
     /// `kappa1 >= 0` there is no limit.
+    #[inline]
     pub fn max_distorted_radius(&self) -> f64 {
         self.rd_max
     }
@@ -391,12 +395,14 @@ impl TsaiCamera {
     }
 
     /// Distorted sensor coordinates (mm) to image coordinates (pixels) (paper, eqs. 11-12).
+    #[inline]
     pub fn sensor_to_image(&self, xd: f64, yd: f64) -> Point2<f64> {
         let p = &self.params;
         Point2::new(p.sx * xd / p.sensor.dpx + p.cx, yd / p.sensor.dpy + p.cy)
     }
 
     /// Image coordinates (pixels) to distorted sensor coordinates (mm) (paper, eqs. 14-15).
+    #[inline]
     pub fn image_to_sensor(&self, pixel: Point2<f64>) -> (f64, f64) {
         let p = &self.params;
         (
@@ -419,6 +425,7 @@ impl CameraModel for TsaiCamera {
         Some(self.sensor_to_image(xd, yd))
     }
 
+    #[inline]
     fn back_project(&self, pixel: Point2<f64>) -> Option<Ray> {
         // Step 1: image to distorted sensor coordinates (eqs. 14-15).
         let (xd, yd) = self.image_to_sensor(pixel);
@@ -532,6 +539,7 @@ impl From<BrownCamera> for Camera {
 }
 
 impl CameraModel for Camera {
+    #[inline]
     fn project(&self, world: Point3<f64>) -> Option<Point2<f64>> {
         match self {
             Camera::Tsai(c) => c.project(world),
@@ -539,6 +547,7 @@ impl CameraModel for Camera {
         }
     }
 
+    #[inline]
     fn back_project(&self, pixel: Point2<f64>) -> Option<Ray> {
         match self {
             Camera::Tsai(c) => c.back_project(pixel),

@@ -29,6 +29,7 @@ impl Grid {
 
     /// The cell containing the floor point `(x, y)`, as `(col, row)`, or `None` outside the grid
     /// (paper, eq. 3: the mapping is only established inside the map).
+    #[inline]
     pub fn cell_of(&self, x: f64, y: f64) -> Option<(u32, u32)> {
         let c = (x - self.origin_x) / self.cell_size;
         let r = (y - self.origin_y) / self.cell_size;
@@ -42,12 +43,14 @@ impl Grid {
     }
 
     /// Linear index `row * cols + col` of the cell containing `(x, y)`, or `None` outside.
+    #[inline]
     pub fn index_of(&self, x: f64, y: f64) -> Option<u32> {
         let (c, r) = self.cell_of(x, y)?;
         Some(r * self.cols + c)
     }
 
     /// World coordinates of the centre of cell `(col, row)`.
+    #[inline]
     pub fn cell_centre(&self, col: u32, row: u32) -> (f64, f64) {
         (
             self.origin_x + (col as f64 + 0.5) * self.cell_size,

@@ -194,30 +194,25 @@ pub fn cells_in_view(cam: &SiteCamera, grid: &Grid, z: f64) -> Vec<(u32, u32)> {
 /// end): those a camera's pixel centres already map to need no projection of their own.
 fn in_view_among(cam: &SiteCamera, grid: &Grid, z: f64, known: &[bool]) -> Vec<(u32, u32)> {
     let (w, h) = (cam.width, cam.height);
-    let rows: Vec<Vec<(u32, u32)>> = (0..grid.rows)
+    (0..grid.rows)
         .into_par_iter()
-        .map(|row| {
-            let mut out = Vec::new();
-            for col in 0..grid.cols {
+        .flat_map_iter(|row| {
+            (0..grid.cols).filter_map(move |col| {
                 let cell = row * grid.cols + col;
                 if known.get(cell as usize).copied().unwrap_or(false) {
-                    continue;
+                    return None;
                 }
                 let (x, y) = grid.cell_centre(col, row);
-                let Some(q) = cam.camera.project(Point3::new(x, y, z)) else {
-                    continue;
-                };
+                let q = cam.camera.project(Point3::new(x, y, z))?;
                 let (px, py) = (q.x.round(), q.y.round());
                 let inside = px >= 0.0 && py >= 0.0 && px < f64::from(w) && py < f64::from(h);
                 if !inside || !cam.mask.contains(px as u32, py as u32) {
-                    continue;
+                    return None;
                 }
-                out.push((cell, py as u32 * w + px as u32));
-            }
-            out
+                Some((cell, py as u32 * w + px as u32))
+            })
         })
-        .collect();
-    rows.concat()
+        .collect()
 }
 
 /// How many of `in_view` (camera `camera`'s cells in view, as [`cells_in_view`] gives them)
@@ -226,6 +221,11 @@ fn in_view_among(cam: &SiteCamera, grid: &Grid, z: f64, known: &[bool]) -> Vec<(
 /// the same count ([`freespace_luts::Lut::parse`] proved `L_M` and the spill list the same
 /// mappings).
 pub fn cells_without_pixel(lut: &Lut<'_>, camera: usize, in_view: &[(u32, u32)]) -> u64 {
+    without_pixel(lut, camera, in_view.iter().map(|&(cell, _)| cell))
+}
+
+/// [`cells_without_pixel`] for the cells `in_view`.
+fn without_pixel(lut: &Lut<'_>, camera: usize, in_view: impl Iterator<Item = u32>) -> u64 {
     let mut has = vec![false; lut.cell_count() + 1];
     let cells = lut.image_cells(camera).into_iter().flatten();
     let extras = lut.extras(camera);
@@ -235,8 +235,7 @@ pub fn cells_without_pixel(lut: &Lut<'_>, camera: usize, in_view: &[(u32, u32)])
         }
     }
     in_view
-        .iter()
-        .filter(|&&(cell, _)| !has.get(cell as usize).copied().unwrap_or(false))
+        .filter(|&cell| !has.get(cell as usize).copied().unwrap_or(false))
         .count() as u64
 }
 
@@ -252,26 +251,16 @@ pub fn camera_table(
     z: f64,
     progress: &dyn Progress,
 ) -> (CameraTable, CameraReport) {
-    let (table, report, _) = camera_table_in_view(cam, grid, z, progress);
-    (table, report)
-}
-
-/// [`camera_table`], and the camera's cells in view ([`cells_in_view`]) that none of its pixel
-/// centres maps to (the cells of its extras).
-fn camera_table_in_view(
-    cam: &SiteCamera,
-    grid: &Grid,
-    z: f64,
-    progress: &dyn Progress,
-) -> (CameraTable, CameraReport, Vec<(u32, u32)>) {
     let (w, h) = (cam.width, cam.height);
-    let rows: Vec<(Vec<u32>, [u64; 4])> = (0..h)
-        .into_par_iter()
-        .map(|y| {
-            let mut out = Vec::with_capacity(w as usize);
+    // Every entry is written: the zeros are only the allocation's.
+    let mut cells = vec![0u32; w as usize * h as usize];
+    let counts = cells
+        .par_chunks_mut(w.max(1) as usize)
+        .zip(0..h)
+        .map(|(out, y)| {
             let mut counts = [0u64; 4];
-            for x in 0..w {
-                let cell = if !cam.mask.contains(x, y) {
+            for (x, entry) in (0..w).zip(out) {
+                *entry = if !cam.mask.contains(x, y) {
                     counts[1] += 1;
                     NO_CELL
                 } else {
@@ -295,28 +284,24 @@ fn camera_table_in_view(
                         },
                     }
                 };
-                out.push(cell);
             }
             progress.advance(1);
-            (out, counts)
+            counts
         })
-        .collect();
-    let mut cells = Vec::with_capacity(w as usize * h as usize);
-    let mut counts = [0u64; 4];
-    for (r, c) in rows {
-        cells.extend_from_slice(&r);
-        for i in 0..4 {
-            counts[i] += c[i];
-        }
-    }
+        .reduce(
+            || [0u64; 4],
+            |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]],
+        );
     let mut seen = vec![false; grid.cell_count()];
     for &c in cells.iter().filter(|&&c| c != NO_CELL) {
         seen[c as usize] = true;
     }
     // The cells in view that no pixel centre maps to. Such a cell is not the cell of its
     // pixel (it has none), so the pair is a valid extra.
-    let in_view = in_view_among(cam, grid, z, &seen);
-    let extra: Vec<(u32, u32)> = in_view.iter().map(|&(cell, pixel)| (pixel, cell)).collect();
+    let mut extra = in_view_among(cam, grid, z, &seen);
+    for e in &mut extra {
+        *e = (e.1, e.0);
+    }
     for &(_, cell) in &extra {
         seen[cell as usize] = true;
     }
@@ -338,24 +323,16 @@ fn camera_table_in_view(
         cells,
         extra,
     };
-    (table, report, in_view)
+    (table, report)
 }
 
-/// Per camera: its table, its report, its cells in view that no pixel centre maps to.
-type SiteTables = (Vec<CameraTable>, Vec<CameraReport>, Vec<Vec<(u32, u32)>>);
-
-/// The tables of every camera of a site before encoding, their reports, and each camera's
-/// cells in view that no pixel centre maps to.
-fn site_tables(site: &Site, progress: &dyn Progress) -> SiteTables {
+/// The tables of every camera of a site before encoding, and their reports.
+fn site_tables(site: &Site, progress: &dyn Progress) -> (Vec<CameraTable>, Vec<CameraReport>) {
     progress.set_length(site.cameras.iter().map(|c| c.height as u64).sum());
-    let mut out = (Vec::new(), Vec::new(), Vec::new());
-    for c in &site.cameras {
-        let (t, r, v) = camera_table_in_view(c, &site.grid, 0.0, progress);
-        out.0.push(t);
-        out.1.push(r);
-        out.2.push(v);
-    }
-    out
+    site.cameras
+        .iter()
+        .map(|c| camera_table(c, &site.grid, 0.0, progress))
+        .unzip()
 }
 
 /// Below this share of its pixels mapped, a camera is reported in [`LutReport::warnings`].
@@ -450,15 +427,15 @@ pub fn generate_tables(
     progress: &dyn Progress,
 ) -> Result<(Encoded, LutReport), LutgenError> {
     limits::check_generation(site, k)?;
-    let (tables, mut cameras, in_view) = site_tables(site, progress);
+    let (tables, mut cameras) = site_tables(site, progress);
     limits::lut_size(site.grid.cols, site.grid.rows, &tables, k)?;
     let warnings = check_cameras(site, &cameras)?;
     let encoded = encode_tables(site.grid.cols, site.grid.rows, &tables, k, tables_written)?;
     let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
-    // The cells in view that no pixel centre maps to, each checked for a pixel of the camera
-    // in the encoded LUT (the others have theirs in `L_I`).
-    for (c, (r, in_view)) in cameras.iter_mut().zip(&in_view).enumerate() {
-        r.in_view_without_pixel = cells_without_pixel(&lut, c, in_view);
+    // The cells in view that no pixel centre maps to (the cells of the extras), each checked
+    // for a pixel of the camera in the encoded LUT (the others have theirs in `L_I`).
+    for (c, (r, t)) in cameras.iter_mut().zip(&tables).enumerate() {
+        r.in_view_without_pixel = without_pixel(&lut, c, t.extra.iter().map(|&(_, cell)| cell));
     }
     let mut report = report(site.grid.cols, site.grid.rows, &tables, &encoded, cameras);
     report.warnings = warnings;
