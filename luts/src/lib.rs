@@ -363,7 +363,7 @@ impl Tables {
 pub struct ImageCells<'a> {
     lut: Lut<'a>,
     camera: usize,
-    plain: Option<IndexTable<'a>>,
+    plain: Option<Entries<'a>>,
     next: usize,
     width: u32,
     pixels: usize,
@@ -373,14 +373,15 @@ pub struct ImageCells<'a> {
 impl Iterator for ImageCells<'_> {
     type Item = u32;
 
+    #[inline]
     fn next(&mut self) -> Option<u32> {
         let i = self.next;
         if i >= self.pixels {
             return None;
         }
         self.next += 1;
-        if let Some(t) = self.plain {
-            return t.get(i);
+        if let Some(t) = &mut self.plain {
+            return t.next();
         }
         let w = self.width as usize;
         let x = (i % w) as u32;
@@ -752,15 +753,16 @@ impl<'a> Lut<'a> {
         let map = self.map_table_all();
         let k = self.k as usize;
         if k > 0 {
-            let mut used = true;
-            for (i, p) in map.iter().enumerate() {
-                if i % k == 0 {
-                    used = true;
+            // Cell by cell: every entry a pixel or the sentinel, the used slots first.
+            let w = map.width();
+            for slots in map.as_bytes().chunks(k * w.bytes()) {
+                let mut used = true;
+                for p in IndexTable::new(slots, w).iter() {
+                    if p > pixel_sentinel || (p != pixel_sentinel && !used) {
+                        return Err(LutError::PixelIndexOutOfRange);
+                    }
+                    used = p != pixel_sentinel;
                 }
-                if p > pixel_sentinel || (p != pixel_sentinel && !used) {
-                    return Err(LutError::PixelIndexOutOfRange);
-                }
-                used = p != pixel_sentinel;
             }
         }
         let mut last = (0u32, 0u32);
@@ -926,7 +928,7 @@ impl<'a> Lut<'a> {
         Some(ImageCells {
             lut: *self,
             camera: c,
-            plain: self.image_table(c),
+            plain: self.image_table(c).map(|t| t.iter()),
             next: 0,
             width: cam.width,
             pixels: cam.pixel_count(),

@@ -250,8 +250,11 @@ pub fn encode_tables(
 
     let mut per_cell = vec![0u32; cells];
     let mut coverage = vec![0u8; cells];
-    for (cam, extra) in cameras.iter().zip(&extras) {
-        let mut seen = vec![false; cells];
+    // The last camera that counted each cell, plus one (at most 255 cameras).
+    let mut counted_by = vec![0u8; cells];
+    for (c, (cam, extra)) in cameras.iter().zip(&extras).enumerate() {
+        // Below 255 cameras, checked above.
+        let mark = (c + 1) as u8;
         let extra_cells = extra.iter().map(|&(_, x)| x);
         for x in cam
             .cells
@@ -261,8 +264,8 @@ pub fn encode_tables(
             .chain(extra_cells)
         {
             per_cell[x as usize] += 1;
-            if !seen[x as usize] {
-                seen[x as usize] = true;
+            if counted_by[x as usize] != mark {
+                counted_by[x as usize] = mark;
                 coverage[x as usize] += 1;
             }
         }
@@ -494,22 +497,28 @@ fn compact_table(
     let mut offsets = Vec::new();
     let mut blocks = Vec::new();
     let mut f = CompactFigures::default();
-    // Ordered, so that the entropy sums in the same order and comes out the same bits each run.
+    // The steps a code can carry, and a few more, are counted in an array; the rest in an
+    // ordered map, which takes the array's counts at the end, so that the entropy sums in one
+    // order and comes out the same bits each run.
+    let mut near = [[0u64; NEAR_SIDE]; NEAR_SIDE];
     let mut steps = std::collections::BTreeMap::<(i64, i64), u64>::new();
-    let cols64 = cols as i64;
-    let at = |x: u32| (x as i64 % cols64, x as i64 / cols64);
     for (cam, spans) in cameras.iter().zip(spans) {
         for (row, &(start, end)) in cam.cells.chunks_exact(cam.width as usize).zip(spans) {
             offsets.push(blocks.len() as u32);
             let span = &row[start as usize..end as usize];
-            let mut prev: Option<u32> = None;
+            let mut prev: Option<(i64, i64)> = None;
             for &x in span.iter().filter(|&&x| x != NO_CELL) {
                 f.mapped_pixels += 1;
+                let here = col_row(x, cols);
                 if let Some(p) = prev {
-                    let ((pc, pr), (xc, xr)) = (at(p), at(x));
-                    *steps.entry((xc - pc, xr - pr)).or_default() += 1;
+                    let step = (here.0 - p.0, here.1 - p.1);
+                    let slot = near_slot(step).and_then(|(i, j)| near.get_mut(i)?.get_mut(j));
+                    match slot {
+                        Some(n) => *n += 1,
+                        None => *steps.entry(step).or_default() += 1,
+                    }
                 }
-                prev = Some(x);
+                prev = Some(here);
             }
             for block in span.chunks(BLOCK) {
                 f.blocks += 1;
@@ -538,6 +547,12 @@ fn compact_table(
         }
     }
     f.bytes = offsets.len() as u64 * 4 + blocks.len() as u64;
+    for (i, row) in near.iter().enumerate() {
+        for (j, &n) in row.iter().enumerate().filter(|(_, &n)| n > 0) {
+            let d = |k: usize| k as i64 - NEAR_REACH;
+            steps.insert((d(i), d(j)), n);
+        }
+    }
     let n: u64 = steps.values().sum();
     f.step_entropy_bits = steps
         .values()
@@ -549,19 +564,41 @@ fn compact_table(
     (offsets, blocks, f)
 }
 
+/// The steps `(dcol, drow)` with both parts in `-NEAR_REACH..=NEAR_REACH` are counted in an
+/// array by [`compact_table`].
+const NEAR_REACH: i64 = 15;
+
+/// The side of that array.
+const NEAR_SIDE: usize = 2 * NEAR_REACH as usize + 1;
+
+/// The array slot of `step`, or `None` beyond [`NEAR_REACH`].
+fn near_slot((dcol, drow): (i64, i64)) -> Option<(usize, usize)> {
+    let i = usize::try_from(dcol + NEAR_REACH).ok()?;
+    let j = usize::try_from(drow + NEAR_REACH).ok()?;
+    (i < NEAR_SIDE && j < NEAR_SIDE).then_some((i, j))
+}
+
+/// Cell `x`'s column and row on a map of `cols` columns (`cols > 0`: every caller has a map
+/// of at least one cell; `(x, 0)` for none).
+fn col_row(x: u32, cols: u32) -> (i64, i64) {
+    match x.checked_div(cols) {
+        Some(row) => (i64::from(x % cols), i64::from(row)),
+        None => (i64::from(x), 0),
+    }
+}
+
 /// A block's `start` and codes, or `None` when a step does not fit or a pixel views no cell.
 fn coded_block(block: &[u32], cols: u32) -> Option<(u32, [u8; BLOCK])> {
     let first = *block.first()?;
     let mut codes = [PAD; BLOCK];
-    let mut cell = first;
+    let mut prev = col_row(first, cols);
     for (code, &x) in codes.iter_mut().zip(block) {
         if x == NO_CELL {
             return None;
         }
-        let (c, p) = (cols as i64, cell as i64);
-        let (dcol, drow) = (x as i64 % c - p % c, x as i64 / c - p / c);
-        *code = compact::code(dcol, drow)?;
-        cell = x;
+        let here = col_row(x, cols);
+        *code = compact::code(here.0 - prev.0, here.1 - prev.1)?;
+        prev = here;
     }
     Some((first, codes))
 }
