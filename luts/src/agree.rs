@@ -158,18 +158,19 @@ impl CellWalk<'_, '_> {
             return Err(LutError::MappingOrder { cell });
         }
         self.prev = Some(pixel);
-        if self.image_cell(pixel) != Some(cell) {
-            if !self.precise {
-                self.others += 1;
-            } else if !self.extras.contains(pixel, cell) {
-                return Err(LutError::StrayMapping { cell, pixel });
-            }
+        // Counted without a branch on the table's bytes: about half the pixels of a cell
+        // may be extras, in no order a predictor could follow.
+        let other = self.image_cell(pixel) != Some(cell);
+        if !self.precise {
+            self.others += u64::from(other);
+        } else if other && !self.extras.contains(pixel, cell) {
+            return Err(LutError::StrayMapping { cell, pixel });
         }
         let camera = self.ends.partition_point(|&e| e <= pixel);
-        if camera != self.last_camera {
-            self.last_camera = camera;
-            self.cameras = self.cameras.saturating_add(1);
-        }
+        self.cameras = self
+            .cameras
+            .saturating_add(u16::from(camera != self.last_camera));
+        self.last_camera = camera;
         self.mappings += 1;
         Ok(())
     }

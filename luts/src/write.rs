@@ -248,7 +248,8 @@ pub fn encode_tables(
     let cw = IndexWidth::for_max(cells as u64).ok_or(EncodeError::MapSize)?;
     let pw = IndexWidth::for_max(total_pixels).ok_or(EncodeError::TooLarge)?;
 
-    let mut per_cell = vec![0u32; cells];
+    // The mappings per cell, counted only to choose `K`.
+    let mut per_cell = vec![0u32; if k.is_none() && tables.map { cells } else { 0 }];
     let mut coverage = vec![0u8; cells];
     // The last camera that counted each cell, plus one (at most 255 cameras).
     let mut counted_by = vec![0u8; cells];
@@ -263,7 +264,9 @@ pub fn encode_tables(
             .filter(|&x| x != NO_CELL)
             .chain(extra_cells)
         {
-            per_cell[x as usize] += 1;
+            if let Some(n) = per_cell.get_mut(x as usize) {
+                *n += 1;
+            }
             if counted_by[x as usize] != mark {
                 counted_by[x as usize] = mark;
                 coverage[x as usize] += 1;
@@ -284,23 +287,26 @@ pub fn encode_tables(
     let mut mappings = 0u64;
     // Pixels in ascending global order, each with its `L_I` cell and then its extra cells, so
     // that every cell's slots and spill entries come out ascending.
+    let mut put = |x: u32, pixel: u32| {
+        mappings += 1;
+        let u = &mut used[x as usize];
+        if (*u as usize) < ku {
+            slots[x as usize * ku + *u as usize] = pixel;
+            *u += 1;
+        } else {
+            spill.push((x, pixel));
+        }
+    };
     for (cam, extra) in cameras.iter().zip(&extras) {
-        let mut extra = extra.iter().peekable();
-        for (offset, &x) in cam.cells.iter().enumerate() {
-            let pixel = first + offset as u32;
-            let here = core::iter::from_fn(|| extra.next_if(|e| e.0 as usize == offset));
-            for x in core::iter::once(x)
-                .filter(|&x| x != NO_CELL)
-                .chain(here.map(|e| e.1))
-            {
-                mappings += 1;
-                let u = &mut used[x as usize];
-                if (*u as usize) < ku {
-                    slots[x as usize * ku + *u as usize] = pixel;
-                    *u += 1;
-                } else {
-                    spill.push((x, pixel));
-                }
+        // The extras are sorted by pixel: each pixel's come after its `L_I` cell.
+        let mut extra = extra.iter().copied().peekable();
+        for (offset, &x) in (0u32..).zip(&cam.cells) {
+            let pixel = first + offset;
+            if x != NO_CELL {
+                put(x, pixel);
+            }
+            while let Some((_, x)) = extra.next_if(|e| e.0 == offset) {
+                put(x, pixel);
             }
         }
         first += cam.cells.len() as u32;

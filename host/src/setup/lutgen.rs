@@ -428,9 +428,17 @@ pub fn generate_tables(
 ) -> Result<(Encoded, LutReport), LutgenError> {
     limits::check_generation(site, k)?;
     let (tables, mut cameras) = site_tables(site, progress);
-    limits::lut_size(site.grid.cols, site.grid.rows, &tables, k)?;
+    // The size check chose `K` as the encoder would (95% of the mappings): it is passed on,
+    // so the mappings per cell are counted once.
+    let size = limits::lut_size(site.grid.cols, site.grid.rows, &tables, k)?;
     let warnings = check_cameras(site, &cameras)?;
-    let encoded = encode_tables(site.grid.cols, site.grid.rows, &tables, k, tables_written)?;
+    let encoded = encode_tables(
+        site.grid.cols,
+        site.grid.rows,
+        &tables,
+        Some(size.k),
+        tables_written,
+    )?;
     let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
     // The cells in view that no pixel centre maps to (the cells of the extras), each checked
     // for a pixel of the camera in the encoded LUT (the others have theirs in `L_I`).
