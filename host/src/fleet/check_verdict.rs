@@ -201,10 +201,11 @@ fn site_of(seen: &Seen) -> String {
         .unwrap_or_default()
 }
 
-/// The groups the broker's restart may have lost, `(lo, hi]`, and the figures behind them
-/// (the spread of the nodes' frames and the bound, see [`super::RestartReport`]): `lo` is the
-/// last group fused before the stop or the last every node had delivered, whichever is lower,
-/// and `hi` the bound past the latter. `None` without a restart every client came back from.
+/// The groups the broker's restart may have lost, `first..=hi`, and the figures behind them
+/// (the spread of the nodes' frames and the bound, see [`super::RestartReport`]): `first`
+/// follows the last group fused before the stop or the last every node had delivered,
+/// whichever is lower (group 0 when none was fused), and `hi` is the bound past the latter.
+/// `None` without a restart every client came back from.
 fn restart_window(
     seen: &Seen,
     parts: &[(String, Vec<usize>)],
@@ -241,8 +242,8 @@ fn restart_window(
     r.restart.spread_ms = spread * 1e3;
     let span = r.restart.back_ms / 1e3 + spread;
     r.restart.bound = (span * fps).ceil() as u32 + 1;
-    let from = r.restart.fused_before.map_or(0, |f| f.min(lo));
-    Some((from, lo + r.restart.bound))
+    let first = r.restart.fused_before.map_or(0, |f| f.min(lo) + 1);
+    Some((first, lo + r.restart.bound))
 }
 
 /// Compares the fuser's record of `group` with the layers of one process after the same
@@ -293,7 +294,7 @@ pub(super) fn judge(
 ) {
     let mut failures = Vec::new();
     let window = restart_window(seen, parts, fps, r);
-    let in_window = |s: &u32| window.is_some_and(|(lo, hi)| lo < *s && *s <= hi);
+    let in_window = |s: &u32| window.is_some_and(|(first, hi)| (first..=hi).contains(s));
     let mut lost: Vec<u32> = r.missing.iter().chain(&r.partial).copied().collect();
     lost.retain(in_window);
     lost.sort_unstable();
