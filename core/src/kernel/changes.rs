@@ -79,10 +79,13 @@ fn fingerprint(lut: &Lut<'_>) -> (usize, [u8; 4]) {
 /// The change-driven kernel's state for one LUT: per cell, the number of mappings that view it
 /// (fixed) and the number of them not yet seen to differ in the frame being computed.
 ///
-/// Storage layout, for `n` cells: the number of mappings of each cell, then the number of
-/// them not yet seen to differ in the frame (counted down during a frame, restored at its
-/// end). Where every cell has at most 255 mappings, as bytes: the first in `0..n`, the second
-/// in `n..2n`; else as little-endian `u16`: the first in `0..2n`, the second in `2n..4n`.
+/// Storage layout, for `n` cells and `m = n + SPARE` counts (the last [`SPARE`] are spares,
+/// which the kernel counts down for every pixel that views no cell or shows no difference, so
+/// that it needs no branch, and which are never read): the number of mappings of each cell, then the
+/// number of them not yet seen to differ in the frame (counted down during a frame, restored
+/// at its end). Where every cell has at most 255 mappings, as bytes: the first in `0..m`, the
+/// second in `m..2m`; else as little-endian `u16`: the first in `0..2m`, the second in
+/// `2m..4m`.
 #[derive(Debug)]
 pub struct Tally<S> {
     storage: S,
@@ -93,25 +96,28 @@ pub struct Tally<S> {
 }
 
 impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
-    /// The bytes of storage a LUT's tallies take: four per cell (of which the kernel uses
-    /// half where no cell has more than 255 mappings).
+    /// The bytes of storage a LUT's tallies take: four per cell and four per spare count (of
+    /// which the kernel uses half where no cell has more than 255 mappings).
     pub fn storage_len(lut: &Lut<'_>) -> usize {
-        4 * lut.cell_count()
+        4 * (lut.cell_count() + SPARE)
     }
 
     /// Counts, for every cell of `lut`, the mappings that view it (its `L_I` entries and its
     /// extra mappings, walked as [`Tally::compute`] walks them), into `storage`.
     pub fn new(lut: &Lut<'_>, mut storage: S) -> Result<Self, TallyError> {
         let cells = lut.cell_count();
+        let counts = cells + SPARE;
         let got = storage.as_ref().len();
         let needed = Self::storage_len(lut);
-        let Some(views) = storage.as_mut().get_mut(..2 * cells) else {
+        let Some(views) = storage.as_mut().get_mut(..2 * counts) else {
             return Err(TallyError::Storage { needed, got });
         };
         if got < needed {
             return Err(TallyError::Storage { needed, got });
         }
         views.fill(0);
+        // The cells' counts; the spares stay zero.
+        let views = views.get_mut(..2 * cells).unwrap_or(&mut []);
         let mut overflow = None;
         let mut count = |cells: &[u32]| {
             for &cell in cells {
@@ -123,15 +129,17 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
                 }
             }
         };
+        // Every block counts, with every lane of it inside its stretch.
+        let mut every = |at: usize, end: usize| (0, ones(end.saturating_sub(at).min(LANES)));
         for c in 0..lut.camera_count() {
-            walk(lut, c, &mut |_, _| u32::MAX, &mut count);
+            walk(lut, c, &mut every, &mut count);
         }
         if let Some(cell) = overflow {
             return Err(TallyError::TooManyMappings { cell });
         }
         let all = storage.as_mut();
         let narrow = all
-            .get(..2 * cells)
+            .get(..2 * counts)
             .unwrap_or(&[])
             .chunks_exact(2)
             .all(|v| v.get(1) == Some(&0));
@@ -139,16 +147,16 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
         let half = if narrow {
             // In place, front to back: byte `i` is written after byte `2i`, the count's low
             // byte, was read.
-            for i in 0..cells {
+            for i in 0..counts {
                 if let Some(&v) = all.get(2 * i) {
                     if let Some(b) = all.get_mut(i) {
                         *b = v;
                     }
                 }
             }
-            cells
+            counts
         } else {
-            2 * cells
+            2 * counts
         };
         let (views, left) = all.split_at_mut(half);
         if let (Some(views), Some(left)) = (views.get(..half), left.get_mut(..half)) {
@@ -211,17 +219,17 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
 /// `cells` cells, into the map's cells `out`.
 #[inline(never)]
 fn frame_narrow(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut [u8]) {
-    let (views, left) = storage.split_at_mut(cells.min(storage.len()));
+    let (views, left) = storage.split_at_mut((cells + SPARE).min(storage.len()));
     // `left` holds `views` here: `new` copied them, and every frame's last pass restores them.
-    let left = left.get_mut(..cells).unwrap_or(&mut []);
-    count_down(frames, &mut |cells: &[u32]| {
-        // The block's cells were all read before this: the core need not hold a load of a
+    let Some(left) = left.get_mut(..cells + SPARE) else {
+        return;
+    };
+    count_down(frames, &mut |batch: &[u32]| {
+        // The batch's cells were all read before this: the core need not hold a load of a
         // tally back until it knows the address of the store before it.
         core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
-        for &cell in cells {
-            // The sentinel, and the `u32::MAX` of an entry past the table, are past the
-            // counts: skipped by the same test.
-            if let Some(n) = left.get_mut(cell as usize) {
+        for (k, &cell) in batch.iter().enumerate() {
+            if let Some(n) = left.get_mut(slot(cell, cells, k)) {
                 *n = n.wrapping_sub(1);
             }
         }
@@ -241,12 +249,14 @@ fn frame_narrow(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &m
 /// [`frame_narrow`] on counts of a little-endian `u16`.
 #[inline(never)]
 fn frame_wide(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut [u8]) {
-    let (views, left) = storage.split_at_mut((2 * cells).min(storage.len()));
-    let left = left.get_mut(..2 * cells).unwrap_or(&mut []);
-    count_down(frames, &mut |cells: &[u32]| {
+    let (views, left) = storage.split_at_mut((2 * (cells + SPARE)).min(storage.len()));
+    let Some(left) = left.get_mut(..2 * (cells + SPARE)) else {
+        return;
+    };
+    count_down(frames, &mut |batch: &[u32]| {
         core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
-        for &cell in cells {
-            if let Some(n) = wide(left, cell) {
+        for (k, &cell) in batch.iter().enumerate() {
+            if let Some(n) = wide(left, slot(cell, cells, k) as u32) {
                 *n = u16::from_le_bytes(*n).wrapping_sub(1).to_le_bytes();
             }
         }
@@ -259,6 +269,19 @@ fn frame_wide(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut
         *m = cell_state(cov != 0, n == [0, 0]);
         n.copy_from_slice(v);
     }
+}
+
+/// Spare counts after the cells': where the lanes of a batch that count nothing go.
+///
+/// One per lane of a block, so that two such lanes of one block never count down the same
+/// byte: a run of read-modify-writes of one address waits for each to finish before the next.
+pub const SPARE: usize = LANES;
+
+/// The count lane `k` of a batch counts down for `cell`, `cells` the map's cell count: the
+/// cell's own, or for the sentinel and any index past it a spare.
+#[inline(always)]
+fn slot(cell: u32, cells: usize, k: usize) -> usize {
+    (cell as usize).min(cells + (k % SPARE))
 }
 
 /// The two bytes of `u16` count `cell` of `counts`, or `None` past them (the sentinel, the
@@ -289,82 +312,69 @@ fn count_down(frames: &FrameSet<'_>, hit: &mut impl FnMut(&[u32])) {
             continue;
         };
         let tau = frames.threshold(c);
-        // Bit k of the mask: pixel `at + k` differs (eq. 4), over the `n` pixels from `at`.
-        let mut differs = |at: usize, n: usize| -> u32 {
-            match (live.get(at..at + n), bg.get(at..at + n)) {
+        // The first block of pixels `at..end` with a difference (eq. 4), see [`scan`].
+        let mut next = |at: usize, end: usize| -> (usize, u32) {
+            match (live.get(at..end), bg.get(at..end)) {
                 // One pixel, as an extra mapping's: tested here, without a call.
-                (Some(&[l]), Some(&[b])) => u32::from(l.abs_diff(b) > tau),
-                (Some(l), Some(b)) => mask(l, b, tau),
-                _ => 0,
+                (Some(&[l]), Some(&[b])) => (0, u32::from(l.abs_diff(b) > tau)),
+                (Some(l), Some(b)) => scan(l, b, tau),
+                _ => (0, 0),
             }
         };
-        walk(lut, c, &mut differs, hit);
+        walk(lut, c, &mut next, hit);
     }
 }
 
-/// Bit `k` set where `|live[k] - bg[k]| > tau` (eq. 4 negated) for the first [`LANES`]
-/// pixels, and nonzero exactly when some pixel of the slices differs, however long they are:
-/// a stretch without a difference is found by one vectorised pass before any bit is made.
+/// The first block of [`LANES`] pixels of the slices (`live` and `bg` alike long, blocks
+/// counted from their start) with a pixel for which `|live - bg| > tau` (eq. 4 negated): its
+/// offset in the slices and its bits, bit `k` set where its pixel `k` differs; bits 0 when no
+/// pixel of the slices differs. A block without a difference costs one vectorised test, and
+/// the bits are made for the block found alone.
 ///
 /// Out of line and not generic, so compiled once, here: the same code in every program that
 /// uses the kernel. Inlined into the walk, its code was left to the crate using the kernel,
 /// and on configuration (a) of `freespace bench` the kernel took up to a fifth more time
 /// where that code came out longer.
 #[inline(never)]
-fn mask(live: &[u8], bg: &[u8], tau: u8) -> u32 {
+fn scan(live: &[u8], bg: &[u8], tau: u8) -> (usize, u32) {
     // How far a pixel differs beyond tau: zero for a pixel that sees the floor.
     let beyond = |(&l, &b): (&u8, &u8)| l.abs_diff(b).saturating_sub(tau);
-    if let (Ok(l), Ok(b)) = (<&[u8; LANES]>::try_from(live), <&[u8; LANES]>::try_from(bg)) {
-        // The test first, on registers, and the bits only for a block that has a difference
-        // (made again from the images: an array of the differences would go through memory).
-        if l.iter().zip(b).map(beyond).fold(0u8, |a, x| a | x) == 0 {
-            return 0;
-        }
-        return l
-            .iter()
+    let bits = |l: &[u8], b: &[u8]| {
+        l.iter()
             .zip(b)
+            .take(LANES)
             .enumerate()
-            .fold(0u32, |m, (k, p)| m | (u32::from(beyond(p) != 0) << k));
-    }
-    // Any other stretch (one pixel's is tested by the caller, inline): one accumulator per
-    // lane, reduced once at the end.
-    let mut acc = [0u8; LANES];
-    for (l, b) in live.chunks_exact(LANES).zip(bg.chunks_exact(LANES)) {
-        for (a, p) in acc.iter_mut().zip(l.iter().zip(b)) {
-            *a |= beyond(p);
+            .fold(0u32, |m, (k, p)| m | (u32::from(beyond(p) != 0) << k))
+    };
+    let mut l_blocks = live.chunks_exact(LANES);
+    let mut b_blocks = bg.chunks_exact(LANES);
+    let mut at = 0;
+    for (l, b) in (&mut l_blocks).zip(&mut b_blocks) {
+        if let (Ok(l), Ok(b)) = (<&[u8; LANES]>::try_from(l), <&[u8; LANES]>::try_from(b)) {
+            // The test on registers, and the bits only for the block that has a difference
+            // (made again from the images: an array of the differences would go through
+            // memory).
+            if l.iter().zip(b).map(beyond).fold(0u8, |a, x| a | x) != 0 {
+                return (at, bits(l, b));
+            }
         }
+        at += LANES;
     }
-    let mut any = acc.iter().fold(0u8, |a, &x| a | x);
-    let done = live.len() / LANES * LANES;
-    let (l, b) = (
-        live.get(done..).unwrap_or(&[]),
-        bg.get(done..).unwrap_or(&[]),
-    );
-    let mut bits = 0u32;
-    for (k, p) in l.iter().zip(b).enumerate() {
-        let x = beyond(p);
-        any |= x;
-        bits |= u32::from(x != 0) << (k % LANES);
-    }
-    if any == 0 {
-        0
-    } else if live.len() <= LANES {
-        bits
-    } else {
-        1
-    }
+    (at, bits(l_blocks.remainder(), b_blocks.remainder()))
 }
 
-/// Walks camera `c`'s mappings in blocks of [`LANES`] pixels: `differs(at, n)` gives the bits
-/// of the block's pixels (offsets `at..at + n` of the image) that count (nonzero for a longer
-/// stretch with a difference, see [`mask`]), and `hit` receives the cells of the mappings
-/// whose bit is set (possibly the sentinel, for a pixel inside a span that views no cell), a
-/// batch at a time. Then the camera's extra mappings, in chunks. Every mapping of the camera is
-/// visited exactly once when every bit is set.
+/// Walks camera `c`'s mappings in blocks of [`LANES`] pixels: `next(at, end)` finds, among
+/// the blocks of pixels `at..end` of the image (counted from `at`), the first one with pixels
+/// that count, as `(offset from at, bits)` like [`scan`] (bits 0: none), and `hit` receives,
+/// a batch at a time, one value per mapping of a block or chunk with a set bit: its cell where
+/// its bit is set (possibly the sentinel, for a pixel inside a span that views no cell), else
+/// an index past the sentinel. So a block's lanes are handed over without a branch on each.
+/// Then the camera's extra mappings, in chunks. Every mapping of the camera is visited exactly
+/// once when every block counts with all its bits set.
 fn walk(
     lut: &Lut<'_>,
     c: usize,
-    differs: &mut impl FnMut(usize, usize) -> u32,
+    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
     let Some(cam) = lut.camera(c) else {
@@ -391,14 +401,10 @@ fn walk(
     }
 }
 
-/// Appends `cell` to the first `*m` of `cells`; dropped when they are full, which the callers'
-/// batch sizes rule out.
+/// `cell` where bit `k` of `bits` is set, else `u32::MAX`: a lane's value for `hit`.
 #[inline(always)]
-fn push(cells: &mut [u32], m: &mut usize, cell: u32) {
-    if let Some(slot) = cells.get_mut(*m) {
-        *slot = cell;
-        *m += 1;
-    }
+fn lane(cell: u32, bits: u32, k: usize) -> u32 {
+    cell | ((bits >> k) & 1).wrapping_sub(1)
 }
 
 /// [`walk`] over the compact `L_I` of camera `c` (`height` rows of `w` pixels): per row with a
@@ -409,7 +415,7 @@ fn walk_compact(
     c: usize,
     height: u32,
     w: usize,
-    differs: &mut impl FnMut(usize, usize) -> u32,
+    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
     let steps = compact::steps(lut.cols());
@@ -420,36 +426,46 @@ fn walk_compact(
         };
         let mut at = y as usize * w + row.start as usize;
         let end = y as usize * w + row.end as usize;
-        if at < end && differs(at, end - at) == 0 {
+        if at >= end {
             continue;
         }
+        // The next block with a difference (where it starts, and its bits): the blocks
+        // before it are passed over, each a coded block of its own with its first cell.
+        let (skip, mut next_bits) = differs(at, end);
+        let mut next = at + skip;
         for block in row.blocks() {
-            let n = end.saturating_sub(at).min(LANES);
-            let bits = differs(at, n) & ones(n);
+            if next_bits == 0 {
+                break;
+            }
+            let here = at;
             at += LANES;
-            if bits == 0 {
+            if here != next {
                 continue;
             }
-            let mut m = 0;
+            let bits = next_bits;
+            (next, next_bits) = if at < end {
+                let (skip, bits) = differs(at, end);
+                (at + skip, bits)
+            } else {
+                (at, 0)
+            };
+            cells.fill(u32::MAX);
             match block {
                 Block::Coded { start, codes } => {
                     let mut cell = start;
-                    for (k, &code) in codes.iter().enumerate().take(n) {
+                    for (k, (out, &code)) in cells.iter_mut().zip(codes).enumerate() {
                         cell = cell.wrapping_add(steps[code as usize]);
-                        if code != PAD && bits & (1 << k) != 0 {
-                            push(&mut cells, &mut m, cell);
-                        }
+                        let pad = u32::from(code == PAD).wrapping_neg();
+                        *out = lane(cell, bits, k) | pad;
                     }
                 }
                 Block::Raw(t) => {
-                    for (k, cell) in t.iter().enumerate().take(n) {
-                        if bits & (1 << k) != 0 {
-                            push(&mut cells, &mut m, cell);
-                        }
+                    for (k, (out, cell)) in cells.iter_mut().zip(t.iter()).enumerate() {
+                        *out = lane(cell, bits, k);
                     }
                 }
             }
-            hit(cells.get(..m).unwrap_or(&[]));
+            hit(&cells);
         }
     }
 }
@@ -464,7 +480,7 @@ const EXTRAS_CHUNK: usize = 64;
 #[inline(always)]
 fn walk_extras<P: Entry, C: Entry>(
     (bytes, first_pixel): (&[u8], u32),
-    differs: &mut impl FnMut(usize, usize) -> u32,
+    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
     let len = P::BYTES + C::BYTES;
@@ -482,14 +498,14 @@ fn walk_extras<P: Entry, C: Entry>(
         ) else {
             continue;
         };
-        if first <= last && differs(first, last - first + 1) == 0 {
+        if first <= last && differs(first, last + 1).1 == 0 {
             continue;
         }
         let mut m = 0;
-        for rec in chunk.chunks_exact(len) {
-            if differs(pixel(rec), 1) & 1 != 0 {
-                push(&mut cells, &mut m, cell(rec));
-            }
+        for (out, rec) in cells.iter_mut().zip(chunk.chunks_exact(len)) {
+            let p = pixel(rec);
+            *out = lane(cell(rec), differs(p, p + 1).1, 0);
+            m += 1;
         }
         hit(cells.get(..m).unwrap_or(&[]));
     }
@@ -503,54 +519,43 @@ fn walk_plain<E: Entry>(
     c: usize,
     w: usize,
     entries: &[u8],
-    differs: &mut impl FnMut(usize, usize) -> u32,
+    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
-    // The blocks with a difference are found first, up to `PENDING` of them; then their
-    // entries are read, one run of loads with nothing else between them, so that the misses
-    // of different blocks overlap; then their cells are counted.
-    let mut pending = [(0usize, 0u32); PENDING];
-    let mut np = 0;
-    let mut cells = [0u32; PENDING * LANES];
-    let mut flush = |pending: &[(usize, u32)]| {
-        let mut m = 0;
-        for &(at, mut bits) in pending {
-            let block = entries.get(at * E::BYTES..).unwrap_or(&[]);
-            while bits != 0 {
-                let k = bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                push(&mut cells, &mut m, E::read(block, k, u32::MAX));
-            }
-        }
-        hit(cells.get(..m).unwrap_or(&[]));
-    };
+    let mut cells = [0u32; LANES];
     for (row, (start, end)) in lut.row_spans(c).enumerate() {
         let (mut at, end) = (row * w + start as usize, row * w + end as usize);
-        // A span without a difference, as most are on a mostly empty floor, costs one pass.
-        if at < end && differs(at, end - at) == 0 {
-            continue;
-        }
+        // Block by block from one with a difference to the next: on a mostly empty floor most
+        // spans have none, and cost one pass of tests.
         while at < end {
-            let n = (end - at).min(LANES);
-            let bits = differs(at, n) & ones(n);
-            if bits != 0 {
-                if let Some(slot) = pending.get_mut(np) {
-                    *slot = (at, bits);
-                    np += 1;
-                }
-                if np == PENDING {
-                    flush(&pending);
-                    np = 0;
-                }
+            let (skip, bits) = differs(at, end);
+            if bits == 0 {
+                break;
             }
-            at += n;
+            at += skip;
+            {
+                // Every lane of the block, those without a difference (or past the span) as
+                // `u32::MAX`: on a blob of differing pixels most lanes differ, and a lane
+                // costs less than a branch on its bit would.
+                match entries.get(at * E::BYTES..(at + LANES) * E::BYTES) {
+                    Some(block) => {
+                        for (k, out) in cells.iter_mut().enumerate() {
+                            *out = lane(E::read(block, k, u32::MAX), bits, k);
+                        }
+                    }
+                    None => {
+                        let block = entries.get(at * E::BYTES..).unwrap_or(&[]);
+                        for (k, out) in cells.iter_mut().enumerate() {
+                            *out = lane(E::read(block, k, u32::MAX), bits, k);
+                        }
+                    }
+                }
+                hit(&cells);
+            }
+            at += LANES;
         }
     }
-    flush(pending.get(..np).unwrap_or(&[]));
 }
-
-/// Blocks with a difference that [`walk_plain`] finds before it reads their entries.
-const PENDING: usize = 16;
 
 /// The mask of the lowest `n` bits, `n <= 32`.
 #[inline(always)]

@@ -423,7 +423,7 @@ proptest! {
             prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &first, "variant {}", v.name());
         }
         // The damage may leave a cell with more mappings than a u16 counts: refused, not wrong.
-        if let Ok(mut tally) = Tally::new(&lut, vec![0u8; 4 * lut.cell_count()]) {
+        if let Ok(mut tally) = Tally::new(&lut, vec![0u8; Tally::<Vec<u8>>::storage_len(&lut)]) {
             let l: Vec<&[u8]> = c.live.iter().map(|x| x.as_slice()).collect();
             let b: Vec<&[u8]> = c.bg.iter().map(|x| x.as_slice()).collect();
             let mut map = OccupancyMap::new(lut.cols(), lut.rows(), vec![0u8; lut.cell_count() + 1]).unwrap();
@@ -476,7 +476,7 @@ fn tally_contract() {
     let (bytes, live, bg) = small();
     let lut = Lut::parse(&bytes).unwrap();
     let need = Tally::<Vec<u8>>::storage_len(&lut);
-    assert_eq!(need, 4 * lut.cell_count());
+    assert_eq!(need, 4 * (lut.cell_count() + changes::SPARE));
     assert_eq!(
         Tally::new(&lut, vec![0u8; need - 1]).unwrap_err(),
         TallyError::Storage {
@@ -654,7 +654,8 @@ fn tally_refuses_too_many_mappings() {
         };
         let lut_bytes = encode(2, 1, &[table], Some(1)).unwrap().bytes;
         let lut = Lut::parse(&lut_bytes).unwrap();
-        let got = Tally::new(&lut, vec![0u8; 8]).map(|t| t.views(1));
+        let got =
+            Tally::new(&lut, vec![0u8; Tally::<Vec<u8>>::storage_len(&lut)]).map(|t| t.views(1));
         if ok {
             assert_eq!(got.unwrap(), Some(65535));
         } else {
