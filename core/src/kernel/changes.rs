@@ -13,10 +13,10 @@
 //!
 //! The map equals every other variant's (tested against the plain reference on random LUTs,
 //! the host's and the device's tables). The tallies live in storage the caller gives, four
-//! bytes per cell, so the kernel stays allocation-free. Where no cell has more than 255
-//! mappings, as on maps about as fine as their images, a count takes a byte and the kernel
-//! uses half of that storage: half the bytes its counting and its last pass move through the
-//! caches per frame.
+//! bytes per cell and four per spare count ([`SPARE`]), so the kernel stays allocation-free.
+//! Where no cell has more than 255 mappings, as on maps about as fine as their images, a count
+//! takes a byte and the kernel uses half of that storage: half the bytes its counting and its
+//! last pass move through the caches per frame.
 
 use super::{check_map, Entry, FrameError, FrameSet, FREE, OCCUPIED, U16, U32, UNKNOWN};
 use crate::luts::compact::{self, Block, PAD};
@@ -30,7 +30,7 @@ pub const LANES: usize = compact::BLOCK;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum TallyError {
-    /// The storage holds fewer than the four bytes per cell the tallies need.
+    /// The storage holds fewer bytes than the tallies need ([`Tally::storage_len`]).
     Storage {
         /// Bytes needed: four times the LUT's cell count.
         needed: usize,
@@ -50,7 +50,8 @@ impl core::fmt::Display for TallyError {
         match *self {
             TallyError::Storage { needed, got } => write!(
                 f,
-                "the tallies need {needed} bytes (four per cell), the storage holds {got}"
+                "the tallies need {needed} bytes (four per cell, and 128 spare), the storage \
+                 holds {got}"
             ),
             TallyError::TooManyMappings { cell } => write!(
                 f,
