@@ -32,7 +32,7 @@ pub const LANES: usize = compact::BLOCK;
 pub enum TallyError {
     /// The storage holds fewer bytes than the tallies need ([`Tally::storage_len`]).
     Storage {
-        /// Bytes needed: four times the LUT's cell count.
+        /// Bytes needed: [`Tally::storage_len`] of the LUT.
         needed: usize,
         /// Bytes given.
         got: usize,
@@ -81,12 +81,12 @@ fn fingerprint(lut: &Lut<'_>) -> (usize, [u8; 4]) {
 /// (fixed) and the number of them not yet seen to differ in the frame being computed.
 ///
 /// Storage layout, for `n` cells and `m = n + SPARE` counts (the last [`SPARE`] are spares,
-/// which the kernel counts down for every pixel that views no cell or shows no difference, so
-/// that it needs no branch, and which are never read): the number of mappings of each cell, then the
-/// number of them not yet seen to differ in the frame (counted down during a frame, restored
-/// at its end). Where every cell has at most 255 mappings, as bytes: the first in `0..m`, the
-/// second in `m..2m`; else as little-endian `u16`: the first in `0..2m`, the second in
-/// `2m..4m`.
+/// which the kernel counts down for every lane that views no cell or shows no difference, so
+/// that no lane needs a branch, and which are never read): the number of mappings of each
+/// cell, then the number of them not yet seen to differ in the frame (counted down during a
+/// frame, restored at its end). Where every cell has at most 255 mappings, as bytes: the first
+/// in `0..m`, the second in `m..2m`; else as little-endian `u16`: the first in `0..2m`, the
+/// second in `2m..4m`.
 #[derive(Debug)]
 pub struct Tally<S> {
     storage: S,
@@ -302,9 +302,9 @@ fn cell_state(seen: bool, occupied: bool) -> u8 {
     (seen & ((occupied & OCCUPIED) | (!occupied & FREE))) | (!seen & UNKNOWN)
 }
 
-/// Every camera of `frames` walked ([`walk`]) with its difference test (eq. 4), `hit` given
-/// the cells (possibly the sentinel, or `u32::MAX` for an entry past the table) of the
-/// mappings whose pixel differs, a batch at a time.
+/// Every camera of `frames` walked ([`walk`]) with its difference test (eq. 4), `hit` given,
+/// a batch at a time, the lanes of the blocks with a difference: the cell of a mapping whose
+/// pixel differs (possibly the sentinel), an index past the sentinel for the others.
 #[inline(always)]
 fn count_down(frames: &FrameSet<'_>, hit: &mut impl FnMut(&[u32])) {
     let lut = frames.lut;
@@ -375,7 +375,7 @@ fn scan(live: &[u8], bg: &[u8], tau: u8) -> (usize, u32) {
 fn walk(
     lut: &Lut<'_>,
     c: usize,
-    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
+    next: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
     let Some(cam) = lut.camera(c) else {
@@ -386,18 +386,18 @@ fn walk(
     // found without reading the blocks before it.
     match lut.image_table(c) {
         Some(t) => match t.width() {
-            IndexWidth::U16 => walk_plain::<U16>(lut, c, w, t.as_bytes(), differs, hit),
-            IndexWidth::U32 => walk_plain::<U32>(lut, c, w, t.as_bytes(), differs, hit),
+            IndexWidth::U16 => walk_plain::<U16>(lut, c, w, t.as_bytes(), next, hit),
+            IndexWidth::U32 => walk_plain::<U32>(lut, c, w, t.as_bytes(), next, hit),
         },
-        None => walk_compact(lut, c, cam.height, w, differs, hit),
+        None => walk_compact(lut, c, cam.height, w, next, hit),
     }
     if let Some(x) = lut.extras(c) {
         let args = (x.as_bytes(), x.first_pixel());
         match (x.pixel_width(), x.cell_width()) {
-            (IndexWidth::U16, IndexWidth::U16) => walk_extras::<U16, U16>(args, differs, hit),
-            (IndexWidth::U16, IndexWidth::U32) => walk_extras::<U16, U32>(args, differs, hit),
-            (IndexWidth::U32, IndexWidth::U16) => walk_extras::<U32, U16>(args, differs, hit),
-            (IndexWidth::U32, IndexWidth::U32) => walk_extras::<U32, U32>(args, differs, hit),
+            (IndexWidth::U16, IndexWidth::U16) => walk_extras::<U16, U16>(args, next, hit),
+            (IndexWidth::U16, IndexWidth::U32) => walk_extras::<U16, U32>(args, next, hit),
+            (IndexWidth::U32, IndexWidth::U16) => walk_extras::<U32, U16>(args, next, hit),
+            (IndexWidth::U32, IndexWidth::U32) => walk_extras::<U32, U32>(args, next, hit),
         }
     }
 }
@@ -408,15 +408,16 @@ fn lane(cell: u32, bits: u32, k: usize) -> u32 {
     cell | ((bits >> k) & 1).wrapping_sub(1)
 }
 
-/// [`walk`] over the compact `L_I` of camera `c` (`height` rows of `w` pixels): per row with a
-/// difference, its blocks; a block with a difference decoded (the running cell of its codes,
-/// or its raw entries) and its cells of the pixels whose bit is set given to `hit`.
+/// [`walk`] over the compact `L_I` of camera `c` (`height` rows of `w` pixels): per row, its
+/// blocks up to the last with a difference; a block with a difference decoded (the running
+/// cell of its codes, or its raw entries) and given to `hit` lane by lane, a pad code's lane
+/// as `u32::MAX`.
 fn walk_compact(
     lut: &Lut<'_>,
     c: usize,
     height: u32,
     w: usize,
-    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
+    next: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
     let steps = compact::steps(lut.cols());
@@ -432,20 +433,20 @@ fn walk_compact(
         }
         // The next block with a difference (where it starts, and its bits): the blocks
         // before it are passed over, each a coded block of its own with its first cell.
-        let (skip, mut next_bits) = differs(at, end);
-        let mut next = at + skip;
+        let (skip, mut next_bits) = next(at, end);
+        let mut next_at = at + skip;
         for block in row.blocks() {
             if next_bits == 0 {
                 break;
             }
             let here = at;
             at += LANES;
-            if here != next {
+            if here != next_at {
                 continue;
             }
             let bits = next_bits;
-            (next, next_bits) = if at < end {
-                let (skip, bits) = differs(at, end);
+            (next_at, next_bits) = if at < end {
+                let (skip, bits) = next(at, end);
                 (at + skip, bits)
             } else {
                 (at, 0)
@@ -477,11 +478,12 @@ const EXTRAS_CHUNK: usize = 64;
 /// [`walk`] over one camera's extra mappings, records of a pixel `P` and a cell `C` read in
 /// place (`bytes`, pixels counted from `first_pixel`): the records come sorted by pixel
 /// (`Lut::parse` proved it), so a chunk of them whose pixels, first to last, show no
-/// difference is skipped after one test of that stretch of the image.
+/// difference is skipped after one scan of that stretch of the image; the others go to `hit`
+/// record by record, as [`walk`] says.
 #[inline(always)]
 fn walk_extras<P: Entry, C: Entry>(
     (bytes, first_pixel): (&[u8], u32),
-    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
+    next: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
     let len = P::BYTES + C::BYTES;
@@ -499,13 +501,13 @@ fn walk_extras<P: Entry, C: Entry>(
         ) else {
             continue;
         };
-        if first <= last && differs(first, last + 1).1 == 0 {
+        if first <= last && next(first, last + 1).1 == 0 {
             continue;
         }
         let mut m = 0;
         for (out, rec) in cells.iter_mut().zip(chunk.chunks_exact(len)) {
             let p = pixel(rec);
-            *out = lane(cell(rec), differs(p, p + 1).1, 0);
+            *out = lane(cell(rec), next(p, p + 1).1, 0);
             m += 1;
         }
         hit(cells.get(..m).unwrap_or(&[]));
@@ -520,7 +522,7 @@ fn walk_plain<E: Entry>(
     c: usize,
     w: usize,
     entries: &[u8],
-    differs: &mut impl FnMut(usize, usize) -> (usize, u32),
+    next: &mut impl FnMut(usize, usize) -> (usize, u32),
     hit: &mut impl FnMut(&[u32]),
 ) {
     let mut cells = [0u32; LANES];
@@ -529,7 +531,7 @@ fn walk_plain<E: Entry>(
         // Block by block from one with a difference to the next: on a mostly empty floor most
         // spans have none, and cost one pass of tests.
         while at < end {
-            let (skip, bits) = differs(at, end);
+            let (skip, bits) = next(at, end);
             if bits == 0 {
                 break;
             }
