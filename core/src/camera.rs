@@ -61,6 +61,18 @@ pub trait CameraModel {
     /// The optical centre of the camera in world coordinates.
     fn centre(&self) -> Point3<f64>;
 
+    /// [`CameraModel::project`] of `N` points, with exactly its results. A model whose
+    /// projection iterates (Tsai's distortion is solved by Newton's method) interleaves them,
+    /// so that the latency of one point's steps hides the others': for callers that project
+    /// many points, such as the LUT generator's cells in view.
+    #[inline]
+    fn project_many<const N: usize>(&self, world: [Point3<f64>; N]) -> [Option<Point2<f64>>; N]
+    where
+        Self: Sized,
+    {
+        world.map(|w| self.project(w))
+    }
+
     /// The world point on the horizontal plane `z = h` seen by `pixel` (paper, eq. 2 and the
     /// five steps of section 3.2), or `None` when the pixel's ray does not reach that plane.
     #[inline]
@@ -394,6 +406,55 @@ impl TsaiCamera {
         Some((xu * s, yu * s))
     }
 
+    /// [`TsaiCamera::distort`] (paper, eqs. 9-10) of `N` points, with exactly its results: the
+    /// same Newton steps for each, run side by side, each point's stopping where it would alone.
+    pub fn distort_many<const N: usize>(&self, u: [(f64, f64); N]) -> [Option<(f64, f64)>; N] {
+        let k = self.params.kappa1;
+        let ru = u.map(|(xu, yu)| libm::sqrt(xu * xu + yu * yu));
+        let special = |r: f64| r == 0.0 || (k < 0.0 && r > self.ru_max);
+        if k == 0.0 || ru.iter().any(|&r| special(r)) {
+            return u.map(|(xu, yu)| self.distort(xu, yu));
+        }
+        // `distort`'s loop, a step of every point per pass: a point that stopped keeps its
+        // radius, so each ends after the steps it takes alone.
+        let mut rd = ru.map(|r| r / (1.0 + k * r * r));
+        let mut last = [f64::INFINITY; N];
+        let mut active = [true; N];
+        for _ in 0..100 {
+            let lanes = rd.iter_mut().zip(&ru).zip(&mut last).zip(&mut active);
+            for (((rd, &ru), last), active) in lanes {
+                let r = *rd;
+                let h = r + k * r * r * r - ru;
+                let dh = 1.0 + 3.0 * k * r * r;
+                // `dh <= 0` stops `distort` before its step (a NaN does not).
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                let step_taken = *active && !(dh <= 0.0);
+                let step = h / dh;
+                let next = r - step;
+                let size = libm::fabs(step);
+                let stop = libm::fabs(3.0 * k * next) * size * size <= f64::EPSILON * ru * dh
+                    || size <= 4.0 * f64::EPSILON * ru
+                    || size >= *last;
+                if step_taken {
+                    *rd = next;
+                    if !stop {
+                        *last = size;
+                    }
+                }
+                *active = step_taken && !stop;
+            }
+            if active.iter().all(|&a| !a) {
+                break;
+            }
+        }
+        let mut out = [None; N];
+        for ((o, (xu, yu)), (rd, ru)) in out.iter_mut().zip(u).zip(rd.iter().zip(&ru)) {
+            let s = rd / ru;
+            *o = Some((xu * s, yu * s));
+        }
+        out
+    }
+
     /// Distorted sensor coordinates (mm) to image coordinates (pixels) (paper, eqs. 11-12).
     #[inline]
     pub fn sensor_to_image(&self, xd: f64, yd: f64) -> Point2<f64> {
@@ -423,6 +484,18 @@ impl CameraModel for TsaiCamera {
         let (xu, yu) = (f * c.x / c.z, f * c.y / c.z);
         let (xd, yd) = self.distort(xu, yu)?;
         Some(self.sensor_to_image(xd, yd))
+    }
+
+    fn project_many<const N: usize>(&self, world: [Point3<f64>; N]) -> [Option<Point2<f64>>; N] {
+        let c = world.map(|w| self.world_to_camera(w));
+        if c.iter().any(|c| c.z <= 0.0) {
+            return world.map(|w| self.project(w));
+        }
+        // As `project`, the distortion of all solved side by side.
+        let f = self.params.f;
+        let u = c.map(|c| (f * c.x / c.z, f * c.y / c.z));
+        self.distort_many(u)
+            .map(|d| d.map(|(xd, yd)| self.sensor_to_image(xd, yd)))
     }
 
     #[inline]
@@ -548,6 +621,14 @@ impl CameraModel for Camera {
     }
 
     #[inline]
+    fn project_many<const N: usize>(&self, world: [Point3<f64>; N]) -> [Option<Point2<f64>>; N] {
+        match self {
+            Camera::Tsai(c) => c.project_many(world),
+            Camera::Brown(c) => c.project_many(world),
+        }
+    }
+
+    #[inline]
     fn back_project(&self, pixel: Point2<f64>) -> Option<Ray> {
         match self {
             Camera::Tsai(c) => c.back_project(pixel),
@@ -607,6 +688,54 @@ mod tests {
         assert!(q.x.is_finite() && q.y.is_finite());
         let back = cam.pixel_to_plane(q, 0.0).unwrap();
         assert!((back - Point3::new(10.0, 10.0, 0.0)).norm() < 1e-9);
+    }
+
+    /// The projection of several points at once gives exactly `project`'s results, bit for
+    /// bit, whichever of them takes more Newton steps, and for points behind the camera, on its
+    /// axis, beyond the barrel fold, and of a lens without distortion.
+    #[test]
+    fn project_many_equals_project() {
+        for k in [-6.0e-4, 5.1e-3, 3.8e-2, -6.2e-2, 0.0] {
+            let mut p = willson_cc();
+            p.kappa1 = k;
+            let cam = TsaiCamera::new(p).unwrap();
+            let on_axis = cam.centre() + cam.rotation.transpose() * Vector3::new(0.0, 0.0, 1.0e3);
+            let mut points = std::vec![on_axis, cam.centre() - (on_axis - cam.centre())];
+            let mut x = 0x2545_f491_u32;
+            let mut next = || {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                f64::from(x) / f64::from(u32::MAX)
+            };
+            for _ in 0..2000 {
+                // Directions from the axis out past the fold (undistorted radii from 0.3 to
+                // 300 mm on the sensor, log-uniform), at depths of 0.1 to 10 m.
+                let (a, b, d) = (next(), next(), next());
+                let r = libm::pow(10.0, 3.0 * a - 3.0);
+                let t = 2.0 * core::f64::consts::PI * b;
+                let z = 100.0 + 9900.0 * d;
+                let c = Vector3::new(r * libm::cos(t) * z, r * libm::sin(t) * z, z);
+                points.push(cam.centre() + cam.rotation.transpose() * c);
+            }
+            let bits = |q: Option<Point2<f64>>| q.map(|q| (q.x.to_bits(), q.y.to_bits()));
+            let (mut seen, mut none) = (0, 0);
+            for four in points.windows(4) {
+                let four: [Point3<f64>; 4] = four.try_into().unwrap();
+                for (q, &w) in cam.project_many(four).into_iter().zip(&four) {
+                    assert_eq!(bits(q), bits(cam.project(w)), "kappa1 {k}, {w:?}");
+                }
+                let [a, b] = cam.project_many([four[0], four[1]]);
+                assert_eq!(bits(a), bits(cam.project(four[0])), "kappa1 {k}");
+                assert_eq!(bits(b), bits(cam.project(four[1])), "kappa1 {k}");
+                seen += usize::from(a.is_some());
+                none += usize::from(a.is_none());
+            }
+            assert!(seen > 100, "kappa1 {k}: {seen} points projected");
+            if k < -1e-2 {
+                assert!(none > 0, "kappa1 {k}: no point beyond the fold");
+            }
+        }
     }
 
     #[test]

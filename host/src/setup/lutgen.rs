@@ -193,24 +193,44 @@ pub fn cells_in_view(cam: &SiteCamera, grid: &Grid, z: f64) -> Vec<(u32, u32)> {
 /// [`cells_in_view`] for the cells `known` does not mark (`known[cell]` false, or past its
 /// end): those a camera's pixel centres already map to need no projection of their own.
 fn in_view_among(cam: &SiteCamera, grid: &Grid, z: f64, known: &[bool]) -> Vec<(u32, u32)> {
+    /// Cells projected together.
+    const LANES: usize = 4;
     let (w, h) = (cam.width, cam.height);
+    // The pixel of cell `cell` projected to `q`, if it is one of the image inside the mask.
+    let pixel_of = move |cell: u32, q: Option<Point2<f64>>| {
+        let q = q?;
+        let (px, py) = (q.x.round(), q.y.round());
+        let inside = px >= 0.0 && py >= 0.0 && px < f64::from(w) && py < f64::from(h);
+        if !inside || !cam.mask.contains(px as u32, py as u32) {
+            return None;
+        }
+        Some((cell, py as u32 * w + px as u32))
+    };
     (0..grid.rows)
         .into_par_iter()
         .flat_map_iter(|row| {
-            (0..grid.cols).filter_map(move |col| {
+            let mut found = Vec::new();
+            // `LANES` cells at a time: the camera solves their projections side by side.
+            let mut held = [(0u32, Point3::origin()); LANES];
+            let mut n = 0;
+            for col in 0..grid.cols {
                 let cell = row * grid.cols + col;
                 if known.get(cell as usize).copied().unwrap_or(false) {
-                    return None;
+                    continue;
                 }
                 let (x, y) = grid.cell_centre(col, row);
-                let q = cam.camera.project(Point3::new(x, y, z))?;
-                let (px, py) = (q.x.round(), q.y.round());
-                let inside = px >= 0.0 && py >= 0.0 && px < f64::from(w) && py < f64::from(h);
-                if !inside || !cam.mask.contains(px as u32, py as u32) {
-                    return None;
+                held[n] = (cell, Point3::new(x, y, z));
+                n += 1;
+                if n == LANES {
+                    let q = cam.camera.project_many(held.map(|(_, p)| p));
+                    found.extend(held.iter().zip(q).filter_map(|(&(c, _), q)| pixel_of(c, q)));
+                    n = 0;
                 }
-                Some((cell, py as u32 * w + px as u32))
-            })
+            }
+            for &(cell, p) in &held[..n] {
+                found.extend(pixel_of(cell, cam.camera.project(p)));
+            }
+            found
         })
         .collect()
 }
