@@ -565,3 +565,48 @@ fn walk_plain<E: Entry>(
 fn ones(n: usize) -> u32 {
     u32::MAX.checked_shr(32 - n as u32).unwrap_or(0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// [`scan`] against a pixel-by-pixel reading of its contract, on random stretches of
+    /// every length up to a few blocks, with differences sparse, dense and absent.
+    #[test]
+    fn scan_finds_the_first_block_with_a_difference_and_its_bits() {
+        let mut x = 0x9e37_79b9_u32;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        };
+        for round in 0..3000 {
+            let n = (next() % (4 * LANES as u32 + 7)) as usize;
+            let tau = (next() % 40) as u8;
+            let dense = [0, 2, 30, 100][round % 4];
+            let bg: std::vec::Vec<u8> = (0..n).map(|_| next() as u8).collect();
+            let live: std::vec::Vec<u8> = bg
+                .iter()
+                .map(|&b| match next() % 100 < dense {
+                    true => b.wrapping_add(next() as u8),
+                    false => b,
+                })
+                .collect();
+            let differs = |p: usize| live[p].abs_diff(bg[p]) > tau;
+            let want = match (0..n).find(|&p| differs(p)) {
+                None => None,
+                Some(p) => {
+                    let at = p / LANES * LANES;
+                    let bits = (at..n.min(at + LANES))
+                        .filter(|&q| differs(q))
+                        .fold(0u32, |m, q| m | 1 << (q - at));
+                    Some((at, bits))
+                }
+            };
+            let (at, bits) = scan(&live, &bg, tau);
+            let got = (bits != 0).then_some((at, bits));
+            assert_eq!(got, want, "round {round}: {n} pixels, tau {tau}");
+        }
+    }
+}
