@@ -462,13 +462,9 @@ pub fn compact_block_bytes(cameras: &[CameraTable], cols: u32, rows: u32) -> u64
     let cw = IndexWidth::for_max(cols as u64 * rows as u64).unwrap_or(IndexWidth::U32);
     let mut bytes = 0u64;
     for cam in cameras {
-        for row in cam.cells.chunks_exact(cam.width.max(1) as usize) {
-            let first = row.iter().position(|&x| x != NO_CELL);
-            let last = row.iter().rposition(|&x| x != NO_CELL);
-            let (Some(a), Some(b)) = (first, last) else {
-                continue;
-            };
-            for block in row[a..=b].chunks(BLOCK) {
+        let rows = cam.cells.chunks_exact(cam.width.max(1) as usize);
+        for (row, (a, b)) in rows.zip(row_spans(cam)) {
+            for block in row[a as usize..b as usize].chunks(BLOCK) {
                 let raw = coded_block(block, cols).is_none();
                 bytes += compact::block_len(raw, cw) as u64;
             }
@@ -480,7 +476,7 @@ pub fn compact_block_bytes(cameras: &[CameraTable], cols: u32, rows: u32) -> u64
 /// Per row of a camera, the span of the pixels that view a cell (`(0, 0)` for none).
 fn row_spans(cam: &CameraTable) -> Vec<(u32, u32)> {
     cam.cells
-        .chunks_exact(cam.width as usize)
+        .chunks_exact(cam.width.max(1) as usize)
         .map(|row| {
             let first = row.iter().position(|&x| x != NO_CELL);
             let last = row.iter().rposition(|&x| x != NO_CELL);

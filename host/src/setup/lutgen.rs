@@ -241,15 +241,22 @@ fn in_view_among(cam: &SiteCamera, grid: &Grid, z: f64, known: &[bool]) -> Vec<(
 /// the same count ([`freespace_luts::Lut::parse`] proved `L_M` and the spill list the same
 /// mappings).
 pub fn cells_without_pixel(lut: &Lut<'_>, camera: usize, in_view: &[(u32, u32)]) -> u64 {
-    without_pixel(lut, camera, in_view.iter().map(|&(cell, _)| cell))
+    let cells = lut.image_cells(camera).into_iter().flatten();
+    without_pixel(
+        lut,
+        in_view.iter().map(|&(cell, _)| cell),
+        cells.chain(extra_cells(lut, camera)),
+    )
 }
 
-/// [`cells_without_pixel`] for the cells `in_view`.
-fn without_pixel(lut: &Lut<'_>, camera: usize, in_view: impl Iterator<Item = u32>) -> u64 {
+/// How many of the cells `in_view` are not among the cells `mapped` (cells of `lut`).
+fn without_pixel(
+    lut: &Lut<'_>,
+    in_view: impl Iterator<Item = u32>,
+    mapped: impl Iterator<Item = u32>,
+) -> u64 {
     let mut has = vec![false; lut.cell_count() + 1];
-    let cells = lut.image_cells(camera).into_iter().flatten();
-    let extras = lut.extras(camera);
-    for cell in cells.chain(extras.iter().flat_map(|x| x.iter()).map(|(_, c)| c)) {
+    for cell in mapped {
         if let Some(h) = has.get_mut(cell as usize) {
             *h = true;
         }
@@ -257,6 +264,14 @@ fn without_pixel(lut: &Lut<'_>, camera: usize, in_view: impl Iterator<Item = u32
     in_view
         .filter(|&cell| !has.get(cell as usize).copied().unwrap_or(false))
         .count() as u64
+}
+
+/// The cells of camera `camera`'s extra mappings in `lut`.
+fn extra_cells<'a>(lut: &'a Lut<'_>, camera: usize) -> impl Iterator<Item = u32> + 'a {
+    lut.extras(camera)
+        .into_iter()
+        .flat_map(|x| x.iter())
+        .map(|(_, cell)| cell)
 }
 
 /// Traces every pixel of `cam` to its cell in `grid` on the horizontal plane `z` mm above the
@@ -461,9 +476,12 @@ pub fn generate_tables(
     )?;
     let lut = Lut::parse(&encoded.bytes).map_err(LutgenError::Check)?;
     // The cells in view that no pixel centre maps to (the cells of the extras), each checked
-    // for a pixel of the camera in the encoded LUT (the others have theirs in `L_I`).
+    // for a pixel of the camera in the encoded LUT (the others have theirs in `L_I`). No pixel
+    // centre of the camera maps to these, so `L_I` has none of them: the encoded extras alone
+    // are read.
     for (c, (r, t)) in cameras.iter_mut().zip(&tables).enumerate() {
-        r.in_view_without_pixel = without_pixel(&lut, c, t.extra.iter().map(|&(_, cell)| cell));
+        let in_view = t.extra.iter().map(|&(_, cell)| cell);
+        r.in_view_without_pixel = without_pixel(&lut, in_view, extra_cells(&lut, c));
     }
     let mut report = report(site.grid.cols, site.grid.rows, &tables, &encoded, cameras);
     report.warnings = warnings;
