@@ -118,11 +118,11 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
         }
         views.fill(0);
         // The cells' counts; the spares stay zero.
-        let views = views.get_mut(..2 * cells).unwrap_or(&mut []);
+        let views = <[u8; 2]>::view(views.get_mut(..2 * cells).unwrap_or(&mut []));
         let mut overflow = None;
         let mut count = |cells: &[u32]| {
             for &cell in cells {
-                if let Some(v) = wide(views, cell) {
+                if let Some(v) = views.get_mut(cell as usize) {
                     match u16::from_le_bytes(*v).checked_add(1) {
                         Some(n) => *v = n.to_le_bytes(),
                         None => overflow = overflow.or(Some(cell)),
@@ -208,19 +208,52 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
         let out = map.cells_mut();
         let storage = self.storage.as_mut();
         if self.narrow {
-            frame_narrow(frames, storage, self.cells, out);
+            frame::<u8>(frames, storage, self.cells, out);
         } else {
-            frame_wide(frames, storage, self.cells, out);
+            frame::<[u8; 2]>(frames, storage, self.cells, out);
         }
         Ok(())
     }
 }
 
-/// [`Tally::compute`] on counts of a byte, in `storage` as [`Tally`] lays them out for
-/// `cells` cells, into the map's cells `out`.
+/// A count of the tallies' storage: a byte, or the two bytes of a little-endian `u16`.
+trait Count: Copy + Eq {
+    /// The count of a cell whose every mapping differs.
+    const ZERO: Self;
+    /// The count one down (wrapping: a spare is counted down without end, and never read).
+    fn down(self) -> Self;
+    /// `bytes` as counts of this width (a trailing odd byte left out).
+    fn view(bytes: &mut [u8]) -> &mut [Self];
+}
+
+impl Count for u8 {
+    const ZERO: Self = 0;
+    #[inline(always)]
+    fn down(self) -> Self {
+        self.wrapping_sub(1)
+    }
+    fn view(bytes: &mut [u8]) -> &mut [Self] {
+        bytes
+    }
+}
+
+impl Count for [u8; 2] {
+    const ZERO: Self = [0, 0];
+    #[inline(always)]
+    fn down(self) -> Self {
+        u16::from_le_bytes(self).wrapping_sub(1).to_le_bytes()
+    }
+    fn view(bytes: &mut [u8]) -> &mut [Self] {
+        bytes.as_chunks_mut().0
+    }
+}
+
+/// [`Tally::compute`] on counts `C`, in `storage` as [`Tally`] lays them out for `cells`
+/// cells, into the map's cells `out`.
 #[inline(never)]
-fn frame_narrow(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut [u8]) {
-    let (views, left) = storage.split_at_mut((cells + SPARE).min(storage.len()));
+fn frame<C: Count>(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut [u8]) {
+    let all = C::view(storage);
+    let (views, left) = all.split_at_mut((cells + SPARE).min(all.len()));
     // `left` holds `views` here: `new` copied them, and every frame's last pass restores them.
     let Some(left) = left.get_mut(..cells + SPARE) else {
         return;
@@ -231,7 +264,7 @@ fn frame_narrow(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &m
         core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
         for (k, &cell) in batch.iter().enumerate() {
             if let Some(n) = left.get_mut(slot(cell, cells, k)) {
-                *n = n.wrapping_sub(1);
+                *n = n.down();
             }
         }
     });
@@ -242,33 +275,8 @@ fn frame_narrow(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &m
         .zip(frames.lut.coverage())
         .zip(left.iter_mut());
     for (((m, &cov), n), &v) in cells.zip(views.iter()) {
-        *m = cell_state(cov != 0, *n == 0);
+        *m = cell_state(cov != 0, *n == C::ZERO);
         *n = v;
-    }
-}
-
-/// [`frame_narrow`] on counts of a little-endian `u16`.
-#[inline(never)]
-fn frame_wide(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out: &mut [u8]) {
-    let (views, left) = storage.split_at_mut((2 * (cells + SPARE)).min(storage.len()));
-    let Some(left) = left.get_mut(..2 * (cells + SPARE)) else {
-        return;
-    };
-    count_down(frames, &mut |batch: &[u32]| {
-        core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
-        for (k, &cell) in batch.iter().enumerate() {
-            if let Some(n) = wide(left, slot(cell, cells, k) as u32) {
-                *n = u16::from_le_bytes(*n).wrapping_sub(1).to_le_bytes();
-            }
-        }
-    });
-    let cells = out
-        .iter_mut()
-        .zip(frames.lut.coverage())
-        .zip(left.chunks_exact_mut(2));
-    for (((m, &cov), n), v) in cells.zip(views.chunks_exact(2)) {
-        *m = cell_state(cov != 0, n == [0, 0]);
-        n.copy_from_slice(v);
     }
 }
 
@@ -283,14 +291,6 @@ pub const SPARE: usize = LANES;
 #[inline(always)]
 fn slot(cell: u32, cells: usize, k: usize) -> usize {
     (cell as usize).min(cells + (k % SPARE))
-}
-
-/// The two bytes of `u16` count `cell` of `counts`, or `None` past them (the sentinel, the
-/// `u32::MAX` of an entry past the table).
-#[inline(always)]
-fn wide(counts: &mut [u8], cell: u32) -> Option<&mut [u8; 2]> {
-    let at = (cell as usize).checked_mul(2)?;
-    counts.get_mut(at..at.checked_add(2)?)?.try_into().ok()
 }
 
 /// A cell's state (eq. 5) without a branch, so that the compiler vectorises the last pass:
