@@ -594,6 +594,9 @@ fn bench_json_is_the_report_on_stdout() {
     let configs = report["configs"].as_array().unwrap();
     assert_eq!(configs.len(), 1);
     assert_eq!(configs[0]["config"]["name"], "b");
+    // The merge of a worker's map was timed: a map of 160 x 120 cells takes some time.
+    let merge = configs[0]["merge_s"].as_f64().unwrap();
+    assert!(merge > 0.0 && merge < 1.0, "merge_s {merge}");
     assert!(report["tau_sweep"].is_null());
     assert!(stderr.contains("(b) 4 cameras 320x240"), "{stderr}");
     assert!(

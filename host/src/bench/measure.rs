@@ -7,7 +7,7 @@ use super::config::{generate_lut, make_site, Config};
 use super::frames::{frame_sets, make_frames, views};
 use super::memory::{read_bytes, touched, Reads};
 use super::numpy::NumpyFigure;
-use super::team::{speedup_of, Decomposition};
+use super::team::{merge_s, speedup_of, Decomposition};
 use super::timing::time_interleaved;
 use crate::progress::Progress;
 use anyhow::{Context, Result};
@@ -99,6 +99,10 @@ pub struct ConfigResult {
     pub literal_vs_read: f64,
     /// Worker threads of the parallel runs.
     pub threads: usize,
+    /// Seconds of folding one worker's map into the output ([`freespace_core::kernel::merge`]
+    /// of a map of this size, the worker's map last written by another thread): the step of
+    /// image- and pixel-level that one worker does for the others, once per other worker.
+    pub merge_s: f64,
     /// Maps per second of each decomposition on all cores.
     pub parallel_maps_per_second: Vec<(String, f64)>,
     /// Speedup of each decomposition over its sequential kernel (fast for image- and
@@ -393,6 +397,7 @@ pub fn run_config(
         fast_vs_read: fast_s / one.read_fast_s,
         literal_vs_read: literal_s / one.read_full_s,
         threads,
+        merge_s: merge_s(lut.cell_count()),
         parallel_maps_per_second: pmps,
         parallel_speedup: speedup,
         pool_frames: fr.live.len(),
@@ -516,6 +521,17 @@ impl ConfigResult {
             .map(|(s, _)| s)
         {
             s += &format!("    fastest decomposition: {d} (speedup {sp:.2}x)\n");
+            if let Some((_, m)) = self.parallel_maps_per_second.iter().find(|(n, _)| n == d) {
+                if d != "map-level" && self.threads > 1 {
+                    let serial = (self.threads - 1) as f64 * self.merge_s;
+                    s += &format!(
+                        "    its merge of the other workers' maps, done by one worker: {:.1} us a map, {:.1}% of its {:.0} us\n",
+                        serial * 1e6,
+                        100.0 * serial * m,
+                        1e6 / m
+                    );
+                }
+            }
         }
         s
     }

@@ -328,6 +328,27 @@ impl Team<'_, '_> {
     }
 }
 
+/// Seconds of [`kernel::merge`] of one worker's map of `cells` cells into another, the
+/// worker's map written by another thread just before, as a team's is: the median of 201.
+pub(super) fn merge_s(cells: usize) -> f64 {
+    let mut into = vec![0u8; cells];
+    let mut from = vec![0u8; cells];
+    let mut secs: Vec<f64> = (0..201u8)
+        .map(|i| {
+            std::thread::scope(|s| {
+                s.spawn(|| from.fill(i % 3));
+            });
+            into.fill(2);
+            let t = Instant::now();
+            kernel::merge(&mut into, &from);
+            black_box(&into);
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    secs.sort_by(f64::total_cmp);
+    secs[secs.len() / 2]
+}
+
 /// Speedup of decomposition `d` on `threads` workers over the sequential `seq` variant:
 /// rounds alternate a batch of the sequential kernel with a batch on a fresh team (whose idle
 /// spinning would otherwise slow the sequential run). Returns the parallel seconds per map and
