@@ -142,9 +142,7 @@ fn print_report(r: &CheckReport) {
         rs.spread_ms,
         rs.fused_before
             .map_or_else(|| "none".to_string(), |g| g.to_string()),
-        rs.last_before
-            .values()
-            .min()
+        rs.delivered_before
             .map_or_else(|| "none".to_string(), |g| g.to_string()),
         rs.lost.len(),
         rs.lost,

@@ -188,6 +188,10 @@ pub struct RestartReport {
     pub last_before: BTreeMap<String, u32>,
     /// The highest group whose fused map the check had received when the broker stopped.
     pub fused_before: Option<u32>,
+    /// The last group every node of the site had delivered when the broker stopped (the
+    /// lowest of `last_before` over the site's nodes): the bound on the groups lost counts
+    /// from it. `None` when a node had delivered nothing.
+    pub delivered_before: Option<u32>,
     /// The first sequence number each node delivered after the restart.
     pub first_after: BTreeMap<String, u32>,
     /// Milliseconds from the stop until the broker accepted connections again.

@@ -204,8 +204,9 @@ fn site_of(seen: &Seen) -> String {
 /// The groups the broker's restart may have lost, `first..=hi`, and the figures behind them
 /// (the spread of the nodes' frames and the bound, see [`super::RestartReport`]): `first`
 /// follows the last group fused before the stop or the last every node had delivered,
-/// whichever is lower (group 0 when none was fused), and `hi` is the bound past the latter.
-/// `None` without a restart every client came back from.
+/// whichever is lower (group 0 when none was fused), and `hi` is the bound past the latter
+/// (recorded in the report as `delivered_before`, restart or not). `None` without a restart
+/// every client came back from.
 fn restart_window(
     seen: &Seen,
     parts: &[(String, Vec<usize>)],
@@ -219,15 +220,16 @@ fn restart_window(
             }
         }
     }
-    if !r.restart.done || r.restart.back_ms == 0.0 {
-        return None;
-    }
     let lo = parts
         .iter()
         .map(|(n, _)| r.restart.last_before.get(n).copied())
-        .collect::<Option<Vec<u32>>>()?
-        .into_iter()
-        .min()?;
+        .collect::<Option<Vec<u32>>>()
+        .and_then(|last| last.into_iter().min());
+    r.restart.delivered_before = lo;
+    if !r.restart.done || r.restart.back_ms == 0.0 {
+        return None;
+    }
+    let lo = lo?;
     let mut spread = 0.0f64;
     for seq in 0..=lo {
         let times: Option<Vec<Instant>> = parts
