@@ -385,19 +385,11 @@ impl TsaiCamera {
         let mut rd = ru / (1.0 + k * ru * ru);
         let mut last = f64::INFINITY;
         for _ in 0..100 {
-            let h = rd + k * rd * rd * rd - ru;
-            let dh = 1.0 + 3.0 * k * rd * rd;
-            if dh <= 0.0 {
+            let Some((next, size, stop)) = distortion_step(k, ru, rd, last) else {
                 break;
-            }
-            let step = h / dh;
-            rd -= step;
-            let size = libm::fabs(step);
-            // c s² <= eps Ru, multiplied out by h' > 0.
-            if libm::fabs(3.0 * k * rd) * size * size <= f64::EPSILON * ru * dh
-                || size <= 4.0 * f64::EPSILON * ru
-                || size >= last
-            {
+            };
+            rd = next;
+            if stop {
                 break;
             }
             last = size;
@@ -423,25 +415,14 @@ impl TsaiCamera {
         for _ in 0..100 {
             let lanes = rd.iter_mut().zip(&ru).zip(&mut last).zip(&mut active);
             for (((rd, &ru), last), active) in lanes {
-                let r = *rd;
-                let h = r + k * r * r * r - ru;
-                let dh = 1.0 + 3.0 * k * r * r;
-                // `dh <= 0` stops `distort` before its step (a NaN does not).
-                #[allow(clippy::neg_cmp_op_on_partial_ord)]
-                let step_taken = *active && !(dh <= 0.0);
-                let step = h / dh;
-                let next = r - step;
-                let size = libm::fabs(step);
-                let stop = libm::fabs(3.0 * k * next) * size * size <= f64::EPSILON * ru * dh
-                    || size <= 4.0 * f64::EPSILON * ru
-                    || size >= *last;
-                if step_taken {
+                let step = distortion_step(k, ru, *rd, *last).filter(|_| *active);
+                if let Some((next, size, stop)) = step {
                     *rd = next;
                     if !stop {
                         *last = size;
                     }
                 }
-                *active = step_taken && !stop;
+                *active = step.is_some_and(|(_, _, stop)| !stop);
             }
             if active.iter().all(|&a| !a) {
                 break;
@@ -471,6 +452,28 @@ impl TsaiCamera {
             p.sensor.dpy * (pixel.y - p.cy),
         )
     }
+}
+
+/// One Newton step of [`TsaiCamera::distort`]'s iteration on `h(Rd) = Rd + k Rd³ - Ru` (paper,
+/// eqs. 9-10) from `rd`, `last` the size of the step before: `None` where `h' <= 0` stops the
+/// iteration before the step, else the next `Rd`, this step's size, and whether the iteration
+/// stops after it (its error below an ulp of `Ru`, a step of a few ulps, or one that no longer
+/// shrinks). [`TsaiCamera::distort_many`] takes the same steps, so both give the same bits.
+#[inline(always)]
+fn distortion_step(k: f64, ru: f64, rd: f64, last: f64) -> Option<(f64, f64, bool)> {
+    let h = rd + k * rd * rd * rd - ru;
+    let dh = 1.0 + 3.0 * k * rd * rd;
+    if dh <= 0.0 {
+        return None;
+    }
+    let step = h / dh;
+    let next = rd - step;
+    let size = libm::fabs(step);
+    // c s² <= eps Ru, multiplied out by h' > 0.
+    let stop = libm::fabs(3.0 * k * next) * size * size <= f64::EPSILON * ru * dh
+        || size <= 4.0 * f64::EPSILON * ru
+        || size >= last;
+    Some((next, size, stop))
 }
 
 impl CameraModel for TsaiCamera {
@@ -690,15 +693,23 @@ mod tests {
         assert!((back - Point3::new(10.0, 10.0, 0.0)).norm() < 1e-9);
     }
 
+    /// Willson's camera with radial distortions of both signs, past the barrel fold, and none.
+    fn willson_with_kappas() -> impl Iterator<Item = (f64, TsaiCamera)> {
+        [-6.0e-4, 5.1e-3, 3.8e-2, -6.2e-2, 0.0]
+            .into_iter()
+            .map(|k| {
+                let mut p = willson_cc();
+                p.kappa1 = k;
+                (k, TsaiCamera::new(p).unwrap())
+            })
+    }
+
     /// The projection of several points at once gives exactly `project`'s results, bit for
     /// bit, whichever of them takes more Newton steps, and for points behind the camera, on its
     /// axis, beyond the barrel fold, and of a lens without distortion.
     #[test]
     fn project_many_equals_project() {
-        for k in [-6.0e-4, 5.1e-3, 3.8e-2, -6.2e-2, 0.0] {
-            let mut p = willson_cc();
-            p.kappa1 = k;
-            let cam = TsaiCamera::new(p).unwrap();
+        for (k, cam) in willson_with_kappas() {
             let on_axis = cam.centre() + cam.rotation.transpose() * Vector3::new(0.0, 0.0, 1.0e3);
             let mut points = std::vec![on_axis, cam.centre() - (on_axis - cam.centre())];
             let mut x = 0x2545_f491_u32;
@@ -740,10 +751,7 @@ mod tests {
 
     #[test]
     fn distortion_inverts_polynomial() {
-        for k in [-6.0e-4, 5.1e-3, 3.8e-2, -6.2e-2, 0.0] {
-            let mut p = willson_cc();
-            p.kappa1 = k;
-            let cam = TsaiCamera::new(p).unwrap();
+        for (k, cam) in willson_with_kappas() {
             for i in 0..50 {
                 let rd = (i as f64) * 0.04;
                 if rd > cam.max_distorted_radius() {
