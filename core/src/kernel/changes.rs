@@ -479,7 +479,9 @@ const EXTRAS_CHUNK: usize = 64;
 /// place (`bytes`, pixels counted from `first_pixel`): the records come sorted by pixel
 /// (`Lut::parse` proved it), so a chunk of them whose pixels, first to last, show no
 /// difference is skipped after one scan of that stretch of the image; the others go to `hit`
-/// record by record, as [`walk`] says.
+/// whole, as [`walk`] says, each record's bit taken from a mask of the stretch's differences
+/// where the stretch spans at most two blocks of [`LANES`] pixels (most chunks do), else
+/// tested record by record.
 #[inline(always)]
 fn walk_extras<P: Entry, C: Entry>(
     (bytes, first_pixel): (&[u8], u32),
@@ -501,16 +503,37 @@ fn walk_extras<P: Entry, C: Entry>(
         ) else {
             continue;
         };
-        if first <= last && next(first, last + 1).1 == 0 {
+        if first > last {
+            // Never: `Lut::parse` proved the records sorted by pixel.
             continue;
         }
-        let mut m = 0;
-        for (out, rec) in cells.iter_mut().zip(chunk.chunks_exact(len)) {
-            let p = pixel(rec);
-            *out = lane(cell(rec), next(p, p + 1).1, 0);
-            m += 1;
+        let (skip, bits) = next(first, last + 1);
+        if bits == 0 {
+            continue;
         }
-        hit(cells.get(..m).unwrap_or(&[]));
+        if last - first < 2 * LANES {
+            // A stretch of at most two blocks: its differences as one mask, from the bits of
+            // the first block with a difference and, when that is the first block, the
+            // second's. Each record's bit is then taken from the mask, without a branch.
+            let high = match (skip, last - first >= LANES) {
+                (0, true) => next(first + LANES, last + 1).1,
+                (0, false) => 0,
+                _ => bits,
+            };
+            let low = if skip == 0 { bits } else { 0 };
+            let mask = u64::from(low) | (u64::from(high) << LANES);
+            for (out, rec) in cells.iter_mut().zip(chunk.chunks_exact(len)) {
+                let p = pixel(rec).wrapping_sub(first) as u32;
+                let bit = mask.checked_shr(p).unwrap_or(0) as u32;
+                *out = lane(cell(rec), bit, 0);
+            }
+        } else {
+            for (out, rec) in cells.iter_mut().zip(chunk.chunks_exact(len)) {
+                let p = pixel(rec);
+                *out = lane(cell(rec), next(p, p + 1).1, 0);
+            }
+        }
+        hit(cells.get(..chunk.len() / len).unwrap_or(&[]));
     }
 }
 

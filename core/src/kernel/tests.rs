@@ -526,50 +526,68 @@ fn tally_contract() {
 /// The change-driven kernel on a camera with hundreds of extra mappings (several chunks of
 /// them) and runs of differing pixels starting and ending everywhere: the same map as the
 /// reference. Each cell has a few mappings, so runs make cells occupied and leave their
-/// neighbours free.
+/// neighbours free. The extras come one, two, three and five to a pixel, so that a chunk of
+/// them spans more than two blocks of pixels, two blocks, or one (the kernel reads a chunk's
+/// differences differently in each case); and either into the cells of neighbouring pixels,
+/// or each into a cell of its own, which then shows that one pixel's difference alone.
 #[test]
 fn tally_many_extras() {
-    let (w, h, cols, rows) = (64u32, 8u32, 16u32, 10u32);
+    let (w, h, cols, rows) = (64u32, 8u32, 64u32, 50u32);
     let n = (w * h) as usize;
-    let cell_count = cols * rows;
     let cells: Vec<u32> = (0..n as u32)
         .map(|p| if p % 9 == 4 { NO_CELL } else { p / 4 })
         .collect();
-    let raw: Vec<(u32, u32)> = (0..n as u32)
-        .filter(|p| p % 3 != 0)
-        .map(|p| (p, (p / 4 + 1) % cell_count))
-        .collect();
-    let extra = crate::testcase::extras_of(&cells, raw);
-    assert!(extra.len() > 300, "{} extras", extra.len());
-    let table = CameraTable {
-        width: w,
-        height: h,
-        threshold: 10,
-        cells,
-        extra,
-    };
-    let bg = vec![vec![100u8; n]];
-    for tables in TABLE_SETS {
-        let enc =
-            encode_tables(cols, rows, core::slice::from_ref(&table), Some(2), tables).unwrap();
-        let lut = Lut::parse(&enc.bytes).unwrap();
-        let mut occupied = 0;
-        for start in (0..n).step_by(5) {
-            for len in [1, 6, 13, 40, 97, n] {
-                let mut live = bg.clone();
-                for x in live[0].iter_mut().skip(start).take(len) {
-                    *x = 200;
+    // The cells after those the pixels' centres name.
+    let own = n as u32 / 4;
+    for (per_pixel, shared) in [1, 2, 3, 5]
+        .into_iter()
+        .flat_map(|k| [(k, true), (k, false)])
+    {
+        let raw: Vec<(u32, u32)> = (0..n as u32)
+            .filter(|p| p % 3 != 0)
+            .flat_map(|p| {
+                (1..=per_pixel).map(move |j| match shared {
+                    true => (p, (p / 4 + j) % own),
+                    false => (p, own + p * per_pixel + j - 1),
+                })
+            })
+            .collect();
+        let extra = crate::testcase::extras_of(&cells, raw);
+        assert!(extra.len() > 300, "{} extras", extra.len());
+        let table = CameraTable {
+            width: w,
+            height: h,
+            threshold: 10,
+            cells: cells.clone(),
+            extra,
+        };
+        let bg = vec![vec![100u8; n]];
+        for tables in TABLE_SETS {
+            let enc =
+                encode_tables(cols, rows, core::slice::from_ref(&table), Some(2), tables).unwrap();
+            let lut = Lut::parse(&enc.bytes).unwrap();
+            let mut occupied = 0;
+            for start in (0..n).step_by(5) {
+                for len in [1, 6, 13, 40, 97, n] {
+                    let mut live = bg.clone();
+                    for x in live[0].iter_mut().skip(start).take(len) {
+                        *x = 200;
+                    }
+                    let want =
+                        reference(lut.cell_count(), core::slice::from_ref(&table), &live, &bg);
+                    occupied += want.iter().filter(|&&c| c == Cell::Occupied).count();
+                    assert_eq!(
+                        run_tally(&lut, &live, &bg),
+                        want,
+                        "{per_pixel} extras a pixel (shared {shared}), {start}+{len} on {tables:?}"
+                    );
                 }
-                let want = reference(lut.cell_count(), core::slice::from_ref(&table), &live, &bg);
-                occupied += want.iter().filter(|&&c| c == Cell::Occupied).count();
-                assert_eq!(
-                    run_tally(&lut, &live, &bg),
-                    want,
-                    "{start}+{len} on {tables:?}"
-                );
             }
+            assert!(
+                occupied > 1000,
+                "{per_pixel} extras a pixel (shared {shared}): only {occupied} occupied cells"
+            );
         }
-        assert!(occupied > 1000, "only {occupied} occupied cells in all");
     }
 }
 
