@@ -262,9 +262,12 @@ fn frame<C: Count>(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out:
         // The batch's cells were all read before this: the core need not hold a load of a
         // tally back until it knows the address of the store before it.
         core::sync::atomic::compiler_fence(core::sync::atomic::Ordering::SeqCst);
-        for (k, &cell) in batch.iter().enumerate() {
-            if let Some(n) = left.get_mut(slot(cell, cells, k)) {
-                *n = n.down();
+        for part in batch.chunks(LANES) {
+            // A whole block's lanes as an array: the loop over them is unrolled, with each
+            // lane's spare count known when compiled.
+            match <&[u32; LANES]>::try_from(part) {
+                Ok(block) => count_lanes(block, left, cells),
+                Err(_) => count_lanes(part, left, cells),
             }
         }
     });
@@ -277,6 +280,17 @@ fn frame<C: Count>(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out:
     for (((m, &cov), n), &v) in cells.zip(views.iter()) {
         *m = cell_state(cov != 0, *n == C::ZERO);
         *n = v;
+    }
+}
+
+/// Counts down, for each lane `k` of `lanes`, the count of its cell in `left`, or a spare
+/// ([`slot`]).
+#[inline(always)]
+fn count_lanes<C: Count>(lanes: &[u32], left: &mut [C], cells: usize) {
+    for (k, &cell) in lanes.iter().enumerate() {
+        if let Some(n) = left.get_mut(slot(cell, cells, k)) {
+            *n = n.down();
+        }
     }
 }
 
@@ -340,12 +354,19 @@ fn count_down(frames: &FrameSet<'_>, hit: &mut impl FnMut(&[u32])) {
 fn scan(live: &[u8], bg: &[u8], tau: u8) -> (usize, u32) {
     // How far a pixel differs beyond tau: zero for a pixel that sees the floor.
     let beyond = |(&l, &b): (&u8, &u8)| l.abs_diff(b).saturating_sub(tau);
+    // Bit `k` set where pixel `k` differs: a byte of 0 or 1 per pixel (a vectorised pass), and
+    // eight such bytes packed into eight bits by one multiplication, which moves byte `i`'s
+    // low bit to bit `56 + i` with no carries between them.
     let bits = |l: &[u8], b: &[u8]| {
-        l.iter()
-            .zip(b)
-            .take(LANES)
-            .enumerate()
-            .fold(0u32, |m, (k, p)| m | (u32::from(beyond(p) != 0) << k))
+        let mut d = [0u8; LANES];
+        for ((d, &l), &b) in d.iter_mut().zip(l).zip(b) {
+            *d = u8::from(l.abs_diff(b) > tau);
+        }
+        let (eights, _) = d.as_chunks::<8>();
+        eights.iter().enumerate().fold(0u32, |m, (g, x)| {
+            let packed = u64::from_le_bytes(*x).wrapping_mul(0x0102_0408_1020_4080) >> 56;
+            m | ((packed as u32) << (8 * g))
+        })
     };
     let mut l_blocks = live.chunks_exact(LANES);
     let mut b_blocks = bg.chunks_exact(LANES);
