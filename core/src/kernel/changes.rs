@@ -426,7 +426,10 @@ fn walk(
 /// `cell` where bit `k` of `bits` is set, else `u32::MAX`: a lane's value for `hit`.
 #[inline(always)]
 fn lane(cell: u32, bits: u32, k: usize) -> u32 {
-    cell | ((bits >> k) & 1).wrapping_sub(1)
+    // A test of bit `k` against its own mask rather than a shift by `k`: over a block's lanes
+    // the masks are constants, and the lanes are tested together in vector registers.
+    let clear = bits & 1u32.checked_shl(k as u32).unwrap_or(0) == 0;
+    cell | u32::from(clear).wrapping_neg()
 }
 
 /// [`walk`] over the compact `L_I` of camera `c` (`height` rows of `w` pixels): per row, its
