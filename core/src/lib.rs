@@ -162,7 +162,7 @@
 //!
 //! # Unsafe code
 //!
-//! The crate denies `unsafe_code`; these five sites allow it, each for speed the safe code did
+//! The crate denies `unsafe_code`; these six sites allow it, each for speed the safe code did
 //! not reach, and each under a comment that says why it is sound. A site, what it does, why
 //! it is sound, and what would catch a violation:
 //!
@@ -197,6 +197,11 @@
 //!    reduction, 16 columns at a time with SSE2 loads and byte sums. Sound: SSE2 as above, and
 //!    each unaligned load reads one 16-byte chunk of `chunks_exact(16)`. Caught by
 //!    `layers::blocks::tests::sse2_equals_reference`.
+//! 6. `kernel/changes.rs`, `count_lanes`: the change-driven kernel counts down the count of
+//!    each lane of a batch without a bounds check. Sound: the count's index is the lane's
+//!    cell capped at a spare (`slot`), at most `cells + SPARE - 1`, and the counts are sliced
+//!    to `cells + SPARE` first. Caught by the `debug_assert!` beside it, which the kernel's
+//!    tests `variants_agree_with_reference` and `tally_many_extras` run in debug builds.
 #![cfg_attr(not(test), no_std)]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]

@@ -287,10 +287,19 @@ fn frame<C: Count>(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out:
 /// ([`slot`]).
 #[inline(always)]
 fn count_lanes<C: Count>(lanes: &[u32], left: &mut [C], cells: usize) {
+    let Some(left) = left.get_mut(..cells + SPARE) else {
+        return;
+    };
     for (k, &cell) in lanes.iter().enumerate() {
-        if let Some(n) = left.get_mut(slot(cell, cells, k)) {
-            *n = n.down();
-        }
+        let at = slot(cell, cells, k);
+        debug_assert!(at < left.len(), "count {at} out of range");
+        // SAFETY: `slot` is at most `cells + SPARE - 1`, and `left` is `cells + SPARE` long
+        // (sliced above). Debug builds check it above; the change-driven kernel's tests run it
+        // in debug builds over random LUTs (`variants_agree_with_reference`) and over chunks
+        // of extras of every kind (`tally_many_extras`).
+        #[allow(unsafe_code)]
+        let n = unsafe { left.get_unchecked_mut(at) };
+        *n = n.down();
     }
 }
 
