@@ -43,6 +43,12 @@ pub enum TallyError {
         /// The cell's index.
         cell: u32,
     },
+    /// A cell the LUT's coverage says no camera views has mappings, or one it says some camera
+    /// views has none: the file's tables disagree (its CRC holds, so it was written so).
+    Coverage {
+        /// The cell's index.
+        cell: u32,
+    },
 }
 
 impl core::fmt::Display for TallyError {
@@ -57,6 +63,11 @@ impl core::fmt::Display for TallyError {
                 f,
                 "cell {cell} is viewed by more than 65535 mappings: too many to count in a u16 \
                  (use an image-based variant, or a finer map)"
+            ),
+            TallyError::Coverage { cell } => write!(
+                f,
+                "cell {cell}: the LUT's coverage and its mappings disagree on whether a camera \
+                 views it; regenerate the LUT with `freespace lutgen`"
             ),
         }
     }
@@ -104,7 +115,9 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
     }
 
     /// Counts, for every cell of `lut`, the mappings that view it (its `L_I` entries and its
-    /// extra mappings, walked as [`Tally::compute`] walks them), into `storage`.
+    /// extra mappings, walked as [`Tally::compute`] walks them), into `storage`. Fails when a
+    /// cell has more mappings than a `u16` counts, or when the counts disagree with the LUT's
+    /// coverage on which cells some camera views.
     pub fn new(lut: &Lut<'_>, mut storage: S) -> Result<Self, TallyError> {
         let cells = lut.cell_count();
         let counts = cells + SPARE;
@@ -137,6 +150,15 @@ impl<S: AsRef<[u8]> + AsMut<[u8]>> Tally<S> {
         }
         if let Some(cell) = overflow {
             return Err(TallyError::TooManyMappings { cell });
+        }
+        // The last pass of a frame tells a viewed cell by its count of mappings, not by the
+        // coverage: the two must agree (`Lut::parse` checks it only where `L_M` is present).
+        let disagree = views
+            .iter()
+            .zip(lut.coverage())
+            .position(|(v, &cov)| (*v != [0, 0]) != (cov != 0));
+        if let Some(cell) = disagree {
+            return Err(TallyError::Coverage { cell: cell as u32 });
         }
         let all = storage.as_mut();
         let narrow = all
@@ -271,14 +293,11 @@ fn frame<C: Count>(frames: &FrameSet<'_>, storage: &mut [u8], cells: usize, out:
             }
         }
     });
-    // Eq. 5: a viewed cell whose every mapping differs is occupied, the others free; and the
-    // counts restored for the next frame, in the same pass.
-    let cells = out
-        .iter_mut()
-        .zip(frames.lut.coverage())
-        .zip(left.iter_mut());
-    for (((m, &cov), n), &v) in cells.zip(views.iter()) {
-        *m = cell_state(cov != 0, *n == C::ZERO);
+    // Eq. 5: a viewed cell (one with mappings, which `new` checked against the coverage) whose
+    // every mapping differs is occupied, the others free; and the counts restored for the next
+    // frame, in the same pass.
+    for ((m, n), &v) in out.iter_mut().zip(left.iter_mut()).zip(views.iter()) {
+        *m = cell_state(v != C::ZERO, *n == C::ZERO);
         *n = v;
     }
 }

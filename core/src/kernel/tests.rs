@@ -422,7 +422,8 @@ proptest! {
         for v in variants(lut.tables()) {
             prop_assert_eq!(&run(&lut, &c.live, &c.bg, v), &first, "variant {}", v.name());
         }
-        // The damage may leave a cell with more mappings than a u16 counts: refused, not wrong.
+        // The damage may leave a cell with more mappings than a u16 counts, or a coverage that
+        // disagrees with the mappings: refused, not wrong.
         if let Ok(mut tally) = Tally::new(&lut, vec![0u8; Tally::<Vec<u8>>::storage_len(&lut)]) {
             let l: Vec<&[u8]> = c.live.iter().map(|x| x.as_slice()).collect();
             let b: Vec<&[u8]> = c.bg.iter().map(|x| x.as_slice()).collect();
@@ -521,6 +522,27 @@ fn tally_contract() {
     assert!(TallyError::TooManyMappings { cell: 3 }
         .to_string()
         .contains("65535"));
+    // A device LUT (no `L_M`, so `Lut::parse` cannot check its coverage) whose coverage
+    // disagrees with its mappings, in either direction, resealed: refused, with the cell.
+    let device = encode_tables(2, 2, &tables, Some(1), Tables::DEVICE)
+        .unwrap()
+        .bytes;
+    let at = {
+        let lut = Lut::parse(&device).unwrap();
+        assert_eq!(lut.coverage(), &[1, 0, 0, 1]);
+        lut.coverage().as_ptr() as usize - device.as_ptr() as usize
+    };
+    for (cell, value) in [(1usize, 1u8), (3, 0)] {
+        let mut bytes = device.clone();
+        bytes[at + cell] = value;
+        let body = bytes.len() - 4;
+        let crc = crate::luts::CRC.checksum(&bytes[..body]);
+        bytes[body..].copy_from_slice(&crc.to_le_bytes());
+        let lut = Lut::parse(&bytes).unwrap();
+        let err = Tally::new(&lut, vec![0u8; Tally::<Vec<u8>>::storage_len(&lut)]).unwrap_err();
+        assert_eq!(err, TallyError::Coverage { cell: cell as u32 });
+        assert!(err.to_string().contains("freespace lutgen"), "{err}");
+    }
 }
 
 /// The change-driven kernel on a camera with hundreds of extra mappings (several chunks of
