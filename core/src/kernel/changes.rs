@@ -387,8 +387,8 @@ fn scan(live: &[u8], bg: &[u8], tau: u8) -> (usize, u32) {
     // low bit to bit `56 + i` with no carries between them.
     let bits = |l: &[u8], b: &[u8]| {
         let mut d = [0u8; LANES];
-        for ((d, &l), &b) in d.iter_mut().zip(l).zip(b) {
-            *d = u8::from(l.abs_diff(b) > tau);
+        for (d, p) in d.iter_mut().zip(l.iter().zip(b)) {
+            *d = u8::from(beyond(p) != 0);
         }
         let (eights, _) = d.as_chunks::<8>();
         eights.iter().enumerate().fold(0u32, |m, (g, x)| {
@@ -567,13 +567,13 @@ fn walk_extras<P: Entry, C: Entry>(
             // A stretch of at most two blocks: its differences as one mask, from the bits of
             // the first block with a difference and, when that is the first block, the
             // second's. Each record's bit is then taken from the mask, without a branch.
-            let high = match (skip, last - first >= LANES) {
-                (0, true) => next(first + LANES, last + 1).1,
-                (0, false) => 0,
-                _ => bits,
+            let mask = match skip {
+                0 if last - first >= LANES => {
+                    u64::from(bits) | (u64::from(next(first + LANES, last + 1).1) << LANES)
+                }
+                0 => u64::from(bits),
+                _ => u64::from(bits) << LANES,
             };
-            let low = if skip == 0 { bits } else { 0 };
-            let mask = u64::from(low) | (u64::from(high) << LANES);
             for (out, rec) in cells.iter_mut().zip(chunk.chunks_exact(len)) {
                 let p = pixel(rec).wrapping_sub(first) as u32;
                 let bit = mask.checked_shr(p).unwrap_or(0) as u32;

@@ -33,6 +33,14 @@ fn reference(cells: usize, tables: &[CameraTable], live: &[Vec<u8>], bg: &[Vec<u
         .collect()
 }
 
+/// Rewrites a LUT file's CRC (its last four bytes) after a deliberate change to its body, so
+/// that the change reaches the checks after the CRC's.
+fn reseal(bytes: &mut [u8]) {
+    let body = bytes.len() - 4;
+    let crc = crate::luts::CRC.checksum(&bytes[..body]);
+    bytes[body..].copy_from_slice(&crc.to_le_bytes());
+}
+
 /// The table sets every variant is run on: the host's (the fast kernel reads the compact
 /// `L_I`), the plain tables only (it reads the plain `L_I`), and the device's (compact only:
 /// the literal loops decode it, the map-based variant is refused).
@@ -407,8 +415,7 @@ proptest! {
         for (at, v) in damage {
             bytes[at % body] = v;
         }
-        let crc = crate::luts::CRC.checksum(&bytes[..body]);
-        bytes[body..].copy_from_slice(&crc.to_le_bytes());
+        reseal(&mut bytes);
         let Ok(lut) = Lut::parse(&bytes) else {
             return Ok(());
         };
@@ -535,9 +542,7 @@ fn tally_contract() {
     for (cell, value) in [(1usize, 1u8), (3, 0)] {
         let mut bytes = device.clone();
         bytes[at + cell] = value;
-        let body = bytes.len() - 4;
-        let crc = crate::luts::CRC.checksum(&bytes[..body]);
-        bytes[body..].copy_from_slice(&crc.to_le_bytes());
+        reseal(&mut bytes);
         let lut = Lut::parse(&bytes).unwrap();
         let err = Tally::new(&lut, vec![0u8; Tally::<Vec<u8>>::storage_len(&lut)]).unwrap_err();
         assert_eq!(err, TallyError::Coverage { cell: cell as u32 });
